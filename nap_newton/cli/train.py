@@ -1,0 +1,69 @@
+"""Train a task with rsl-rl's OnPolicyRunner; logs (tensorboard) and checkpoints go under runs/<task>/<time>/."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from nap_newton.config import ConfigError
+from nap_newton.envs.registry import TASKS
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--task", required=True, help=f"one of: {', '.join(sorted(TASKS))}")
+    p.add_argument("--config", default=None, help="training YAML (default rsl_configs/<task>.yaml)")
+    p.add_argument("--device", default="cpu", help="cpu or cuda:N (simulation and learning)")
+    p.add_argument("--num-envs", type=int, default=None, help="parallel worlds (default from the config)")
+    p.add_argument("--max-iterations", type=int, default=None, help="PPO iterations to run (default from the config)")
+    p.add_argument("--resume", default=None, help="run directory or checkpoint to continue from")
+    p.add_argument("--max-minutes", type=float, default=None, help="stop (after a checkpoint) before this wall time")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--run-dir", default=None, help="where to write (default runs/<task>/<timestamp>)")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from pathlib import Path
+
+    from nap_newton.rl import runner as R
+
+    try:
+        cfg, task_cfg = R.load_train_cfg(args.task, args.config)
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if args.num_envs is not None:
+        cfg.num_envs = args.num_envs
+    if args.seed is not None:
+        cfg.seed = args.seed
+    iterations = args.max_iterations if args.max_iterations is not None else cfg.max_iterations
+    ckpt = None
+    if args.resume:
+        try:
+            ckpt = R.latest_checkpoint(args.resume)
+        except FileNotFoundError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        run_dir = Path(args.run_dir) if args.run_dir else ckpt.parent
+    else:
+        run_dir = Path(args.run_dir) if args.run_dir else R.RUNS_DIR / args.task / time.strftime("%Y-%m-%d_%H-%M-%S")
+    R.seed_everything(cfg.seed)
+    print(f"[train] task={args.task} device={args.device} envs={cfg.num_envs} iterations={iterations} dir={run_dir}")
+    env = R.build_env(args.task, cfg, task_cfg, args.device)
+    runner = R.make_runner(env, cfg, run_dir, args.device)
+    if ckpt is not None:
+        R.load_checkpoint(runner, ckpt)
+        print(f"[train] resumed from {ckpt} at iteration {runner.current_learning_iteration}")
+    t0 = time.monotonic()
+    done = R.train(runner, iterations, cfg.runner.save_interval, args.max_minutes, run_dir)
+    print(
+        f"[train] {done} iterations in {time.monotonic() - t0:.1f} s; last checkpoint: {R.latest_checkpoint(run_dir)}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,127 @@
+"""The frame-level environment: a Scene plus a Task, stepping one frame (one control step) of PD targets.
+
+Tasks compute per-frame observations, rewards and terminations; they never see policies, chunks or rsl-rl.
+The chunked action interface (``envs/chunked.py``) sits on top and turns one policy action into k frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+
+from nap_newton.humanoid import spec
+from nap_newton.humanoid.features import lowest_points, proprioception
+from nap_newton.sim.scene import Scene, SceneCfg
+
+FOOT_IDS = tuple(spec.BODY_NAMES.index(n) for n in spec.FOOT_BODIES)
+NON_FOOT_IDS = tuple(i for i in range(spec.NUM_BODIES) if i not in FOOT_IDS)
+
+
+@dataclass
+class TerminationCfg:
+    """Reference early termination: pelvis below ``fall_height`` or a non-foot body touching the ground."""
+
+    fall_height: float = 0.15
+    contact: bool = True
+    contact_margin: float = 0.01  # a geom whose lowest point is within this of the ground is touching it
+
+
+@dataclass
+class EnvCfg:
+    scene: SceneCfg = field(default_factory=SceneCfg)
+    episode_length_s: float = 10.0
+    termination: TerminationCfg = field(default_factory=TerminationCfg)
+
+
+@dataclass
+class FrameOutput:
+    """What one frame step returns: per-world reward, termination (failure) and truncation (time limit)."""
+
+    reward: torch.Tensor
+    terminated: torch.Tensor
+    truncated: torch.Tensor
+    reward_terms: dict[str, torch.Tensor]
+
+
+class Task:
+    """Per-frame task logic. Subclasses set ``cfg`` and implement the hooks; ``env`` gives scene access."""
+
+    cfg: Any
+
+    def __init__(self, cfg: Any, env: FrameEnv) -> None:
+        self.cfg = cfg
+        self.env = env
+
+    @property
+    def scene(self) -> Scene:
+        return self.env.scene
+
+    def reset(self, env_ids: torch.Tensor) -> None:
+        """Place the chosen worlds at a fresh initial state (calls ``scene.reset``)."""
+        raise NotImplementedError
+
+    def pre_frame(self) -> None:
+        """Events applied before the physics of a frame (pushes, target resampling). Default: none."""
+
+    def observations(self) -> dict[str, torch.Tensor]:
+        """Observation groups of the current frame, each (num_envs, dim)."""
+        raise NotImplementedError
+
+    def reward(self) -> dict[str, torch.Tensor]:
+        """Weighted reward terms of the current frame; their sum is the frame reward."""
+        raise NotImplementedError
+
+    def terminated(self) -> torch.Tensor:
+        """Task-specific failure on top of the falls the env checks. Default: none."""
+        return torch.zeros(self.env.num_envs, dtype=torch.bool, device=self.env.device)
+
+
+class FrameEnv:
+    """N worlds of one task, stepped frame by frame; knows nothing of actions beyond PD targets."""
+
+    def __init__(self, cfg: EnvCfg, task_cls: type[Task], task_cfg: Any) -> None:
+        self.cfg = cfg
+        self.scene = Scene(cfg.scene)
+        self.num_envs = cfg.scene.num_envs
+        self.device = self.scene.torch_device
+        self.frame_dt = self.scene.control_dt
+        self.max_episode_frames = round(cfg.episode_length_s / self.frame_dt)
+        self.frame_count = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+        self._non_foot = torch.tensor(NON_FOOT_IDS, device=self.device)
+        self.task = task_cls(task_cfg, self)
+        self.reset(torch.arange(self.num_envs, device=self.device))
+
+    def reset(self, env_ids: torch.Tensor) -> None:
+        self.task.reset(env_ids)
+        self.frame_count[env_ids] = 0
+
+    def fallen(self) -> torch.Tensor:
+        """Pelvis below the fall height, or (optionally) a non-foot body touching the ground."""
+        t = self.cfg.termination
+        s = self.scene
+        fell = s.root_pos[:, 2] < t.fall_height
+        if t.contact:
+            low = lowest_points(s.body_pos, s.body_rot)[:, self._non_foot]
+            fell = fell | (low < t.contact_margin).any(dim=1)
+        return fell
+
+    def step_frame(self, pd_targets: torch.Tensor) -> FrameOutput:
+        """Apply one frame of PD targets (num_envs, 69), simulate, and judge the frame. No auto-reset here."""
+        self.scene.pd_targets.copy_(pd_targets)
+        self.task.pre_frame()
+        self.scene.step()
+        self.frame_count += 1
+        terms = self.task.reward()
+        reward = torch.stack(list(terms.values())).sum(0) if terms else torch.zeros(self.num_envs, device=self.device)
+        terminated = self.fallen() | self.task.terminated()
+        truncated = self.frame_count >= self.max_episode_frames
+        return FrameOutput(reward, terminated, truncated, terms)
+
+    def observations(self) -> dict[str, torch.Tensor]:
+        return self.task.observations()
+
+    def proprioception(self) -> torch.Tensor:
+        s = self.scene
+        return proprioception(s.body_pos, s.body_rot, s.body_lin_vel, s.body_ang_vel)

@@ -1,0 +1,110 @@
+"""``stand``: keep balance from randomised initial poses under random pushes.
+
+Reward per frame: upright pelvis and chest, pelvis height near standing height, little root drift, small
+joint speeds. Observation groups: ``policy`` and ``critic`` both get the 358-d proprioception.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from nap_newton.envs.base import Task
+from nap_newton.geometry.rotations import quat_mul, quat_rotate, yaw_quat
+from nap_newton.humanoid import spec
+from nap_newton.humanoid.features import humanoid_fk, lowest_points
+
+CHEST = spec.BODY_NAMES.index("Chest")
+
+
+@dataclass
+class StandCfg:
+    pose_noise: float = 0.08  # std of the initial hinge angles (rad), clipped at 2 std
+    tilt_noise: float = 0.03  # std of the initial root roll/pitch (rad)
+    push_interval_s: tuple[float, float] = (2.0, 4.0)
+    push_velocity: float = 0.5  # max horizontal root velocity change per push (m/s)
+    target_height: float = 0.92
+    w_upright: float = 0.35
+    w_height: float = 0.35
+    w_still: float = 0.2
+    w_alive: float = 0.1
+    w_joint_vel: float = 2e-4
+
+
+class StandTask(Task):
+    cfg: StandCfg
+
+    def __init__(self, cfg: StandCfg, env) -> None:
+        super().__init__(cfg, env)
+        n, dev = env.num_envs, env.device
+        self._next_push = torch.zeros(n, dtype=torch.long, device=dev)
+        self._z = torch.tensor([0.0, 0.0, 1.0], device=dev)
+
+    def _push_frames(self, count: int) -> torch.Tensor:
+        lo, hi = self.cfg.push_interval_s
+        dt = self.env.frame_dt
+        return (torch.empty(count, device=self.env.device).uniform_(lo, hi) / dt).long()
+
+    def reset(self, env_ids: torch.Tensor) -> None:
+        n, dev = len(env_ids), self.env.device
+        dof = (torch.randn(n, spec.NUM_DOFS, device=dev) * self.cfg.pose_noise).clamp(
+            -2 * self.cfg.pose_noise, 2 * self.cfg.pose_noise
+        )
+        tilt = torch.randn(n, 2, device=dev) * self.cfg.tilt_noise
+        roll = torch.stack(
+            (
+                torch.sin(tilt[:, 0] / 2),
+                torch.zeros_like(tilt[:, 0]),
+                torch.zeros_like(tilt[:, 0]),
+                torch.cos(tilt[:, 0] / 2),
+            ),
+            -1,
+        )
+        pitch = torch.stack(
+            (
+                torch.zeros_like(tilt[:, 1]),
+                torch.sin(tilt[:, 1] / 2),
+                torch.zeros_like(tilt[:, 1]),
+                torch.cos(tilt[:, 1] / 2),
+            ),
+            -1,
+        )
+        yaw = yaw_quat(torch.empty(n, device=dev).uniform_(-math.pi, math.pi))
+        rot = quat_mul(yaw, quat_mul(roll, pitch))
+        # Drop height: lowest geom point 5 mm above the ground.
+        origin = torch.zeros(n, 3, device=dev)
+        pos, brot = humanoid_fk(origin, rot, dof)
+        root = origin.clone()
+        root[:, 2] = 0.005 - lowest_points(pos, brot).min(dim=1).values
+        self.scene.reset(env_ids, root, rot, dof)
+        self._next_push[env_ids] = self._push_frames(n)
+
+    def pre_frame(self) -> None:
+        if self.cfg.push_velocity <= 0:
+            return
+        due = (self.env.frame_count >= self._next_push).nonzero(as_tuple=False).squeeze(-1)
+        if due.numel() == 0:
+            return
+        dv = torch.empty(len(due), 2, device=self.env.device).uniform_(-self.cfg.push_velocity, self.cfg.push_velocity)
+        self.scene.joint_qd[due, 0:2] += dv
+        self._next_push[due] = self.env.frame_count[due] + self._push_frames(len(due))
+
+    def observations(self) -> dict[str, torch.Tensor]:
+        p = self.env.proprioception()
+        return {"policy": p, "critic": p}
+
+    def reward(self) -> dict[str, torch.Tensor]:
+        s, c = self.scene, self.cfg
+        z = self._z.expand(self.env.num_envs, 3)
+        up_pelvis = quat_rotate(s.body_rot[:, 0], z)[:, 2]
+        up_chest = quat_rotate(s.body_rot[:, CHEST], z)[:, 2]
+        height_err = s.root_pos[:, 2] - c.target_height
+        return {
+            "upright": c.w_upright * torch.exp(-3.0 * ((1.0 - up_pelvis) + (1.0 - up_chest))),
+            "height": c.w_height * torch.exp(-((height_err / 0.1) ** 2)),
+            "still": c.w_still * torch.exp(-2.0 * (s.root_lin_vel[:, :2] ** 2).sum(-1)),
+            "alive": torch.full_like(up_pelvis, c.w_alive),
+            "joint_vel": -c.w_joint_vel * (s.dof_vel**2).sum(-1),
+        }

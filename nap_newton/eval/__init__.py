@@ -1,0 +1,1 @@
+"""Evaluation loops and metrics that write JSON."""

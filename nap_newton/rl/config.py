@@ -1,0 +1,73 @@
+"""Typed training config (one YAML per task in rsl_configs/): env, task, runner, PPO and networks.
+
+Field names under ``runner``, ``algorithm``, ``actor`` and ``critic`` are rsl-rl 5.5's own, so the dict handed to
+``OnPolicyRunner`` is a plain ``to_dict`` of these dataclasses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from nap_newton.envs.base import EnvCfg
+
+
+@dataclass
+class DistributionCfg:
+    class_name: str = "GaussianDistribution"
+    init_std: float = 1.0
+    std_type: str = "scalar"
+    learn_std: bool = True
+
+
+@dataclass
+class ModelCfg:
+    class_name: str = "MLPModel"
+    hidden_dims: list[int] = field(default_factory=lambda: [512, 256, 128])
+    activation: str = "elu"
+    obs_normalization: bool = True
+    distribution_cfg: DistributionCfg | None = None
+
+
+@dataclass
+class AlgorithmCfg:
+    """rsl-rl PPO arguments, passed through unchanged."""
+
+    class_name: str = "PPO"
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 4
+    clip_param: float = 0.2
+    gamma: float = 0.99
+    lam: float = 0.95
+    value_loss_coef: float = 1.0
+    entropy_coef: float = 0.0
+    learning_rate: float = 3e-4
+    max_grad_norm: float = 1.0
+    use_clipped_value_loss: bool = True
+    schedule: str = "adaptive"
+    desired_kl: float = 0.01
+    normalize_advantage_per_mini_batch: bool = False
+
+
+@dataclass
+class RunnerCfg:
+    num_steps_per_env: int = 32
+    save_interval: int = 50
+    experiment_name: str = "default"
+    obs_groups: dict[str, list[str]] = field(default_factory=lambda: {"actor": ["policy"], "critic": ["critic"]})
+    logger: str = "tensorboard"
+    check_for_nan: bool = True
+
+
+@dataclass
+class TrainCfg:
+    seed: int = 1
+    num_envs: int = 16
+    max_iterations: int = 100
+    chunk: int = 1  # frames per MDP step for the action layer
+    env: EnvCfg = field(default_factory=EnvCfg)
+    task: dict[str, Any] = field(default_factory=dict)  # validated against the task's own dataclass
+    runner: RunnerCfg = field(default_factory=RunnerCfg)
+    algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)
+    actor: ModelCfg = field(default_factory=lambda: ModelCfg(distribution_cfg=DistributionCfg()))
+    critic: ModelCfg = field(default_factory=ModelCfg)

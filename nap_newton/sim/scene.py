@@ -1,0 +1,232 @@
+"""N parallel Newton worlds, one humanoid each, stepped by SolverMuJoCo (mujoco-warp) on CPU or CUDA.
+
+The scene knows physics only: no tasks, rewards or policies. Its state is exposed as torch tensors that alias
+the Warp arrays (``wp.to_torch``, zero-copy); the control step (all substeps) is captured once as a graph and
+replayed. Because every control step ends in the same ``State`` object, the torch views stay valid for the
+scene's lifetime.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import newton
+import numpy as np
+import torch
+import warp as wp
+
+from nap_newton.humanoid import spec
+from nap_newton.humanoid.builder import HumanoidBuildCfg, add_humanoid
+
+ROOT_Q = 7  # free joint coordinates: position (3) + quaternion xyzw (4)
+ROOT_QD = 6  # free joint velocities: linear (COM, world) + angular (world)
+
+
+@dataclass
+class SceneCfg:
+    """Physics settings. Contact capacities are per world (mujoco-warp)."""
+
+    num_envs: int = 16
+    device: str = "cpu"
+    control_hz: float = 30.0
+    substeps: int = 4
+    humanoid: HumanoidBuildCfg = field(default_factory=HumanoidBuildCfg)
+    nconmax: int = 96
+    njmax: int = 480
+    iterations: int = 20
+    ls_iterations: int = 10
+    cone: str = "pyramidal"
+    use_graph: bool = True
+    spawn_height: float = spec.PELVIS_HEIGHT + 0.01
+
+
+class Scene:
+    """Builds and steps the worlds; see the module docstring for the state-view contract."""
+
+    def __init__(self, cfg: SceneCfg, add_static: Callable[[newton.ModelBuilder], None] | None = None) -> None:
+        self.cfg = cfg
+        self.num_envs = cfg.num_envs
+        self.device = wp.get_device(cfg.device)
+        self.torch_device = torch.device("cpu" if self.device.is_cpu else f"cuda:{self.device.ordinal}")
+        self.control_dt = 1.0 / cfg.control_hz
+        self.sim_dt = self.control_dt / cfg.substeps
+
+        template = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(template)
+        add_humanoid(template, cfg.humanoid)
+        self.bodies_per_world = template.body_count
+        self.coords_per_world = template.joint_coord_count
+        self.dofs_per_world = template.joint_dof_count
+        builder = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
+        builder.replicate(template, cfg.num_envs)
+        builder.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=cfg.humanoid.friction, restitution=0.0))
+        if add_static is not None:
+            add_static(builder)
+        self.model = builder.finalize(device=self.device)
+        self.solver = newton.solvers.SolverMuJoCo(
+            self.model,
+            nconmax=cfg.nconmax,
+            njmax=cfg.njmax,
+            iterations=cfg.iterations,
+            ls_iterations=cfg.ls_iterations,
+            cone=cfg.cone,
+        )
+        self.state = self.model.state()
+        self._scratch = self.model.state()
+        self.control = self.model.control()
+        self._observables = None
+        if not self.device.is_cpu:
+            self._observables = self.solver.observables(kinds={self.solver.ObservableKind.OVERFLOW})
+
+        n = cfg.num_envs
+        # Zero-copy torch views (world-major).
+        self.joint_q = wp.to_torch(self.state.joint_q).view(n, self.coords_per_world)
+        self.joint_qd = wp.to_torch(self.state.joint_qd).view(n, self.dofs_per_world)
+        self.body_q = wp.to_torch(self.state.body_q).view(n, self.bodies_per_world, 7)
+        self.body_qd = wp.to_torch(self.state.body_qd).view(n, self.bodies_per_world, 6)
+        self.joint_target = wp.to_torch(self.control.joint_target_q).view(n, self.coords_per_world)
+        self._reset_mask = wp.zeros(n, dtype=bool, device=self.device)
+        self._reset_mask_t = wp.to_torch(self._reset_mask)
+
+        q0 = self.joint_q.clone()
+        q0[:, 2] = cfg.spawn_height
+        self.default_joint_q = q0
+        self.set_default_pose()
+        self.graph = None
+        if cfg.use_graph:
+            self._capture()
+
+    # ----- stepping -----
+    def _simulate(self) -> None:
+        a, b = self.state, self._scratch
+        for k in range(self.cfg.substeps):
+            last = k == self.cfg.substeps - 1
+            self.solver.step(a, b, self.control, None, self.sim_dt, observables=self._observables if last else None)
+            a, b = b, a
+        if a is not self.state:
+            self.state.assign(a)
+
+    def _capture(self) -> None:
+        """Warm up (lazy solver buffers), restore the state, then record the control step as a graph."""
+        saved = self.model.state()
+        saved.assign(self.state)
+        self._simulate()
+        self.state.assign(saved)
+        with wp.ScopedCapture(device=self.device) as cap:
+            self._simulate()
+        self.graph = cap.graph
+
+    def step(self) -> None:
+        """Advance one control step (``substeps`` physics steps) with the current PD targets."""
+        self._torch_to_warp()
+        if self.graph is not None:
+            wp.capture_launch(self.graph)
+        else:
+            self._simulate()
+        self._warp_to_torch()
+
+    def _torch_to_warp(self) -> None:
+        if self.torch_device.type == "cuda":
+            torch.cuda.current_stream(self.torch_device).synchronize()
+
+    def _warp_to_torch(self) -> None:
+        if not self.device.is_cpu:
+            wp.synchronize_device(self.device)
+
+    # ----- views -----
+    @property
+    def root_pos(self) -> torch.Tensor:
+        return self.joint_q[:, 0:3]
+
+    @property
+    def root_rot(self) -> torch.Tensor:
+        return self.joint_q[:, 3:7]
+
+    @property
+    def root_lin_vel(self) -> torch.Tensor:
+        return self.joint_qd[:, 0:3]
+
+    @property
+    def root_ang_vel(self) -> torch.Tensor:
+        return self.joint_qd[:, 3:6]
+
+    @property
+    def dof_pos(self) -> torch.Tensor:
+        """The 69 hinge angles, depth-first joint order, X/Y/Z per joint."""
+        return self.joint_q[:, ROOT_Q:]
+
+    @property
+    def dof_vel(self) -> torch.Tensor:
+        return self.joint_qd[:, ROOT_QD:]
+
+    @property
+    def body_pos(self) -> torch.Tensor:
+        return self.body_q[..., 0:3]
+
+    @property
+    def body_rot(self) -> torch.Tensor:
+        return self.body_q[..., 3:7]
+
+    @property
+    def body_lin_vel(self) -> torch.Tensor:
+        """Linear velocity of each body's centre of mass (Newton's twist convention)."""
+        return self.body_qd[..., 0:3]
+
+    @property
+    def body_ang_vel(self) -> torch.Tensor:
+        return self.body_qd[..., 3:6]
+
+    @property
+    def pd_targets(self) -> torch.Tensor:
+        """Writable (num_envs, 69) view of the PD position targets."""
+        return self.joint_target[:, ROOT_Q:]
+
+    def overflow_worlds(self) -> int:
+        """Number of worlds whose last substep overflowed a contact/constraint buffer (CUDA only, else 0)."""
+        if self._observables is None:
+            return 0
+        return int(np.count_nonzero(self._observables.overflow.numpy()))
+
+    # ----- resets -----
+    def set_default_pose(self) -> None:
+        self.joint_q.copy_(self.default_joint_q)
+        self.joint_qd.zero_()
+        self.pd_targets.zero_()
+        newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state)
+
+    def reset(
+        self,
+        env_ids: torch.Tensor,
+        root_pos: torch.Tensor,
+        root_rot: torch.Tensor,
+        dof_pos: torch.Tensor,
+        root_lin_vel: torch.Tensor | None = None,
+        root_ang_vel: torch.Tensor | None = None,
+        dof_vel: torch.Tensor | None = None,
+    ) -> None:
+        """Set the chosen worlds to a pose and velocity; all other worlds are left bit-for-bit untouched."""
+        if env_ids.numel() == 0:
+            return
+        env_ids = env_ids.to(self.torch_device, torch.long)
+        q = torch.cat((root_pos, root_rot, dof_pos), dim=-1).to(self.joint_q)
+        zeros3 = torch.zeros(len(env_ids), 3, device=self.torch_device)
+        qd = torch.cat(
+            (
+                zeros3 if root_lin_vel is None else root_lin_vel.to(zeros3),
+                zeros3 if root_ang_vel is None else root_ang_vel.to(zeros3),
+                torch.zeros(len(env_ids), spec.NUM_DOFS, device=self.torch_device)
+                if dof_vel is None
+                else dof_vel.to(zeros3),
+            ),
+            dim=-1,
+        )
+        self.joint_q[env_ids] = q
+        self.joint_qd[env_ids] = qd
+        self.pd_targets[env_ids] = dof_pos.to(self.joint_q)
+        self._reset_mask_t.zero_()
+        self._reset_mask_t[env_ids] = True
+        self._torch_to_warp()
+        newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state, mask=self._reset_mask)
+        self._warp_to_torch()

@@ -1,0 +1,135 @@
+#!/usr/bin/env python3
+"""Simulation throughput: env control-steps per second (one step = 1/30 s of physics, all substeps) per world count.
+
+Each size runs a warm-up, then times control steps under PD targets that wander randomly around the standing pose
+(so bodies fall, collide and pile contacts up), and checks capacity: worlds whose contact/constraint buffers
+overflowed (CUDA) and the deepest geom below the floor. Results merge into docs/results/sim_throughput.json
+(keyed by device and size) and the table in docs/benchmarks.md. Figures are medians over repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def device_name(device: str) -> str:
+    import platform
+
+    import torch
+
+    if device.startswith("cuda"):
+        return torch.cuda.get_device_name(torch.device(device))
+    return f"CPU ({platform.processor() or platform.machine()}, 1 Warp thread)"
+
+
+def bench(num_envs: int, device: str, substeps: int, steps: int, repeats: int) -> dict:
+    import torch
+
+    from nap_newton.humanoid.features import lowest_points
+    from nap_newton.sim.scene import Scene, SceneCfg
+
+    t0 = time.perf_counter()
+    scene = Scene(SceneCfg(num_envs=num_envs, device=device, substeps=substeps))
+    build_s = time.perf_counter() - t0
+    gen = torch.Generator(device=scene.torch_device).manual_seed(0)
+    targets = torch.zeros_like(scene.pd_targets)
+    for _ in range(10):  # warm-up
+        scene.step()
+
+    def drive() -> None:
+        targets.add_(0.05 * torch.randn(targets.shape, generator=gen, device=targets.device)).clamp_(-1.0, 1.0)
+        scene.pd_targets.copy_(targets)
+        scene.step()
+
+    rates = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in range(steps):
+            drive()
+        if scene.torch_device.type == "cuda":
+            torch.cuda.synchronize()
+        rates.append(num_envs * steps / (time.perf_counter() - t))
+    # Capacity check, untimed: overflow flags are per step, so read them after every step.
+    overflow, deepest = 0, 0.0
+    for _ in range(steps):
+        drive()
+        overflow = max(overflow, scene.overflow_worlds())
+        deepest = min(deepest, float(lowest_points(scene.body_pos, scene.body_rot).min()))
+    return {
+        "device": device_name(device),
+        "num_envs": num_envs,
+        "substeps": substeps,
+        "env_steps_per_s": round(statistics.median(rates), 1),
+        "sim_seconds_per_wall_second_per_world": round(statistics.median(rates) / num_envs / 30.0, 3),
+        "build_s": round(build_s, 1),
+        "overflow_worlds": overflow,
+        "deepest_below_floor_m": round(deepest, 4),
+        "steps_timed": steps * repeats,
+        "date": time.strftime("%Y-%m-%d"),
+    }
+
+
+def write(results: list[dict], json_path: Path, md_path: Path) -> None:
+    old = json.loads(json_path.read_text()) if json_path.exists() else []
+    key = lambda r: (r["device"], r["num_envs"], r["substeps"])  # noqa: E731
+    merged = {key(r): r for r in old}
+    merged.update({key(r): r for r in results})
+    rows = sorted(merged.values(), key=lambda r: (r["device"], r["num_envs"]))
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    json_path.write_text(json.dumps(rows, indent=2) + "\n")
+    table = [
+        "| device | worlds | substeps | env control-steps/s (median) | sim s per wall s per world | overflowed worlds "
+        "| deepest geom below floor (m) | date |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        table.append(
+            f"| {r['device']} | {r['num_envs']} | {r['substeps']} | {r['env_steps_per_s']:,.0f} | "
+            f"{r['sim_seconds_per_wall_second_per_world']} | {r['overflow_worlds']} | "
+            f"{r['deepest_below_floor_m']} | {r['date']} |"
+        )
+    begin, end = "<!-- sim_throughput:begin -->", "<!-- sim_throughput:end -->"
+    block = "\n".join([begin, *table, end])
+    text = md_path.read_text() if md_path.exists() else "# Benchmarks\n"
+    if begin in text:
+        text = text[: text.index(begin)] + block + text[text.index(end) + len(end) :]
+    else:
+        text += f"\n## Simulation throughput (scripts/bench_sim.py)\n\n{block}\n"
+    md_path.write_text(text)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--device", default="cpu")
+    p.add_argument(
+        "--num-envs", type=int, nargs="+", default=None, help="default: 16 64 on cpu, 1024 4096 8192 on cuda"
+    )
+    p.add_argument("--substeps", type=int, default=4)
+    p.add_argument("--steps", type=int, default=None, help="timed control steps per repeat (default 30 cpu, 300 cuda)")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--json", default=str(ROOT / "docs/results/sim_throughput.json"))
+    p.add_argument("--md", default=str(ROOT / "docs/benchmarks.md"))
+    args = p.parse_args()
+    cuda = args.device.startswith("cuda")
+    sizes = args.num_envs or ([1024, 4096, 8192] if cuda else [16, 64])
+    steps = args.steps or (300 if cuda else 30)
+    results = []
+    for n in sizes:
+        r = bench(n, args.device, args.substeps, steps, args.repeats)
+        print(json.dumps(r), flush=True)
+        results.append(r)
+    write(results, Path(args.json), Path(args.md))
+    print(f"wrote {args.json} and {args.md}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,76 @@
+"""Configs reject what does not exist, naming it; scripts fail with the valid choices listed."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from nap_newton.config import ConfigError, from_dict, load
+from nap_newton.envs.registry import get_task
+from nap_newton.rl.config import TrainCfg
+from nap_newton.rl.runner import load_train_cfg
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_shipped_config_loads_typed():
+    cfg, tcfg = load_train_cfg("stand")
+    assert isinstance(cfg.env.scene.substeps, int) and cfg.env.scene.substeps == 4
+    assert cfg.runner.obs_groups == {"actor": ["policy"], "critic": ["critic"]}
+    assert tcfg.push_interval_s == (2.0, 4.0)
+
+
+def test_unknown_key_names_key_and_lists_valid():
+    with pytest.raises(ConfigError) as e:
+        from_dict(TrainCfg, {"env": {"scene": {"substep": 4}}})
+    msg = str(e.value)
+    assert "env.scene.substep" in msg and "substeps" in msg and "nconmax" in msg
+
+
+def test_wrong_type_is_named():
+    with pytest.raises(ConfigError, match=r"num_envs: expected an integer"):
+        from_dict(TrainCfg, {"num_envs": "many"})
+    with pytest.raises(ConfigError, match=r"algorithm.learning_rate: expected a number"):
+        from_dict(TrainCfg, {"algorithm": {"learning_rate": "fast"}})
+
+
+def test_unknown_task_key_in_yaml(tmp_path):
+    text = (ROOT / "rsl_configs/stand.yaml").read_text().replace("push_velocity:", "push_speed:")
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_train_cfg("stand", path)
+    assert str(path) in str(e.value) and "task.push_speed" in str(e.value) and "push_velocity" in str(e.value)
+
+
+def test_missing_file_and_bad_yaml(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        load(TrainCfg, tmp_path / "nope.yaml")
+    (tmp_path / "x.yaml").write_text("a: [1, 2")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load(TrainCfg, tmp_path / "x.yaml")
+
+
+def test_unknown_task_lists_valid():
+    with pytest.raises(ConfigError, match=r"unknown task 'sit'; valid tasks: stand"):
+        get_task("sit")
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("script", ["train.py", "play.py", "bench_sim.py"])
+def test_scripts_have_help(script):
+    r = _run(f"scripts/{script}", "--help")
+    assert r.returncode == 0 and "usage" in r.stdout.lower()
+
+
+def test_train_script_rejects_unknown_task_and_resume():
+    r = _run("scripts/train.py", "--task", "fly")
+    assert r.returncode == 2 and "valid tasks: stand" in r.stderr
+    r = _run("scripts/train.py", "--task", "stand", "--resume", "/no/such/run")
+    assert r.returncode == 2 and "no checkpoint or run directory" in r.stderr

@@ -1,0 +1,140 @@
+"""The frame env, the chunked action interface and the rsl-rl VecEnv contract."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from conftest import stand_cfg
+from nap_newton.actions.identity import IdentityLayer
+from nap_newton.envs.chunked import ChunkedEnv
+from nap_newton.humanoid import spec
+from nap_newton.rl.runner import build_env
+
+
+@pytest.fixture(scope="module")
+def vec():
+    cfg, tcfg = stand_cfg(num_envs=4, push_velocity=0.0)
+    cfg.env = dataclasses.replace(cfg.env, episode_length_s=0.2)  # 6 frames: time-outs come quickly
+    return build_env("stand", cfg, tcfg, "cpu")
+
+
+def test_vecenv_contract(vec):
+    obs = vec.get_observations()
+    assert isinstance(obs, TensorDict) and set(obs.keys()) == {"policy", "critic"}
+    assert obs["policy"].shape == (4, 358) and obs["policy"].dtype == torch.float32
+    assert vec.num_actions == 69 and vec.num_envs == 4 and vec.max_episode_length == 6
+    _obs2, rew, done, extras = vec.step(torch.zeros(4, 69))
+    assert rew.shape == (4,) and rew.dtype == torch.float32
+    assert done.shape == (4,) and done.dtype == torch.long
+    assert extras["time_outs"].shape == (4,) and extras["time_outs"].dtype == torch.bool
+
+
+def test_observations_are_clones(vec):
+    obs = vec.get_observations()
+    kept = obs["policy"].clone()
+    scene = vec.env.env.scene
+    assert obs["policy"].data_ptr() != scene.body_q.data_ptr()
+    vec.step(torch.zeros(4, 69))
+    torch.testing.assert_close(obs["policy"], kept)  # a later step does not write into what we hold
+    assert not torch.equal(vec.get_observations()["policy"], kept)
+
+
+def test_time_outs_and_auto_reset(vec):
+    vec.env.env.reset(torch.arange(4))
+    outs = [vec.step(torch.zeros(4, 69)) for _ in range(6)]
+    _, _, done, extras = outs[-1]
+    for _, _, d, _ in outs[:-1]:
+        assert not d.any()  # nobody falls from a near-standing pose in 0.2 s with zero targets
+    assert done.all() and extras["time_outs"].all()
+    assert "/episode/length_s" in extras["log"]
+    assert (vec.env.env.frame_count == 0).all()  # auto-reset at the chunk end
+    assert (vec.episode_length_buf == 0).all()
+
+
+def test_rollout_under_inference_mode(vec):
+    """rsl-rl collects rollouts under torch.inference_mode(); the env must keep working outside it after."""
+    with torch.inference_mode():
+        for _ in range(8):
+            vec.step(torch.zeros(4, 69))
+    obs, *_ = vec.step(torch.zeros(4, 69))
+    obs["policy"].add_(1.0)  # a normal tensor: writable outside inference mode
+
+
+def test_fall_termination_fires(vec):
+    fe = vec.env.env
+    fe.reset(torch.arange(4))
+    low = torch.tensor([[0.0, 0.0, 0.12]])  # pelvis below 0.15 m
+    kneeling = torch.tensor([[0.0, 0.0, 0.5]])  # pelvis above 0.15 m, but the knees are on the ground
+    upright = torch.tensor([[0.0, 0.0, 0.0, 1.0]])
+    fe.scene.reset(torch.tensor([0]), low, upright, torch.zeros(1, 69))
+    fe.scene.reset(torch.tensor([1]), kneeling, upright, torch.zeros(1, 69))
+    assert fe.fallen().tolist() == [True, True, False, False]
+    fe.cfg.termination.contact = False
+    try:
+        assert fe.fallen().tolist() == [True, False, False, False]  # only the height rule is left
+    finally:
+        fe.cfg.termination.contact = True
+    out = fe.step_frame(torch.zeros(4, 69))  # the frame step judges with the same rule
+    assert out.terminated[1] and not out.terminated[2:].any()
+
+
+class _Recorder(IdentityLayer):
+    def __init__(self, chunk: int) -> None:
+        super().__init__(chunk)
+        self.seen: list[torch.Tensor] = []
+
+    def observe_frame(self, env, alive):
+        self.seen.append(env.scene.root_pos.clone())
+
+
+def test_chunk_of_four_gives_discounted_sum_of_frame_rewards(vec):
+    fe = vec.env.env
+    fe.reset(torch.arange(4))
+    layer = _Recorder(chunk=4)
+    chunked = ChunkedEnv(fe, layer, gamma=0.9)
+    frame_rewards = []
+    real_step = fe.step_frame
+
+    def spy(targets):
+        out = real_step(targets)
+        frame_rewards.append(out.reward.clone())
+        return out
+
+    fe.step_frame = spy
+    try:
+        out = chunked.step(torch.zeros(4, spec.NUM_DOFS))
+    finally:
+        del fe.step_frame
+    assert len(frame_rewards) == 4 and len(layer.seen) == 4  # four frames, each state handed back
+    expect = sum(0.9**i * r for i, r in enumerate(frame_rewards))
+    torch.testing.assert_close(out.reward, expect)
+    assert not out.done.any()
+
+
+def test_chunk_stops_accumulating_at_termination(vec):
+    fe = vec.env.env
+    fe.reset(torch.arange(4))
+    fe.scene.reset(
+        torch.tensor([2]), torch.tensor([[0.0, 0.0, 0.12]]), torch.tensor([[0.0, 0.0, 0.0, 1.0]]), torch.zeros(1, 69)
+    )
+    chunked = ChunkedEnv(fe, IdentityLayer(chunk=4), gamma=0.9)
+    first = []
+    real_step = fe.step_frame
+
+    def spy(targets):
+        out = real_step(targets)
+        first.append(out.reward.clone())
+        return out
+
+    fe.step_frame = spy
+    try:
+        out = chunked.step(torch.zeros(4, spec.NUM_DOFS))
+    finally:
+        del fe.step_frame
+    assert out.done.tolist() == [False, False, True, False] and not out.time_out[2]
+    torch.testing.assert_close(out.reward[2], first[0][2])  # only the frame it terminated in counts
+    assert fe.frame_count[2] == 0  # reset at the chunk's end

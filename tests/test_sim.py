@@ -1,0 +1,101 @@
+"""Physics on the Warp CPU device: PD tracking, FK agreement, masked resets, state views."""
+
+from __future__ import annotations
+
+import math
+
+import newton
+import numpy as np
+import torch
+import warp as wp
+
+from nap_newton.geometry.rotations import quat_mul, yaw_quat
+from nap_newton.humanoid import spec
+from nap_newton.humanoid.builder import HumanoidBuildCfg, add_humanoid
+from nap_newton.humanoid.features import humanoid_fk, lowest_points
+
+
+def test_fixed_base_pd_reaches_targets_within_2_percent():
+    """All 69 hinges of a pelvis-welded humanoid (no gravity, no ground) settle at random targets."""
+    b = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
+    newton.solvers.SolverMuJoCo.register_custom_attributes(b)
+    add_humanoid(b, HumanoidBuildCfg(fixed_base=True, self_collision=False))
+    model = b.finalize(device="cpu")
+    solver = newton.solvers.SolverMuJoCo(model, iterations=20, ls_iterations=10)
+    s0, s1, control = model.state(), model.state(), model.control()
+    rng = np.random.default_rng(0)
+    target = rng.uniform(0.2, 0.6, spec.NUM_DOFS) * rng.choice([-1.0, 1.0], spec.NUM_DOFS)
+    control.joint_target_q.assign(target.astype(np.float32))
+    for _ in range(2 * 120):  # 2 s at 120 Hz
+        solver.step(s0, s1, control, None, 1.0 / 120.0)
+        s0, s1 = s1, s0
+    q = s0.joint_q.numpy()
+    rel = np.abs(q - target) / np.abs(target)
+    assert rel.max() < 0.02, f"worst hinge {int(rel.argmax())}: {q[rel.argmax()]:.4f} vs {target[rel.argmax()]:.4f}"
+
+
+def _random_pose(n: int, gen: torch.Generator):
+    dof = 0.4 * torch.randn(n, spec.NUM_DOFS, generator=gen)
+    rot = quat_mul(yaw_quat(torch.rand(n, generator=gen) * 6.28), torch.tensor([[0.1, 0.05, 0.0, 0.9937]]))
+    rot = rot / rot.norm(dim=-1, keepdim=True)
+    pos = torch.rand(n, 3, generator=gen) + torch.tensor([0.0, 0.0, 1.0])
+    return pos, rot, dof
+
+
+def test_torch_fk_matches_simulator(scene4):
+    gen = torch.Generator().manual_seed(1)
+    ids = torch.arange(4)
+    scene4.reset(ids, *_random_pose(4, gen))
+    for _ in range(3):  # also after simulation, where the solver wrote the joint and body state
+        pos, rot = humanoid_fk(scene4.root_pos, scene4.root_rot, scene4.dof_pos)
+        assert (pos - scene4.body_pos).abs().max() < 1e-4
+        dot = (rot * scene4.body_rot).sum(-1).abs()
+        assert (1 - dot).max() < 1e-5
+        scene4.step()
+
+
+def test_masked_reset_changes_only_chosen_worlds(scene4):
+    gen = torch.Generator().manual_seed(2)
+    scene4.reset(torch.arange(4), *_random_pose(4, gen))
+    for _ in range(5):
+        scene4.step()
+    before_q, before_body = scene4.joint_q.clone(), scene4.body_q.clone()
+    ids = torch.tensor([1, 3])
+    pos, rot, dof = _random_pose(2, gen)
+    lin = torch.tensor([[0.5, 0.0, 0.0], [0.0, -0.3, 0.2]])
+    scene4.reset(ids, pos, rot, dof, root_lin_vel=lin)
+    keep = torch.tensor([0, 2])
+    assert torch.equal(scene4.joint_q[keep], before_q[keep])
+    assert torch.equal(scene4.body_q[keep], before_body[keep])
+    # chosen worlds hold exactly the requested pose, and their bodies follow it
+    torch.testing.assert_close(scene4.root_pos[ids], pos)
+    torch.testing.assert_close(scene4.dof_pos[ids], dof)
+    torch.testing.assert_close(scene4.root_lin_vel[ids], lin)
+    fk_pos, _ = humanoid_fk(pos, rot, dof)
+    assert (scene4.body_pos[ids] - fk_pos).abs().max() < 1e-4
+    torch.testing.assert_close(scene4.pd_targets[ids], dof)
+
+
+def test_standing_pose_is_stable_and_rests_on_the_floor(scene4):
+    n = 4
+    z = torch.zeros(n, 3)
+    rot = torch.tensor([[0.0, 0.0, 0.0, 1.0]]).repeat(n, 1)
+    dof = torch.zeros(n, spec.NUM_DOFS)
+    pos, brot = humanoid_fk(z, rot, dof)
+    z[:, 2] = 0.002 - lowest_points(pos, brot).min(1).values
+    scene4.reset(torch.arange(n), z, rot, dof)
+    for _ in range(60):  # 2 s
+        scene4.step()
+    assert (scene4.root_pos[:, 2] > 0.9).all()
+    low = lowest_points(scene4.body_pos, scene4.body_rot).min(1).values
+    assert (low > -0.02).all() and (low < 0.01).all(), low  # resting on the floor, < 2 cm penetration
+
+
+def test_views_alias_warp_memory(scene4):
+    """The torch views are the simulator's memory: a write shows in the Warp array and survives a step."""
+    assert scene4.joint_q.data_ptr() == wp.to_torch(scene4.state.joint_q).data_ptr()
+    scene4.step()
+    assert scene4.joint_q.data_ptr() == wp.to_torch(scene4.state.joint_q).data_ptr()
+    assert scene4.body_q.shape == (4, 24, 7) and scene4.body_qd.shape == (4, 24, 6)
+    assert scene4.dof_pos.shape == (4, 69) and scene4.dof_vel.shape == (4, 69)
+    assert math.isclose(scene4.control_dt, 1 / 30) and math.isclose(scene4.sim_dt, 1 / 120)

@@ -1,0 +1,40 @@
+"""A real 2-iteration rsl-rl training run of `stand` on the CPU: checkpoint, reload, identical actions, resume."""
+
+from __future__ import annotations
+
+import torch
+
+from conftest import stand_cfg
+from nap_newton.cli.train import main as train_main
+from nap_newton.rl.runner import build_env, latest_checkpoint, make_runner
+
+
+def test_train_two_iterations_checkpoint_reloads_and_acts_identically(tmp_path):
+    run = tmp_path / "run"
+    rc = train_main(["--task", "stand", "--num-envs", "4", "--max-iterations", "2", "--run-dir", str(run)])
+    assert rc == 0
+    ckpt = latest_checkpoint(run)
+    assert ckpt.name == "model_1.pt"
+    assert list(run.glob("events.out.tfevents.*")), "tensorboard log missing"
+
+    cfg, tcfg = stand_cfg(num_envs=4)
+    cfg.runner.num_steps_per_env = 4
+    env = build_env("stand", cfg, tcfg, "cpu")
+    obs = env.get_observations()
+    policies = []
+    for _ in range(2):
+        runner = make_runner(env, cfg, None, "cpu")
+        runner.load(str(ckpt))
+        policies.append(runner.get_inference_policy("cpu"))
+    with torch.inference_mode():
+        a0, a1 = policies[0](obs), policies[1](obs)
+    assert a0.shape == (4, 69)
+    torch.testing.assert_close(a0, a1, rtol=0, atol=0)
+    saved = torch.load(ckpt, weights_only=False)
+    w = next(v for k, v in saved["actor_state_dict"].items() if k.endswith("weight"))
+    torch.testing.assert_close(next(p for n, p in policies[0].named_parameters() if n.endswith("weight")), w)
+
+    # resume: continues the iteration count in the same run directory
+    rc = train_main(["--task", "stand", "--num-envs", "4", "--max-iterations", "1", "--resume", str(run)])
+    assert rc == 0
+    assert latest_checkpoint(run).name == "model_2.pt"
