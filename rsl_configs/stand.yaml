@@ -18,8 +18,8 @@ env:
     contact: true
     contact_margin: 0.01
 task:
-  pose_noise: 0.08
-  tilt_noise: 0.03
+  pose_noise: 0.05
+  tilt_noise: 0.02
   push_interval_s: [2.0, 4.0]
   push_velocity: 0.5
 runner:

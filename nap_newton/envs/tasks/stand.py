@@ -21,8 +21,8 @@ CHEST = spec.BODY_NAMES.index("Chest")
 
 @dataclass
 class StandCfg:
-    pose_noise: float = 0.08  # std of the initial hinge angles (rad), clipped at 2 std
-    tilt_noise: float = 0.03  # std of the initial root roll/pitch (rad)
+    pose_noise: float = 0.05  # std of the initial hinge angles (rad), clipped at 2 std
+    tilt_noise: float = 0.02  # std of the initial root roll/pitch (rad)
     push_interval_s: tuple[float, float] = (2.0, 4.0)
     push_velocity: float = 0.5  # max horizontal root velocity change per push (m/s)
     target_height: float = 0.92
