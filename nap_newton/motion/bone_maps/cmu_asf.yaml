@@ -1,0 +1,34 @@
+# CMU ASF/AMC skeleton. An ASF bone name stands for the bone's END point (ltibia = ankle); root is the root.
+name: cmu_asf
+up: "+y"
+forward: "+z"
+joints:
+  Pelvis: root
+  L_Hip: lhipjoint
+  L_Knee: lfemur
+  L_Ankle: ltibia
+  L_Toe: lfoot
+  L_Toe_end: ltoes
+  R_Hip: rhipjoint
+  R_Knee: rfemur
+  R_Ankle: rtibia
+  R_Toe: rfoot
+  R_Toe_end: rtoes
+  Torso: lowerback
+  Spine: upperback
+  Chest: thorax
+  Neck: lowerneck
+  Head: upperneck
+  Head_end: head
+  L_Thorax: thorax
+  L_Shoulder: lclavicle
+  L_Elbow: lhumerus
+  L_Wrist: lradius
+  L_Hand: lwrist
+  L_Hand_end: lhand
+  R_Thorax: thorax
+  R_Shoulder: rclavicle
+  R_Elbow: rhumerus
+  R_Wrist: rradius
+  R_Hand: rwrist
+  R_Hand_end: rhand

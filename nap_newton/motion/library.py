@@ -1,0 +1,189 @@
+"""The motion library: retargeted clips with everything a tracker or a prior reads per frame, one npz file.
+
+Per frame (all clips concatenated; ``clip_start``/``clip_length`` index them):
+    root_pos (3), root_rot (4, xyzw), dof_pos (69), dof_vel (69), body_pos (24, 3), body_rot (24, 4),
+    body_lin_vel (24, 3), body_ang_vel (24, 3); root velocities are body 0's.
+Per clip: fps, source file, description, mirrored flag, and the longest time all feet were above 0.3 m
+before per-window grounding (``retarget.ground``). Body positions come from the humanoid's FK of the
+stored hinge angles, so they are what the simulator shows for the same joint coordinates.
+
+``MotionLibrary`` also samples: random clips (optionally weighted) and times, and the interpolated state at
+any time (linear for positions, velocities and hinge angles, slerp for rotations), batched in torch on any
+device.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from nap_newton.geometry.rotations import quat_conj, quat_mul, quat_normalize, quat_to_axis_angle
+from nap_newton.motion.retarget import HumanoidClip, clip_fk
+
+FORMAT_VERSION = 1
+FRAME_KEYS = ("root_pos", "root_rot", "dof_pos", "dof_vel", "body_pos", "body_rot", "body_lin_vel", "body_ang_vel")
+CLIP_KEYS = (
+    "clip_start",
+    "clip_length",
+    "clip_fps",
+    "clip_source",
+    "clip_description",
+    "clip_mirrored",
+    "clip_airborne_s",
+)
+
+
+def clip_arrays(clip: HumanoidClip) -> dict[str, np.ndarray]:
+    """Per-frame arrays of one clip, with finite-difference velocities (central inside, one-sided at the ends)."""
+    dof = clip.dof_pos()
+    pos, rot = clip_fk(clip)
+    dt = 1.0 / clip.fps
+    lin = np.gradient(pos, dt, axis=0) if len(pos) > 1 else np.zeros_like(pos)
+    dof_vel = np.gradient(dof, dt, axis=0) if len(dof) > 1 else np.zeros_like(dof)
+    q = torch.from_numpy(rot)
+    if len(rot) > 1:
+        d = quat_to_axis_angle(quat_mul(q[1:], quat_conj(q[:-1]))).numpy() / dt  # world angular velocity
+        ang = np.empty_like(pos)
+        ang[1:-1] = 0.5 * (d[1:] + d[:-1])
+        ang[0], ang[-1] = d[0], d[-1]
+    else:
+        ang = np.zeros_like(pos)
+    return {
+        "root_pos": pos[:, 0],
+        "root_rot": rot[:, 0],
+        "dof_pos": dof,
+        "dof_vel": dof_vel,
+        "body_pos": pos,
+        "body_rot": rot,
+        "body_lin_vel": lin,
+        "body_ang_vel": ang,
+    }
+
+
+def save_library(clips: list[HumanoidClip], path: str | Path) -> None:
+    if not clips:
+        raise ValueError("no clips to save")
+    frames = [clip_arrays(c) for c in clips]
+    lengths = np.array([c.num_frames for c in clips])
+    data = {k: np.concatenate([f[k] for f in frames]).astype(np.float32) for k in FRAME_KEYS}
+    data.update(
+        clip_start=np.concatenate(([0], np.cumsum(lengths)[:-1])),
+        clip_length=lengths,
+        clip_fps=np.array([c.fps for c in clips], dtype=np.float64),
+        clip_source=np.array([c.source for c in clips]),
+        clip_description=np.array([c.description for c in clips]),
+        clip_mirrored=np.array([c.mirrored for c in clips]),
+        clip_airborne_s=np.array([c.airborne_s for c in clips], dtype=np.float64),
+        format_version=np.array(FORMAT_VERSION),
+    )
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, **data)
+
+
+@dataclass
+class MotionState:
+    """Interpolated reference state, batch-first."""
+
+    root_pos: torch.Tensor
+    root_rot: torch.Tensor
+    dof_pos: torch.Tensor
+    dof_vel: torch.Tensor
+    body_pos: torch.Tensor
+    body_rot: torch.Tensor
+    body_lin_vel: torch.Tensor
+    body_ang_vel: torch.Tensor
+
+    @property
+    def root_lin_vel(self) -> torch.Tensor:
+        return self.body_lin_vel[:, 0]
+
+    @property
+    def root_ang_vel(self) -> torch.Tensor:
+        return self.body_ang_vel[:, 0]
+
+
+def _slerp(q0: torch.Tensor, q1: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    dot = (q0 * q1).sum(-1, keepdim=True)
+    q1 = torch.where(dot < 0, -q1, q1)
+    dot = dot.abs().clamp(max=1.0)
+    theta = torch.acos(dot)
+    s = torch.sin(theta)
+    small = s < 1e-6
+    w0 = torch.where(small, 1 - t, torch.sin((1 - t) * theta) / torch.where(small, torch.ones_like(s), s))
+    w1 = torch.where(small, t, torch.sin(t * theta) / torch.where(small, torch.ones_like(s), s))
+    return quat_normalize(w0 * q0 + w1 * q1)
+
+
+class MotionLibrary:
+    """A loaded library on one torch device."""
+
+    def __init__(self, path: str | Path, device: str | torch.device = "cpu") -> None:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no motion library at {path}")
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in (*FRAME_KEYS, *CLIP_KEYS) if k not in z.files]
+            if missing:
+                raise ValueError(f"{path}: not a motion library (missing {', '.join(missing)})")
+            if int(z["format_version"]) != FORMAT_VERSION:
+                raise ValueError(f"{path}: library format {int(z['format_version'])}, this code reads {FORMAT_VERSION}")
+            arrays = {k: z[k] for k in (*FRAME_KEYS, *CLIP_KEYS)}
+        self.path = path
+        self.device = torch.device(device)
+        self.frames = {k: torch.as_tensor(arrays[k], device=self.device) for k in FRAME_KEYS}
+        self.clip_start = torch.as_tensor(arrays["clip_start"], device=self.device, dtype=torch.long)
+        self.clip_length = torch.as_tensor(arrays["clip_length"], device=self.device, dtype=torch.long)
+        self.clip_fps = torch.as_tensor(arrays["clip_fps"], device=self.device, dtype=torch.float32)
+        self.clip_duration = (self.clip_length - 1).float() / self.clip_fps
+        self.sources: list[str] = [str(s) for s in arrays["clip_source"]]
+        self.descriptions: list[str] = [str(s) for s in arrays["clip_description"]]
+        self.mirrored: list[bool] = [bool(m) for m in arrays["clip_mirrored"]]
+        self.airborne_s: list[float] = [float(a) for a in arrays["clip_airborne_s"]]
+
+    @property
+    def num_clips(self) -> int:
+        return len(self.sources)
+
+    @property
+    def total_duration(self) -> float:
+        return float(self.clip_duration.sum())
+
+    def clip(self, i: int) -> dict[str, torch.Tensor]:
+        """All frames of clip ``i``."""
+        a, n = int(self.clip_start[i]), int(self.clip_length[i])
+        return {k: v[a : a + n] for k, v in self.frames.items()}
+
+    def sample_clips(
+        self, n: int, weights: torch.Tensor | None = None, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        """``n`` clip ids, uniform or proportional to ``weights`` (num_clips,)."""
+        if weights is None:
+            return torch.randint(self.num_clips, (n,), device=self.device, generator=generator)
+        return torch.multinomial(weights.to(self.device, torch.float32), n, replacement=True, generator=generator)
+
+    def sample_times(
+        self, clip_ids: torch.Tensor, end_margin: float = 0.0, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        """Uniform times in [0, duration - end_margin] of each clip (seconds)."""
+        span = (self.clip_duration[clip_ids] - end_margin).clamp_min(0.0)
+        return torch.rand(len(clip_ids), device=self.device, generator=generator) * span
+
+    def state(self, clip_ids: torch.Tensor, times: torch.Tensor) -> MotionState:
+        """Reference state of each (clip, time), interpolated between the two surrounding frames."""
+        clip_ids = clip_ids.to(self.device, torch.long)
+        times = times.to(self.device, torch.float32)
+        f = (times.clamp_min(0.0) * self.clip_fps[clip_ids]).clamp(max=(self.clip_length[clip_ids] - 1).float())
+        i0 = f.floor().long().clamp(max=self.clip_length[clip_ids] - 2).clamp_min(0)
+        i1 = (i0 + 1).clamp(max=self.clip_length[clip_ids] - 1)
+        a = (f - i0.float()).clamp(0.0, 1.0)
+        g0, g1 = self.clip_start[clip_ids] + i0, self.clip_start[clip_ids] + i1
+        out = {}
+        for k, v in self.frames.items():
+            x0, x1 = v[g0], v[g1]
+            w = a.view(-1, *([1] * (x0.dim() - 1)))
+            out[k] = _slerp(x0, x1, w) if k in ("root_rot", "body_rot") else (1 - w) * x0 + w * x1
+        return MotionState(**out)

@@ -1,0 +1,112 @@
+"""Per-clip quality numbers and flags: ground penetration, foot skating, joint speed, leaving the ground plane.
+
+Nothing is dropped here: every clip gets its numbers and a list of the thresholds it crosses, and callers
+decide what to leave out (and print what they left out).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+
+from nap_newton.geometry.rotations import quat_rotate
+from nap_newton.humanoid import spec
+from nap_newton.humanoid.features import lowest_points
+from nap_newton.motion.library import MotionLibrary
+
+FOOT_IDS = [spec.BODY_NAMES.index(n) for n in spec.FOOT_BODIES]
+
+
+@dataclass
+class Thresholds:
+    penetration_m: float = 0.03  # deepest geom point below the floor
+    skating_m_s: float = 0.15  # mean horizontal speed of a foot's contact point while it touches the floor
+    contact_height_m: float = 0.02  # a foot geom this close to the floor counts as in contact
+    joint_speed_rad_s: float = 30.0  # peak hinge speed
+    airborne_s: float = 1.0  # all feet above 0.3 m for longer: the take rests on something that is not there
+
+
+@dataclass
+class ClipQuality:
+    clip: int
+    source: str
+    description: str
+    duration_s: float
+    mean_speed_m_s: float
+    penetration_m: float
+    skating_m_s: float
+    peak_joint_speed_rad_s: float
+    longest_airborne_s: float
+    max_abs_dof_rad: float
+    flags: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+_SIGNS = torch.tensor([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=torch.float64)
+
+
+def foot_skating(body_pos: torch.Tensor, body_rot: torch.Tensor, fps: float, contact_height: float) -> np.ndarray:
+    """Per frame, the horizontal speed of the contact point of each foot (left, right) that touches the floor,
+    NaN where it does not. The contact point is a foot box's lowest corner; its speed is that same corner's
+    central difference, so a foot rolling from heel to toe is not counted as sliding."""
+    speeds = []
+    for side in ("L", "R"):
+        per_geom = []
+        for name in (f"{side}_Ankle", f"{side}_Toe"):
+            b = spec.BODY_NAMES.index(name)
+            g = spec.BODIES[b].geom
+            local = torch.tensor(g.center, dtype=torch.float64) + _SIGNS * torch.tensor(g.half, dtype=torch.float64)
+            rot = body_rot[:, b : b + 1].expand(-1, 8, 4)
+            corners = body_pos[:, b : b + 1] + quat_rotate(rot, local.expand(len(body_pos), 8, 3))  # (T, 8, 3)
+            k = corners[..., 2].argmin(dim=1)
+            t = torch.arange(len(corners))
+            nxt, prv = corners[(t + 1).clamp(max=len(t) - 1), k], corners[(t - 1).clamp(min=0), k]
+            span = ((t + 1).clamp(max=len(t) - 1) - (t - 1).clamp(min=0)).clamp(min=1).double() / fps
+            v = ((nxt - prv)[:, :2].norm(dim=-1) / span).numpy()
+            low = corners[t, k, 2].numpy()
+            per_geom.append(np.where(low < contact_height, v, np.nan))
+        both = np.stack(per_geom)
+        speeds.append(np.where(np.isnan(both).all(0), np.nan, np.nanmin(np.where(np.isnan(both), np.inf, both), 0)))
+    return np.stack(speeds, axis=1)
+
+
+def clip_quality(lib: MotionLibrary, i: int, th: Thresholds) -> ClipQuality:
+    c = {k: v.double().cpu() for k, v in lib.clip(i).items()}
+    fps = float(lib.clip_fps[i])
+    low = lowest_points(c["body_pos"], c["body_rot"]).numpy()  # (T, 24)
+    skate = foot_skating(c["body_pos"], c["body_rot"], fps, th.contact_height_m)
+    skate = skate[~np.isnan(skate)]
+    root_speed = np.linalg.norm(c["body_lin_vel"][:, 0, :2].numpy(), axis=-1)
+    q = ClipQuality(
+        clip=i,
+        source=lib.sources[i],
+        description=lib.descriptions[i],
+        duration_s=float(lib.clip_duration[i]),
+        mean_speed_m_s=float(root_speed.mean()),
+        penetration_m=float(max(0.0, -low.min())),
+        skating_m_s=float(skate.mean()) if skate.size else 0.0,
+        peak_joint_speed_rad_s=float(np.abs(c["dof_vel"].numpy()).max()),
+        longest_airborne_s=lib.airborne_s[i],
+        max_abs_dof_rad=float(np.abs(c["dof_pos"].numpy()).max()),
+    )
+    if q.penetration_m > th.penetration_m:
+        q.flags.append(f"penetration {q.penetration_m:.3f} m > {th.penetration_m}")
+    if q.skating_m_s > th.skating_m_s:
+        q.flags.append(f"foot skating {q.skating_m_s:.2f} m/s > {th.skating_m_s}")
+    if q.peak_joint_speed_rad_s > th.joint_speed_rad_s:
+        q.flags.append(f"joint speed {q.peak_joint_speed_rad_s:.1f} rad/s > {th.joint_speed_rad_s}")
+    if q.longest_airborne_s > th.airborne_s:
+        q.flags.append(f"off the ground plane {q.longest_airborne_s:.1f} s > {th.airborne_s} (needs objects)")
+    if q.max_abs_dof_rad > np.pi:
+        q.flags.append(f"hinge beyond +-180 deg ({q.max_abs_dof_rad:.2f} rad)")
+    return q
+
+
+def library_quality(lib: MotionLibrary, th: Thresholds | None = None) -> list[ClipQuality]:
+    th = th or Thresholds()
+    with torch.no_grad():
+        return [clip_quality(lib, i, th) for i in range(lib.num_clips)]

@@ -1,0 +1,329 @@
+"""Motion library: loaders, retargeting, library file, sampler and quality report."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from nap_newton.geometry.rotations import quat_rotate
+from nap_newton.humanoid import spec
+from nap_newton.motion.amass import load_amass
+from nap_newton.motion.asf_amc import load_amc, load_asf
+from nap_newton.motion.bvh import load_bvh
+from nap_newton.motion.library import MotionLibrary, save_library
+from nap_newton.motion.loaders import load_motion
+from nap_newton.motion.quality import Thresholds, library_quality
+from nap_newton.motion.retarget import (
+    KEYPOINTS,
+    BoneMap,
+    clip_fk,
+    foot_heights,
+    ground,
+    mirror,
+    pose_keypoints,
+    resample,
+    retarget_skeleton,
+)
+from nap_newton.motion.skeleton import MotionFormatError, SkeletonMotion
+
+ROOT = Path(__file__).resolve().parents[1]
+CMU = ROOT.parent / "shared" / "motions" / "cmu"
+needs_cmu = pytest.mark.skipif(not CMU.is_dir(), reason=f"CMU motions not present at {CMU} (shared data)")
+
+
+def _amass(tmp_path: Path, frames: int = 40, **overrides) -> Path:
+    poses = np.zeros((frames, 156))
+    poses[:, 0:3] = [math.pi / 2, 0.0, 0.0]  # AMASS: SMPL's Y-up body turned Z-up
+    poses[:, 3 * 18 + 1] = np.linspace(0.0, math.pi / 2, frames)  # left elbow about SMPL's up (y) axis
+    trans = np.zeros((frames, 3))
+    trans[:, 1] = np.linspace(0.0, 1.0, frames)
+    trans[:, 2] = 0.9
+    data = {"poses": poses, "trans": trans, "mocap_framerate": np.array(60.0), "betas": np.zeros(16)}
+    data.update(overrides)
+    path = tmp_path / "clip_poses.npz"
+    np.savez(path, **{k: v for k, v in data.items() if v is not None})
+    return path
+
+
+def test_amass_known_rotation_gives_known_positions(tmp_path):
+    clip = load_amass(_amass(tmp_path))
+    assert clip.fps == 60.0 and clip.num_frames == 40
+    pos, rot = clip_fk(clip)
+    head, pelvis = spec.BODY_NAMES.index("Head"), 0
+    assert (pos[:, head, 2] - pos[:, pelvis, 2] > 0.4).all()  # upright after the Y-up -> Z-up conversion
+    elbow = spec.BODY_NAMES.index("L_Elbow")
+    dof = clip.dof_pos()
+    np.testing.assert_allclose(dof[-1, 3 * (elbow - 1) : 3 * elbow], [0.0, 0.0, math.pi / 2], atol=1e-6)
+    # the wrist swings by 90 deg about the elbow's up axis: its offset turns from +y (left) to -x in the elbow frame
+    off = spec.OFFSETS[elbow + 1]
+    local = torch.tensor([[-off[1], off[0], off[2]]])
+    expect = pos[-1, elbow] + quat_rotate(torch.from_numpy(rot[-1, elbow - 1 : elbow]), local).numpy()[0]
+    # the elbow's parent (the shoulder) carries the frame: R_elbow = R_shoulder * Rz(90)
+    shoulder_rot = torch.from_numpy(rot[-1, elbow - 1 : elbow])
+    expect = pos[-1, elbow] + quat_rotate(shoulder_rot, local).numpy()[0]
+    np.testing.assert_allclose(pos[-1, elbow + 1], expect, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("override", "field"),
+    [
+        ({"trans": None}, "trans"),
+        ({"poses": np.zeros((40, 10))}, "poses"),
+        ({"trans": np.zeros((3, 3))}, "trans"),
+        ({"mocap_framerate": None}, "mocap_framerate"),
+    ],
+)
+def test_amass_bad_arrays_name_file_and_field(tmp_path, override, field):
+    path = _amass(tmp_path, **override)
+    with pytest.raises(MotionFormatError) as e:
+        load_amass(path)
+    assert str(path) in str(e.value) and field in str(e.value)
+
+
+_ASF = """:version 1.10
+:units
+  mass 1.0
+  length 1.0
+  angle deg
+:root
+   order TX TY TZ RX RY RZ
+   axis XYZ
+   position 0 0 0
+   orientation 0 0 0
+:bonedata
+  begin
+     id 1
+     name upper
+     direction 0 -1 0
+     length 10
+     axis 0 0 0  XYZ
+    dof rx ry rz
+  end
+  begin
+     id 2
+     name lower
+     direction 0 -1 0
+     length 5
+     axis 0 0 0  XYZ
+    dof rx
+  end
+:hierarchy
+  begin
+    root upper
+    upper lower
+  end
+"""
+
+
+def _amc(rows: list[str]) -> str:
+    return ":FULLY-SPECIFIED\n:DEGREES\n" + "\n".join(rows) + "\n"
+
+
+def test_asf_amc_chain_positions(tmp_path):
+    (tmp_path / "s.asf").write_text(_ASF)
+    (tmp_path / "s_01.amc").write_text(
+        _amc(["1", "root 0 20 0 0 0 0", "upper 0 0 0", "lower 90", "2", "root 0 20 0 0 0 90", "upper 0 0 0", "lower 0"])
+    )
+    m = load_amc(tmp_path / "s_01.amc", tmp_path / "s.asf", up="+y", forward="+z", fps=30)
+    inch = 0.0254
+    p = {n: m.positions[:, i] / inch for i, n in enumerate(m.joint_names)}
+    # frame 1: upper hangs down 10, lower turned 90 deg about x: from -y to -z (ASF) -> backward (-x here)
+    np.testing.assert_allclose(p["upper"][0], [0, 0, 10], atol=1e-9)
+    np.testing.assert_allclose(p["lower"][0], [-5, 0, 10], atol=1e-9)
+    # frame 2: root turned 90 deg about z (ASF forward axis): the chain swings toward +x (ASF), left here
+    np.testing.assert_allclose(p["lower"][1], [0, 15, 20], atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("asf_patch", "amc_rows", "needle"),
+    [
+        (("dof rx\n", "dof rq\n"), ["1", "root 0 0 0 0 0 0"], "unknown dof"),
+        (None, ["1", "root 0 0 0 0 0 0", "upper 0 0 0", "lower 0", "2", "root 0 0 0 0 0 0"], "truncated"),
+        (None, ["1", "root 0 0 0 0 0 0", "elbow 3"], "bone 'elbow' is not in the skeleton"),
+        (None, ["1", "root 0 0 0 0 0 0", "upper 0 0"], "line 5"),
+        (("    upper lower\n", "    upper lower\n    lower hand\n"), ["1"], "no bonedata"),
+    ],
+)
+def test_asf_amc_errors_name_file_and_line(tmp_path, asf_patch, amc_rows, needle):
+    asf = _ASF if asf_patch is None else _ASF.replace(*asf_patch)
+    (tmp_path / "s.asf").write_text(asf)
+    (tmp_path / "s_01.amc").write_text(_amc(amc_rows))
+    with pytest.raises(MotionFormatError) as e:
+        load_amc(tmp_path / "s_01.amc", load_asf(tmp_path / "s.asf"))
+    assert needle in str(e.value) and "s_01.amc" in str(e.value) or "s.asf" in str(e.value)
+
+
+_BVH = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation
+  JOINT Knee
+  {
+    OFFSET 0 -40 0
+    CHANNELS 3 Zrotation Yrotation Xrotation
+    End Site
+    {
+      OFFSET 0 -40 0
+    }
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.0333333
+0 90 0 0 0 0 0 0 0
+0 90 0 0 0 0 0 0 90
+"""
+
+
+def test_bvh_chain_positions(tmp_path):
+    (tmp_path / "a.bvh").write_text(_BVH)
+    m = load_bvh(tmp_path / "a.bvh", unit_scale=0.01, up="+y", forward="+z")
+    assert m.joint_names == ["Hips", "Knee", "Knee_end"] and m.fps == pytest.approx(30.0, rel=1e-4)
+    p = {n: m.positions[:, i] for i, n in enumerate(m.joint_names)}
+    np.testing.assert_allclose(p["Hips"][0], [0, 0, 0.9], atol=1e-9)
+    np.testing.assert_allclose(p["Knee_end"][0], [0, 0, 0.1], atol=1e-9)
+    # frame 2: the knee turns 90 deg about x (BVH): the shin goes from -y to -z (BVH), i.e. backward here
+    np.testing.assert_allclose(p["Knee_end"][1], [-0.4, 0, 0.5], atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("patch", "needle"),
+    [
+        (("Xrotation\n    End", "Xrotaton\n    End"), "unknown channel 'Xrotaton'"),
+        (("0 90 0 0 0 0 0 0 90\n", ""), "header says 2 frames, file has 1"),
+        (("0 90 0 0 0 0 0 0 90\n", "0 90 0 0 0 0 0 0\n"), "line 20"),
+        (("MOTION\n", ""), "line 16: unexpected 'Frames:'"),
+        (None, "no MOTION section (truncated file?)"),
+    ],
+)
+def test_bvh_errors_name_file_and_line(tmp_path, patch, needle):
+    (tmp_path / "b.bvh").write_text(_BVH.replace(*patch) if patch else _BVH.split("MOTION")[0])
+    with pytest.raises(MotionFormatError) as e:
+        load_bvh(tmp_path / "b.bvh")
+    assert needle in str(e.value) and "b.bvh" in str(e.value)
+
+
+def test_retarget_round_trip_reproduces_joint_positions():
+    """Retargeting the humanoid's own keypoints reproduces every joint position, whatever the pose."""
+    g = torch.Generator().manual_seed(0)
+    d = torch.float64
+    dof = 0.5 * torch.randn(6, 69, generator=g, dtype=d)
+    rot = torch.tensor([[0.0, 0.0, 0.3826834, 0.9238795]], dtype=d).repeat(6, 1)
+    kp = pose_keypoints(torch.tensor([[0.3, 0.2, 0.9]], dtype=d).repeat(6, 1), rot, dof).numpy()
+    clip = retarget_skeleton(
+        SkeletonMotion(list(KEYPOINTS), kp, 30.0, "self"), BoneMap("self", {k: k for k in KEYPOINTS})
+    )
+    kp2 = pose_keypoints(
+        torch.from_numpy(clip.root_pos), torch.from_numpy(clip.root_rot), torch.from_numpy(clip.dof_pos())
+    ).numpy()
+    assert np.abs(kp2 - kp).max() < 1e-6
+
+
+def test_bone_map_errors():
+    with pytest.raises(FileNotFoundError, match="shipped maps: character_creator, cmu_asf, cmu_bvh"):
+        BoneMap.load("nope")
+
+
+def test_resample_and_mirror(tmp_path):
+    clip = load_amass(_amass(tmp_path))
+    r = resample(clip, 30.0)
+    assert r.fps == 30.0 and r.num_frames == 20  # 39 frames of 1/60 s -> 0.65 s -> 20 frames at 30 fps
+    np.testing.assert_allclose(r.root_pos[1], clip.root_pos[2], atol=1e-12)
+    twice = mirror(mirror(r))
+    np.testing.assert_allclose(twice.root_pos, r.root_pos)
+    np.testing.assert_allclose(twice.local_rot, r.local_rot)
+    m = mirror(r)
+    elbow_l, elbow_r = spec.BODY_NAMES.index("L_Elbow"), spec.BODY_NAMES.index("R_Elbow")
+    dl = r.dof_pos()[:, 3 * (elbow_l - 1) : 3 * elbow_l]
+    dr = m.dof_pos()[:, 3 * (elbow_r - 1) : 3 * elbow_r]
+    np.testing.assert_allclose(dr, dl * np.array([-1, 1, -1]), atol=1e-9)  # left's motion on the right, reflected
+
+
+def _walk(tmp_path: Path):
+    if CMU.is_dir():
+        return load_motion(CMU / "asfamc" / "02" / "02_01.amc")
+    return ground(resample(load_amass(_amass(tmp_path))))
+
+
+def test_library_file_and_sampler(tmp_path):
+    clip = _walk(tmp_path)
+    path = tmp_path / "lib.npz"
+    save_library([clip, mirror(clip)], path)
+    lib = MotionLibrary(path)
+    assert lib.num_clips == 2 and lib.mirrored == [False, True]
+    assert lib.total_duration == pytest.approx(2 * clip.duration, rel=1e-6)
+    frames = lib.clip(0)
+    assert frames["body_pos"].shape == (clip.num_frames, 24, 3)
+    ids = torch.tensor([0, 0, 1])
+    t = torch.tensor([0.0, 5 / 30, 2 / 30])
+    s = lib.state(ids, t)
+    torch.testing.assert_close(s.body_pos[1], frames["body_pos"][5])
+    torch.testing.assert_close(s.dof_pos[2], lib.clip(1)["dof_pos"][2])
+    mid = lib.state(torch.tensor([0]), torch.tensor([5.5 / 30]))
+    torch.testing.assert_close(mid.root_pos[0], 0.5 * (frames["root_pos"][5] + frames["root_pos"][6]))
+    assert torch.allclose(mid.root_rot.norm(dim=-1), torch.ones(1))
+    picks = lib.sample_clips(200, weights=torch.tensor([0.0, 1.0]))
+    assert (picks == 1).all()
+    times = lib.sample_times(lib.sample_clips(100), end_margin=0.5)
+    assert (times >= 0).all() and (times <= lib.clip_duration.max() - 0.5 + 1e-6).all()
+    with pytest.raises(FileNotFoundError):
+        MotionLibrary(tmp_path / "missing.npz")
+
+
+def test_library_fk_matches_simulator(tmp_path, scene4):
+    clip = _walk(tmp_path)
+    path = tmp_path / "lib.npz"
+    save_library([clip], path)
+    lib = MotionLibrary(path)
+    frames = lib.clip(0)
+    idx = torch.linspace(0, clip.num_frames - 1, 4).long()
+    scene4.reset(torch.arange(4), frames["root_pos"][idx], frames["root_rot"][idx], frames["dof_pos"][idx])
+    err = (scene4.body_pos - frames["body_pos"][idx]).norm(dim=-1).max()
+    assert err < 1e-3, f"library FK differs from the simulator by {err * 1000:.2f} mm"
+
+
+@needs_cmu
+def test_cmu_walk_feet_on_the_ground():
+    for path in (CMU / "asfamc" / "02" / "02_01.amc", CMU / "bvh" / "007" / "007_01.bvh"):
+        clip = load_motion(path)
+        h = foot_heights(clip)
+        assert h.min() > -0.02, f"{path.name}: a foot {-h.min() * 100:.1f} cm under the ground"
+        assert np.median(h) < 0.03, f"{path.name}: stance feet float {np.median(h) * 100:.1f} cm"
+        travel = np.linalg.norm(clip.root_pos[-1, :2] - clip.root_pos[0, :2])
+        assert travel > 2.0  # a walk goes somewhere
+        assert np.abs(np.diff(clip.dof_pos(), axis=0)).max() * 30 < 30  # no hinge flips
+
+
+@needs_cmu
+def test_cmu_asf_parses_whole_subject():
+    asf = load_asf(CMU / "asfamc" / "02" / "02.asf")
+    assert len(asf.bones) == 30 and asf.length_to_m == pytest.approx(0.0254 / 0.45)
+
+
+def test_quality_report_flags_penetration(tmp_path):
+    clip = _walk(tmp_path)
+    sunk = ground(clip)
+    sunk.root_pos = sunk.root_pos - np.array([0.0, 0.0, 0.06])
+    save_library([clip, sunk], tmp_path / "q.npz")
+    rows = library_quality(MotionLibrary(tmp_path / "q.npz"), Thresholds())
+    assert not any("penetration" in f for f in rows[0].flags)
+    assert any("penetration" in f for f in rows[1].flags) and rows[1].penetration_m > 0.05
+
+
+def test_build_script_names_bad_file(tmp_path):
+    (tmp_path / "bad.bvh").write_text(_BVH.replace("Xrotation\n    End", "Xrotaton\n    End"))
+    r = subprocess.run(
+        [sys.executable, "scripts/build_motion_library.py", str(tmp_path), "--out", str(tmp_path / "l.npz")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2 and "bad.bvh" in r.stderr and "Xrotaton" in r.stderr
