@@ -63,7 +63,6 @@ def test_amass_known_rotation_gives_known_positions(tmp_path):
     # the wrist swings by 90 deg about the elbow's up axis: its offset turns from +y (left) to -x in the elbow frame
     off = spec.OFFSETS[elbow + 1]
     local = torch.tensor([[-off[1], off[0], off[2]]])
-    expect = pos[-1, elbow] + quat_rotate(torch.from_numpy(rot[-1, elbow - 1 : elbow]), local).numpy()[0]
     # the elbow's parent (the shoulder) carries the frame: R_elbow = R_shoulder * Rz(90)
     shoulder_rot = torch.from_numpy(rot[-1, elbow - 1 : elbow])
     expect = pos[-1, elbow] + quat_rotate(shoulder_rot, local).numpy()[0]
@@ -156,7 +155,8 @@ def test_asf_amc_errors_name_file_and_line(tmp_path, asf_patch, amc_rows, needle
     (tmp_path / "s_01.amc").write_text(_amc(amc_rows))
     with pytest.raises(MotionFormatError) as e:
         load_amc(tmp_path / "s_01.amc", load_asf(tmp_path / "s.asf"))
-    assert needle in str(e.value) and "s_01.amc" in str(e.value) or "s.asf" in str(e.value)
+    msg = str(e.value)
+    assert needle in msg and ("s_01.amc" in msg or "s.asf" in msg)
 
 
 _BVH = """HIERARCHY
