@@ -63,7 +63,9 @@ def _run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.parametrize("script", ["train.py", "play.py", "bench_sim.py"])
+@pytest.mark.parametrize(
+    "script", ["train.py", "play.py", "bench_sim.py", "build_motion_library.py", "motion_report.py"]
+)
 def test_scripts_have_help(script):
     r = _run(f"scripts/{script}", "--help")
     assert r.returncode == 0 and "usage" in r.stdout.lower()

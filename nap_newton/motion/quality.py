@@ -22,7 +22,7 @@ FOOT_IDS = [spec.BODY_NAMES.index(n) for n in spec.FOOT_BODIES]
 @dataclass
 class Thresholds:
     penetration_m: float = 0.03  # deepest geom point below the floor
-    skating_m_s: float = 0.15  # mean horizontal speed of a foot's contact point while it touches the floor
+    skating_m_s: float = 0.3  # mean horizontal speed of a foot's contact point while it touches the floor
     contact_height_m: float = 0.02  # a foot geom this close to the floor counts as in contact
     joint_speed_rad_s: float = 30.0  # peak hinge speed
     airborne_s: float = 1.0  # all feet above 0.3 m for longer: the take rests on something that is not there
