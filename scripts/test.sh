@@ -3,6 +3,14 @@
 # torch comes first from `pip install torch==2.13.0`, a CPU build (otherwise pip pulls a multi-GB CUDA build).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Headless rendering (MuJoCo's renderer through OSMesa) needs one system library.
+if ! ldconfig -p | grep -q libOSMesa; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    apt-get update -qq && apt-get install -y -qq libosmesa6 >/dev/null
+  else
+    echo "warning: libOSMesa is missing (sudo apt-get install libosmesa6); the rendering tests will fail" >&2
+  fi
+fi
 python3 -m pip install -q torch==2.13.0
 python3 -m pip install -q -e ".[dev]"
 python3 -m ruff check .

@@ -56,7 +56,12 @@ def test_time_outs_and_auto_reset(vec):
 
 
 def test_rollout_under_inference_mode(vec):
-    """rsl-rl collects rollouts under torch.inference_mode(); the env must keep working outside it after."""
+    """rsl-rl collects rollouts under torch.inference_mode(); the env must keep working outside it after,
+    also when its very first step ran inside it."""
+    fresh = ChunkedEnv(vec.env.env, IdentityLayer(chunk=1))
+    with torch.inference_mode():
+        fresh.step(torch.zeros(4, 69))
+    fresh.step(torch.zeros(4, 69))
     with torch.inference_mode():
         for _ in range(8):
             vec.step(torch.zeros(4, 69))

@@ -21,6 +21,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=123)
     p.add_argument("--out", default=None, help="write the statistics to this JSON file")
+    p.add_argument("--record", default=None, help="save world 0's body transforms to this trajectory file (.npz)")
+    p.add_argument("--record-seconds", type=float, default=None, help="how much to record (default: one episode)")
     return p.parse_args(argv)
 
 
@@ -41,7 +43,17 @@ def main(argv: list[str] | None = None) -> int:
     runner = R.make_runner(env, cfg, None, args.device)
     runner.load(str(ckpt), map_location=args.device)
     policy = runner.get_inference_policy(args.device)
+    recorder = None
+    if args.record:
+        from nap_newton.render.record import TrajectoryRecorder
+
+        frame_env = env.env.env
+        seconds = args.record_seconds or cfg.env.episode_length_s
+        recorder = TrajectoryRecorder(frame_env, world=0, max_frames=round(seconds / frame_env.frame_dt))
     stats = run_episodes(env, policy, args.episodes)
+    if recorder is not None:
+        recorder.trajectory(label=f"{args.task} {ckpt.name}").save(args.record)
+        print(f"recorded {len(recorder.pos)} frames of world 0 to {args.record}")
     device_name = args.device
     if args.device.startswith("cuda"):
         import torch

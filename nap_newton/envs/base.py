@@ -6,6 +6,7 @@ The chunked action interface (``envs/chunked.py``) sits on top and turns one pol
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -77,6 +78,10 @@ class Task:
         """Task-specific failure on top of the falls the env checks. Default: none."""
         return torch.zeros(self.env.num_envs, dtype=torch.bool, device=self.env.device)
 
+    def markers(self) -> dict[str, torch.Tensor]:
+        """World positions (num_envs, 3) of the task's targets, for rendering. Default: none."""
+        return {}
+
 
 class FrameEnv:
     """N worlds of one task, stepped frame by frame; knows nothing of actions beyond PD targets."""
@@ -90,6 +95,7 @@ class FrameEnv:
         self.max_episode_frames = round(cfg.episode_length_s / self.frame_dt)
         self.frame_count = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self._non_foot = torch.tensor(NON_FOOT_IDS, device=self.device)
+        self.frame_hooks: list[Callable[[FrameEnv], None]] = []  # called after every frame (recording, ...)
         self.task = task_cls(task_cfg, self)
         self.reset(torch.arange(self.num_envs, device=self.device))
 
@@ -117,6 +123,8 @@ class FrameEnv:
         reward = torch.stack(list(terms.values())).sum(0) if terms else torch.zeros(self.num_envs, device=self.device)
         terminated = self.fallen() | self.task.terminated()
         truncated = self.frame_count >= self.max_episode_frames
+        for hook in self.frame_hooks:
+            hook(self)
         return FrameOutput(reward, terminated, truncated, terms)
 
     def observations(self) -> dict[str, torch.Tensor]:

@@ -58,7 +58,9 @@ class ChunkedEnv:
         self.num_actions = layer.action_dim
         self.chunk = layer.chunk
         self.max_episode_length = math.ceil(env.max_episode_frames / layer.chunk)
-        self._ep_terms: dict[str, torch.Tensor] = {}
+        # Buffers are allocated here, never lazily inside step(): rsl-rl steps under torch.inference_mode(),
+        # and a tensor created there cannot be updated in place outside it (play, evaluation, tests).
+        self._ep_terms = {k: torch.zeros(self.num_envs, device=self.device) for k in env.task.reward()}
         self._ep_return = torch.zeros(self.num_envs, device=self.device)
         layer.reset(torch.arange(self.num_envs, device=self.device), env)
 
@@ -84,8 +86,6 @@ class ChunkedEnv:
             reward += (self.gamma**i) * live * out.reward
             self._ep_return += live * out.reward
             for key, val in out.reward_terms.items():
-                if key not in self._ep_terms:
-                    self._ep_terms[key] = torch.zeros(n, device=dev)
                 self._ep_terms[key] += live * val
             ended = alive & (out.terminated | out.truncated)
             fell |= alive & out.terminated

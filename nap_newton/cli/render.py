@@ -1,0 +1,106 @@
+"""Render to MP4 and/or GIF, headless: a motion-library clip, a policy rollout, or recorded trajectory files
+(two or more render side by side). See docs/rendering.md for the system package it needs (libosmesa6)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import nap_newton.render  # noqa: F401  (chooses the GL backend before mujoco is imported)
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--motion", help="motion library (.npz); pick the clip with --clip")
+    src.add_argument("--trajectory", nargs="+", help="trajectory file(s) from play.py --record; several: side by side")
+    src.add_argument("--checkpoint", help="policy checkpoint (or run folder) to roll out; needs --task")
+    p.add_argument("--clip", default="0", help="clip index or a substring of its source file name (with --motion)")
+    p.add_argument("--task", default=None, help="task of the checkpoint")
+    p.add_argument("--seconds", type=float, default=None, help="length to render (default: clip / one episode)")
+    p.add_argument("--out", nargs="+", required=True, help="output file(s): .mp4 and/or .gif")
+    p.add_argument("--width", type=int, default=320)
+    p.add_argument("--height", type=int, default=240)
+    p.add_argument("--seed", type=int, default=0)
+    return p.parse_args(argv)
+
+
+def _clip_trajectory(path: str, clip: str, seconds: float | None):
+    from nap_newton.motion.library import MotionLibrary
+    from nap_newton.render.trajectory import Trajectory
+
+    lib = MotionLibrary(path)
+    if clip.isdigit():
+        i = int(clip)
+        if i >= lib.num_clips:
+            raise SystemExit(f"error: clip {i} out of range (the library has {lib.num_clips})")
+    else:
+        hits = [k for k, s in enumerate(lib.sources) if clip in Path(s).name]
+        if not hits:
+            raise SystemExit(f"error: no clip whose file name contains '{clip}'")
+        i = hits[0]
+    c = lib.clip(i)
+    n = len(c["body_pos"]) if seconds is None else min(len(c["body_pos"]), round(seconds * float(lib.clip_fps[i])))
+    return Trajectory(
+        c["body_pos"][:n].numpy(), c["body_rot"][:n].numpy(), float(lib.clip_fps[i]), label=Path(lib.sources[i]).stem
+    )
+
+
+def _rollout_trajectory(task: str, checkpoint: str, seconds: float | None, seed: int):
+    import torch
+
+    from nap_newton.render.record import TrajectoryRecorder
+    from nap_newton.rl import runner as R
+
+    cfg, task_cfg = R.load_train_cfg(task)
+    cfg.num_envs = 1
+    R.seed_everything(seed)
+    env = R.build_env(task, cfg, task_cfg, "cpu")
+    runner = R.make_runner(env, cfg, None, "cpu")
+    ckpt = R.latest_checkpoint(checkpoint)
+    runner.load(str(ckpt), map_location="cpu")
+    policy = runner.get_inference_policy("cpu")
+    frame_env = env.env.env
+    frames = round((seconds or cfg.env.episode_length_s) / frame_env.frame_dt)
+    rec = TrajectoryRecorder(frame_env, max_frames=frames)
+    obs = env.get_observations()
+    with torch.inference_mode():
+        while not rec.full:
+            obs, *_ = env.step(policy(obs))
+    return rec.trajectory(label=f"{task} {ckpt.name}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from nap_newton.render.renderer import RenderBackendError, TrajectoryRenderer, label, write_video
+    from nap_newton.render.trajectory import Trajectory
+
+    for out in args.out:
+        if Path(out).suffix.lower() not in (".mp4", ".gif"):
+            print(f"error: {out}: output must end in .mp4 or .gif", file=sys.stderr)
+            return 2
+    try:
+        if args.motion:
+            trajs = [_clip_trajectory(args.motion, args.clip, args.seconds)]
+        elif args.trajectory:
+            trajs = [Trajectory.load(p) for p in args.trajectory]
+        else:
+            if not args.task:
+                print("error: --checkpoint needs --task", file=sys.stderr)
+                return 2
+            trajs = [_rollout_trajectory(args.task, args.checkpoint, args.seconds, args.seed)]
+        renderer = TrajectoryRenderer(trajs, width=args.width, height=args.height)
+    except (FileNotFoundError, ValueError, RenderBackendError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    frames = [label(f, [t.label for t in trajs]) for f in renderer.frames()]
+    renderer.close()
+    for out in args.out:
+        write_video(frames, out, fps=trajs[0].fps)
+        print(f"wrote {out}: {len(frames)} frames at {trajs[0].fps:g} fps, {Path(out).stat().st_size / 1e6:.2f} MB")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

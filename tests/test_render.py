@@ -1,0 +1,100 @@
+"""Headless rendering: the character shows where its body projects, videos have the expected frames,
+a missing GL library says how to install it, trajectories survive a save/load and a real rollout records."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import nap_newton.render  # noqa: F401  (before mujoco: picks the GL backend)
+from nap_newton.humanoid.features import humanoid_fk
+from nap_newton.render.renderer import RenderBackendError, TrajectoryRenderer, configure_backend, write_video
+from nap_newton.render.trajectory import Marker, Trajectory
+
+
+def _standing(frames: int, x_offset: float = 0.0) -> Trajectory:
+    root = torch.tensor([[x_offset, 0.0, 0.94]]).repeat(frames, 1)
+    root[:, 0] += torch.linspace(0, 0.3, frames)
+    pos, rot = humanoid_fk(root, torch.tensor([[0.0, 0.0, 0.0, 1.0]]).repeat(frames, 1), torch.zeros(frames, 69))
+    return Trajectory(pos.numpy(), rot.numpy(), 30.0, [Marker("goal", np.tile([1.0, 1.0, 0.5], (frames, 1)))])
+
+
+def test_character_pixels_differ_from_background():
+    traj = _standing(3)
+    r = TrajectoryRenderer([traj], width=160, height=120)
+    with_char = r.frame(0)
+    r.trajs[0] = Trajectory(traj.body_pos + np.array([0.0, 0.0, -50.0]), traj.body_rot, 30.0, traj.markers)
+    r._look = [None]
+    empty = r.frame(0)
+    r.close()
+    assert with_char.shape == (120, 160, 3) and with_char.dtype == np.uint8
+    diff = np.abs(with_char.astype(int) - empty.astype(int)).sum(-1) > 30
+    # the camera looks at the pelvis: the body covers the image centre column, and nothing at the corners
+    assert diff[30:100, 70:90].mean() > 0.3, "no character at the image centre"
+    assert diff[:8, :8].mean() == 0 and diff[:8, -8:].mean() == 0
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+def test_video_has_expected_frames(tmp_path, suffix):
+    traj = _standing(7)
+    r = TrajectoryRenderer([traj, _standing(5)], width=96, height=64)  # two panels; the shorter holds its end
+    frames = list(r.frames())
+    r.close()
+    assert len(frames) == 7 and frames[0].shape == (64, 192, 3)
+    path = write_video(frames, tmp_path / f"v{suffix}")
+    if suffix == ".gif":
+        from PIL import Image
+
+        assert Image.open(path).n_frames == 7
+    else:
+        import imageio.v2 as imageio
+
+        assert sum(1 for _ in imageio.get_reader(path)) == 7
+
+
+def test_missing_gl_library_says_how_to_install(monkeypatch):
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")
+    with pytest.raises(RenderBackendError, match="apt-get install libosmesa6"):
+        configure_backend(find_library=lambda name: None)
+
+
+def test_trajectory_roundtrip(tmp_path):
+    traj = _standing(4)
+    traj.save(tmp_path / "t.npz")
+    back = Trajectory.load(tmp_path / "t.npz")
+    np.testing.assert_allclose(back.body_pos, traj.body_pos)
+    np.testing.assert_allclose(back.body_rot, traj.body_rot, atol=2e-3)  # float16 rotations
+    assert back.markers[0].name == "goal" and back.fps == 30.0
+    with pytest.raises(ValueError, match="must be"):
+        Trajectory(np.zeros((3, 5, 3)), np.zeros((3, 5, 4)))
+
+
+def test_play_records_a_rollout(tmp_path):
+    from nap_newton.cli.play import main as play_main
+    from nap_newton.cli.train import main as train_main
+
+    run = tmp_path / "run"
+    assert train_main(["--task", "stand", "--num-envs", "2", "--max-iterations", "1", "--run-dir", str(run)]) == 0
+    out = tmp_path / "rollout.npz"
+    assert (
+        play_main(
+            [
+                "--task",
+                "stand",
+                "--checkpoint",
+                str(run),
+                "--episodes",
+                "2",
+                "--num-envs",
+                "2",
+                "--record",
+                str(out),
+                "--record-seconds",
+                "0.5",
+            ]
+        )
+        == 0
+    )
+    traj = Trajectory.load(out)
+    assert traj.num_frames == 15 and traj.body_pos[0, 0, 2] > 0.5
