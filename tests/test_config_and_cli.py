@@ -64,7 +64,17 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize(
-    "script", ["train.py", "play.py", "render.py", "bench_sim.py", "build_motion_library.py", "motion_report.py"]
+    "script",
+    [
+        "train.py",
+        "play.py",
+        "render.py",
+        "generate_terrain.py",
+        "bench_heightmap.py",
+        "bench_sim.py",
+        "build_motion_library.py",
+        "motion_report.py",
+    ],
 )
 def test_scripts_have_help(script):
     r = _run(f"scripts/{script}", "--help")

@@ -6,18 +6,29 @@ The chunked action interface (``envs/chunked.py``) sits on top and turns one pol
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import torch
 
+from nap_newton.geometry.rotations import heading_angle
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import lowest_points, proprioception
 from nap_newton.sim.scene import Scene, SceneCfg
 
 FOOT_IDS = tuple(spec.BODY_NAMES.index(n) for n in spec.FOOT_BODIES)
 NON_FOOT_IDS = tuple(i for i in range(spec.NUM_BODIES) if i not in FOOT_IDS)
+HEAD_ID = spec.BODY_NAMES.index("Head")
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def _resolve(path: str) -> Path:
+    """A terrain path as given, or relative to the repository (``terrains/nap_uneven.yaml``)."""
+    p = Path(path)
+    return p if p.is_file() or p.is_absolute() else REPO_ROOT / p
 
 
 @dataclass
@@ -34,6 +45,8 @@ class EnvCfg:
     scene: SceneCfg = field(default_factory=SceneCfg)
     episode_length_s: float = 10.0
     termination: TerminationCfg = field(default_factory=TerminationCfg)
+    terrain: str | None = None  # a terrains/*.yaml curriculum; None: flat ground plane
+    terrain_seed: int = 0
 
 
 @dataclass
@@ -88,9 +101,26 @@ class FrameEnv:
 
     def __init__(self, cfg: EnvCfg, task_cls: type[Task], task_cfg: Any) -> None:
         self.cfg = cfg
-        self.scene = Scene(cfg.scene)
         self.num_envs = cfg.scene.num_envs
+        self.terrain = self.sensor = self.curriculum = None
+        if cfg.terrain:
+            from nap_newton.terrain.curriculum import TerrainCurriculum
+            from nap_newton.terrain.generator import generate
+            from nap_newton.terrain.heightmap import TerrainSensor, add_terrain
+            from nap_newton.terrain.spec import load_terrain_cfg
+
+            self.terrain = generate(load_terrain_cfg(_resolve(cfg.terrain)), cfg.terrain_seed)
+            scene_cfg = dataclasses.replace(cfg.scene, ground_plane=False)
+            friction = cfg.scene.humanoid.friction
+            self.scene = Scene(scene_cfg, add_static=lambda b: add_terrain(b, self.terrain, friction))
+            self.sensor = TerrainSensor(self.terrain, self.num_envs, cfg.scene.device)
+            self.curriculum = TerrainCurriculum(
+                self.terrain, self.num_envs, self.scene.torch_device, seed=cfg.terrain_seed
+            )
+        else:
+            self.scene = Scene(cfg.scene)
         self.device = self.scene.torch_device
+        self.spawn_xy = torch.zeros(self.num_envs, 2, device=self.device)
         self.frame_dt = self.scene.control_dt
         self.max_episode_frames = round(cfg.episode_length_s / self.frame_dt)
         self.frame_count = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
@@ -100,16 +130,48 @@ class FrameEnv:
         self.reset(torch.arange(self.num_envs, device=self.device))
 
     def reset(self, env_ids: torch.Tensor) -> None:
+        if self.curriculum is not None:
+            moved = (self.scene.root_pos[env_ids, :2] - self.spawn_xy[env_ids]).norm(dim=-1)
+            started = self.frame_count[env_ids] > 0  # the very first reset has no episode behind it
+            self.curriculum.update(env_ids[started], moved[started])
+            self.spawn_xy[env_ids] = self.curriculum.origins(env_ids)[:, :2]
         self.task.reset(env_ids)
         self.frame_count[env_ids] = 0
 
+    def spawn_points(self, env_ids: torch.Tensor) -> torch.Tensor:
+        """Where new episodes start (n, 3): the world's terrain tile centre, or the origin on flat ground."""
+        if self.curriculum is None:
+            return torch.zeros(len(env_ids), 3, device=self.device)
+        return self.curriculum.origins(env_ids)
+
+    def ground_height(self, xy: torch.Tensor) -> torch.Tensor:
+        """Ground height under points (..., 2): the terrain's, or 0 on the plane."""
+        if self.sensor is None:
+            return torch.zeros(xy.shape[:-1], device=self.device)
+        return self.sensor.heights(xy)
+
+    def height_map(self) -> torch.Tensor:
+        """(N, 1024) terrain height minus root height in a 4 x 4 m heading-aligned window around the head
+        (zeros minus root height on flat ground, i.e. the same observation a flat terrain gives)."""
+        s = self.scene
+        head = s.body_pos[:, HEAD_ID]
+        heading = heading_angle(s.root_rot)
+        if self.sensor is None:
+            return (-s.root_pos[:, 2:3]).expand(self.num_envs, 1024)
+        return self.sensor.height_map(head, s.root_pos[:, 2], heading)
+
     def fallen(self) -> torch.Tensor:
-        """Pelvis below the fall height, or (optionally) a non-foot body touching the ground."""
+        """Pelvis below the fall height, or (optionally) a non-foot body touching the ground (heights are taken
+        above the terrain under each body when there is one)."""
         t = self.cfg.termination
         s = self.scene
         fell = s.root_pos[:, 2] < t.fall_height
+        if self.sensor is not None:  # height above the terrain under the pelvis
+            fell = s.root_pos[:, 2] - self.ground_height(s.root_pos[:, :2]) < t.fall_height
         if t.contact:
             low = lowest_points(s.body_pos, s.body_rot)[:, self._non_foot]
+            if self.sensor is not None:
+                low = low - self.ground_height(s.body_pos[:, self._non_foot, :2])
             fell = fell | (low < t.contact_margin).any(dim=1)
         return fell
 

@@ -115,5 +115,8 @@ class ChunkedEnv:
         for key, val in self._ep_terms.items():
             log[f"/episode_reward/{key}"] = val[done].mean()
             val[done] = 0.0
+        if self.env.curriculum is not None:
+            self.env.curriculum.record_returns(self._ep_return[done])
+            log.update(self.env.curriculum.log())
         self._ep_return[done] = 0.0
         return log

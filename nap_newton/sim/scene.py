@@ -39,6 +39,7 @@ class SceneCfg:
     cone: str = "pyramidal"
     use_graph: bool = True
     spawn_height: float = spec.PELVIS_HEIGHT + 0.01
+    ground_plane: bool = True  # off when a terrain provides the ground
 
 
 class Scene:
@@ -61,7 +62,8 @@ class Scene:
         builder = newton.ModelBuilder()
         newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
         builder.replicate(template, cfg.num_envs)
-        builder.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=cfg.humanoid.friction, restitution=0.0))
+        if cfg.ground_plane:
+            builder.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=cfg.humanoid.friction, restitution=0.0))
         if add_static is not None:
             add_static(builder)
         self.model = builder.finalize(device=self.device)

@@ -1,7 +1,9 @@
 """``stand``: keep balance from randomised initial poses under random pushes.
 
-Reward per frame: upright pelvis and chest, pelvis height near standing height, little root drift, small
-joint speeds. Observation groups: ``policy`` and ``critic`` both get the 358-d proprioception.
+Reward per frame: upright pelvis and chest, pelvis height near standing height, little root drift, calm
+joints, alive bonus. Every term is a weighted value in [0, 1], so a frame survived always adds reward: with
+an unbounded penalty (e.g. on joint speed) a flailing policy learns that falling early pays.
+Observation groups: ``policy`` and ``critic`` both get the 358-d proprioception.
 """
 
 from __future__ import annotations
@@ -26,11 +28,11 @@ class StandCfg:
     push_interval_s: tuple[float, float] = (2.0, 4.0)
     push_velocity: float = 0.5  # max horizontal root velocity change per push (m/s)
     target_height: float = 0.92
-    w_upright: float = 0.35
-    w_height: float = 0.35
+    w_upright: float = 0.3
+    w_height: float = 0.3
     w_still: float = 0.2
+    w_calm: float = 0.1
     w_alive: float = 0.1
-    w_joint_vel: float = 2e-4
 
 
 class StandTask(Task):
@@ -73,11 +75,11 @@ class StandTask(Task):
         )
         yaw = yaw_quat(torch.empty(n, device=dev).uniform_(-math.pi, math.pi))
         rot = quat_mul(yaw, quat_mul(roll, pitch))
-        # Drop height: lowest geom point 5 mm above the ground.
-        origin = torch.zeros(n, 3, device=dev)
-        pos, brot = humanoid_fk(origin, rot, dof)
-        root = origin.clone()
-        root[:, 2] = 0.005 - lowest_points(pos, brot).min(dim=1).values
+        # Drop height: lowest geom point 5 mm above the ground (the terrain tile's platform, or the plane).
+        spawn = self.env.spawn_points(env_ids)
+        pos, brot = humanoid_fk(torch.zeros(n, 3, device=dev), rot, dof)
+        root = spawn.clone()
+        root[:, 2] = spawn[:, 2] + 0.005 - lowest_points(pos, brot).min(dim=1).values
         self.scene.reset(env_ids, root, rot, dof)
         self._next_push[env_ids] = self._push_frames(n)
 
@@ -105,6 +107,6 @@ class StandTask(Task):
             "upright": c.w_upright * torch.exp(-3.0 * ((1.0 - up_pelvis) + (1.0 - up_chest))),
             "height": c.w_height * torch.exp(-((height_err / 0.1) ** 2)),
             "still": c.w_still * torch.exp(-2.0 * (s.root_lin_vel[:, :2] ** 2).sum(-1)),
+            "calm": c.w_calm * torch.exp(-0.002 * (s.dof_vel**2).sum(-1)),
             "alive": torch.full_like(up_pelvis, c.w_alive),
-            "joint_vel": -c.w_joint_vel * (s.dof_vel**2).sum(-1),
         }
