@@ -98,3 +98,25 @@ def test_play_records_a_rollout(tmp_path):
     )
     traj = Trajectory.load(out)
     assert traj.num_frames == 15 and traj.body_pos[0, 0, 2] > 0.5
+
+
+def test_terrain_is_drawn():
+    from nap_newton.terrain.generator import generate
+    from nap_newton.terrain.spec import SubTerrainCfg, TerrainCfg
+
+    cfg = TerrainCfg(
+        name="s",
+        tile_size=4.0,
+        num_levels=1,
+        num_columns=1,
+        border=1.0,
+        curriculum=False,
+        sub_terrains={"t": SubTerrainCfg("stairs_up", 1.0, {"step_height": [0.2, 0.2], "step_width": [0.4, 0.4]})},
+    )
+    terrain = generate(cfg, 0)
+    traj = _standing(1, x_offset=3.0)
+    traj.body_pos[..., 1] += 3.0
+    flat = TrajectoryRenderer([traj], width=96, height=64).frame(0)
+    stairs = TrajectoryRenderer([traj], width=96, height=64, terrain=terrain).frame(0)
+    lower = np.abs(flat.astype(int) - stairs.astype(int)).sum(-1)[40:, :] > 30  # the ground part of the image
+    assert lower.mean() > 0.05, "the stairs do not show"

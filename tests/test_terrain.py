@@ -203,8 +203,9 @@ def test_stand_on_terrain_env_spawns_on_tiles():
     from conftest import stand_cfg
     from nap_newton.rl.runner import build_env
 
-    cfg, tcfg = stand_cfg(num_envs=2, push_velocity=0.0)
+    cfg, tcfg = stand_cfg(num_envs=2, push_velocity=0.0, height_map=True)
     cfg.env.terrain = "terrains/nap_uneven.yaml"
+    cfg.runner.obs_groups = {"actor": ["policy", "height_map"], "critic": ["critic", "height_map"]}
     env = build_env("stand", cfg, tcfg, "cpu")
     fe = env.env.env
     spawn = fe.spawn_points(torch.arange(2))
@@ -213,3 +214,9 @@ def test_stand_on_terrain_env_spawns_on_tiles():
     assert not done.any()
     hm = fe.height_map()
     assert hm.shape == (2, 1024) and (hm < 0).all()  # the ground is below the root everywhere around
+    obs = env.get_observations()
+    torch.testing.assert_close(obs["height_map"], hm)  # the opt-in observation group, cloned at the boundary
+    from nap_newton.rl.runner import make_runner
+
+    runner = make_runner(env, cfg, None, "cpu")  # rsl-rl builds its networks over both groups
+    assert runner.alg.get_policy().obs_dim == 358 + 1024

@@ -23,6 +23,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--terrain", default=None, help="terrain spec to draw (and, for a rollout, to run on)")
+    p.add_argument("--terrain-seed", type=int, default=0)
     return p.parse_args(argv)
 
 
@@ -47,7 +49,9 @@ def _clip_trajectory(path: str, clip: str, seconds: float | None):
     )
 
 
-def _rollout_trajectory(task: str, checkpoint: str, seconds: float | None, seed: int):
+def _rollout_trajectory(
+    task: str, checkpoint: str, seconds: float | None, seed: int, terrain: str | None, terrain_seed: int
+):
     import torch
 
     from nap_newton.render.record import TrajectoryRecorder
@@ -55,6 +59,8 @@ def _rollout_trajectory(task: str, checkpoint: str, seconds: float | None, seed:
 
     cfg, task_cfg = R.load_train_cfg(task)
     cfg.num_envs = 1
+    if terrain:
+        cfg.env.terrain, cfg.env.terrain_seed = terrain, terrain_seed
     R.seed_everything(seed)
     env = R.build_env(task, cfg, task_cfg, "cpu")
     runner = R.make_runner(env, cfg, None, "cpu")
@@ -89,9 +95,19 @@ def main(argv: list[str] | None = None) -> int:
             if not args.task:
                 print("error: --checkpoint needs --task", file=sys.stderr)
                 return 2
-            trajs = [_rollout_trajectory(args.task, args.checkpoint, args.seconds, args.seed)]
-        renderer = TrajectoryRenderer(trajs, width=args.width, height=args.height)
-    except (FileNotFoundError, ValueError, RenderBackendError) as e:
+            trajs = [
+                _rollout_trajectory(
+                    args.task, args.checkpoint, args.seconds, args.seed, args.terrain, args.terrain_seed
+                )
+            ]
+        terrain = None
+        if args.terrain:
+            from nap_newton.terrain.generator import generate
+            from nap_newton.terrain.spec import load_terrain_cfg
+
+            terrain = generate(load_terrain_cfg(args.terrain), args.terrain_seed)
+        renderer = TrajectoryRenderer(trajs, width=args.width, height=args.height, terrain=terrain)
+    except (FileNotFoundError, ValueError, RenderBackendError) as e:  # ConfigError is a ValueError
         print(f"error: {e}", file=sys.stderr)
         return 2
     frames = [label(f, [t.label for t in trajs]) for f in renderer.frames()]

@@ -66,8 +66,9 @@ def _rgba(c: Sequence[float]) -> str:
     return " ".join(f"{v:.3f}" for v in c)
 
 
-def humanoid_mjcf(num_markers: int, color: Sequence[float]) -> str:
-    """MJCF of the humanoid's geoms on 24 mocap bodies, a grid floor, lights and marker spheres."""
+def humanoid_mjcf(num_markers: int, color: Sequence[float], terrain=None) -> str:
+    """MJCF of the humanoid's geoms on 24 mocap bodies, a grid floor (or the terrain's heightfield), lights
+    and marker spheres."""
     bodies = []
     for b in spec.BODIES:
         g = b.geom
@@ -87,6 +88,18 @@ def humanoid_mjcf(num_markers: int, color: Sequence[float]) -> str:
         f'contype="0" conaffinity="0"/></body>'
         for i in range(num_markers)
     ]
+    floor = '<geom name="floor" type="plane" size="0 0 0.05" material="floor"/>'
+    hfield = ""
+    if terrain is not None:
+        z = terrain.heights
+        ny, nx = z.shape
+        sx, sy = terrain.size
+        lo, span = float(z.min()), max(float(z.max() - z.min()), 1e-3)
+        hfield = f'<hfield name="terrain" nrow="{ny}" ncol="{nx}" size="{sx / 2} {sy / 2} {span} 0.1"/>'
+        floor = (
+            f'<geom name="floor" type="hfield" hfield="terrain" pos="{sx / 2} {sy / 2} {lo}" '
+            'material="floor" rgba="0.75 0.77 0.8 1"/>'
+        )
     return f"""<mujoco model="render">
   <visual><headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/><quality shadowsize="2048"/>
     <global offwidth="1920" offheight="1080"/></visual>
@@ -96,10 +109,11 @@ def humanoid_mjcf(num_markers: int, color: Sequence[float]) -> str:
       height="512" mark="edge" markrgb="0.5 0.52 0.55"/>
     <material name="floor" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0.05"/>
     <material name="skin" specular="0.3" shininess="0.4"/>
+    {hfield}
   </asset>
   <worldbody>
     <light directional="true" pos="0 0 5" dir="-0.3 0.2 -1" diffuse="0.6 0.6 0.6" castshadow="true"/>
-    <geom name="floor" type="plane" size="0 0 0.05" material="floor"/>
+    {floor}
     {"".join(bodies)}
     {"".join(markers)}
   </worldbody>
@@ -117,7 +131,9 @@ class TrajectoryRenderer:
         distance: float = 3.2,
         azimuth: float = 135.0,
         elevation: float = -15.0,
+        terrain=None,
     ) -> None:
+        """``terrain``: a ``TerrainData`` to draw instead of the flat grid (the one the run used)."""
         configure_backend()
         import mujoco
 
@@ -127,9 +143,14 @@ class TrajectoryRenderer:
         self.mujoco = mujoco
         n_markers = max(len(t.markers) for t in self.trajs)
         self.models = [
-            mujoco.MjModel.from_xml_string(humanoid_mjcf(n_markers, COLORS[i % len(COLORS)]))
+            mujoco.MjModel.from_xml_string(humanoid_mjcf(n_markers, COLORS[i % len(COLORS)], terrain))
             for i in range(len(self.trajs))
         ]
+        if terrain is not None:
+            z = terrain.heights
+            norm = (z - z.min()) / max(float(z.max() - z.min()), 1e-3)
+            for m in self.models:
+                m.hfield_data[:] = norm.ravel()  # row j is y = j * spacing, as in the simulator
         self.datas = [mujoco.MjData(m) for m in self.models]
         try:
             self.renderers = [mujoco.Renderer(m, height, width) for m in self.models]
@@ -158,7 +179,7 @@ class TrajectoryRenderer:
                 data.mocap_pos[spec.NUM_BODIES + j] = m.positions[i]
             self.mujoco.mj_forward(model, data)
             pelvis = traj.body_pos[i, 0].astype(np.float64)
-            look = np.array([pelvis[0], pelvis[1], 0.85])
+            look = np.array([pelvis[0], pelvis[1], pelvis[2] - 0.1])
             self._look[k] = look if self._look[k] is None else 0.85 * self._look[k] + 0.15 * look
             self.camera.lookat[:] = self._look[k]
             r.update_scene(data, camera=self.camera)

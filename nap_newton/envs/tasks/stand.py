@@ -33,6 +33,7 @@ class StandCfg:
     w_still: float = 0.2
     w_calm: float = 0.1
     w_alive: float = 0.1
+    height_map: bool = False  # add the terrain height map (1024) as observation group "height_map"
 
 
 class StandTask(Task):
@@ -95,7 +96,10 @@ class StandTask(Task):
 
     def observations(self) -> dict[str, torch.Tensor]:
         p = self.env.proprioception()
-        return {"policy": p, "critic": p}
+        obs = {"policy": p, "critic": p}
+        if self.cfg.height_map:
+            obs["height_map"] = self.env.height_map()
+        return obs
 
     def reward(self) -> dict[str, torch.Tensor]:
         s, c = self.scene, self.cfg
