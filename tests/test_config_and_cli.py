@@ -55,7 +55,7 @@ def test_missing_file_and_bad_yaml(tmp_path):
 
 
 def test_unknown_task_lists_valid():
-    with pytest.raises(ConfigError, match=r"unknown task 'sit'; valid tasks: stand"):
+    with pytest.raises(ConfigError, match=r"unknown task .sit.; valid tasks: stand, track"):
         get_task("sit")
 
 
@@ -83,6 +83,6 @@ def test_scripts_have_help(script):
 
 def test_train_script_rejects_unknown_task_and_resume():
     r = _run("scripts/train.py", "--task", "fly")
-    assert r.returncode == 2 and "valid tasks: stand" in r.stderr
+    assert r.returncode == 2 and "valid tasks: stand, track" in r.stderr
     r = _run("scripts/train.py", "--task", "stand", "--resume", "/no/such/run")
     assert r.returncode == 2 and "no checkpoint or run directory" in r.stderr

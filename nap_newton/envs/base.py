@@ -91,6 +91,17 @@ class Task:
         """Task-specific failure on top of the falls the env checks. Default: none."""
         return torch.zeros(self.env.num_envs, dtype=torch.bool, device=self.env.device)
 
+    def truncated(self) -> torch.Tensor:
+        """Task-specific time limits (e.g. the reference clip ended): a time-out, not a failure. Default: none."""
+        return torch.zeros(self.env.num_envs, dtype=torch.bool, device=self.env.device)
+
+    def on_episode_end(self, env_ids: torch.Tensor, failed: torch.Tensor) -> None:
+        """Worlds ``env_ids`` finished an episode (``failed``: terminated rather than timed out). Default: none."""
+
+    def log(self) -> dict[str, torch.Tensor]:
+        """Per-step numbers for the training log (keys start with '/'). Default: none."""
+        return {}
+
     def markers(self) -> dict[str, torch.Tensor]:
         """World positions (num_envs, 3) of the task's targets, for rendering. Default: none."""
         return {}
@@ -184,7 +195,7 @@ class FrameEnv:
         terms = self.task.reward()
         reward = torch.stack(list(terms.values())).sum(0) if terms else torch.zeros(self.num_envs, device=self.device)
         terminated = self.fallen() | self.task.terminated()
-        truncated = self.frame_count >= self.max_episode_frames
+        truncated = (self.frame_count >= self.max_episode_frames) | self.task.truncated()
         for hook in self.frame_hooks:
             hook(self)
         return FrameOutput(reward, terminated, truncated, terms)

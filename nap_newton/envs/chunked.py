@@ -96,8 +96,10 @@ class ChunkedEnv:
             if not bool(alive.any()):
                 break
         log = self._episode_log(done, fell)
+        log.update(self.env.task.log())
         ids = done.nonzero(as_tuple=False).squeeze(-1)
         if ids.numel() > 0:
+            self.env.task.on_episode_end(ids, fell[ids])
             self.env.reset(ids)
             self.layer.reset(ids, self.env)
         return ChunkOutput(self.env.observations(), reward, done, time_out, log)
@@ -111,6 +113,7 @@ class ChunkedEnv:
             "/episode/return": self._ep_return[done].mean(),
             "/episode/length_s": (frames * self.env.frame_dt).mean(),
             "/episode/fell": fell[done].float().mean(),
+            "/episode/time_out": (~fell[done]).float().mean(),
         }
         for key, val in self._ep_terms.items():
             log[f"/episode_reward/{key}"] = val[done].mean()

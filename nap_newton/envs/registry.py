@@ -8,6 +8,7 @@ from typing import Any
 from nap_newton.config import ConfigError, from_dict
 from nap_newton.envs.base import Task
 from nap_newton.envs.tasks.stand import StandCfg, StandTask
+from nap_newton.envs.tasks.track import TrackCfg, TrackTask
 
 
 @dataclass(frozen=True)
@@ -18,6 +19,7 @@ class TaskEntry:
 
 TASKS: dict[str, TaskEntry] = {
     "stand": TaskEntry(StandTask, StandCfg),
+    "track": TaskEntry(TrackTask, TrackCfg),
 }
 
 

@@ -1,0 +1,109 @@
+"""Evaluate a tracker: per-clip success, MPJPE (global and root-relative, mm) and jerk over a motion library
+and/or held-out motion files, as JSON. Clips the quality report flags with the task's ``exclude_flags`` are
+left out of the figures, and listed next to them."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--checkpoint", required=True, help="model_N.pt or a run folder")
+    p.add_argument("--config", default=None, help="training YAML (default rsl_configs/track.yaml)")
+    p.add_argument("--library", default=None, help="motion library (default: the config's)")
+    p.add_argument("--files", nargs="*", default=[], help="held-out motion files, evaluated as their own set")
+    p.add_argument("--include-flagged", action="store_true", help="evaluate flagged clips too")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--out", default=None, help="JSON file to write")
+    return p.parse_args(argv)
+
+
+def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: bool) -> dict:
+    from nap_newton.eval.track import eval_config, evaluate_clips, summarise
+    from nap_newton.motion.library import MotionLibrary
+    from nap_newton.motion.quality import library_quality
+    from nap_newton.rl import runner as R
+
+    lib = MotionLibrary(library)
+    left_out = []
+    clips = list(range(lib.num_clips))
+    if not include_flagged and task_cfg.exclude_flags:
+        for q in library_quality(lib):
+            hits = [f for f in q.flags if any(x in f for x in task_cfg.exclude_flags)]
+            if hits:
+                left_out.append({"clip": Path(q.source).stem, "why": hits})
+                clips.remove(q.clip)
+    if not clips:
+        raise ValueError(f"{library}: every clip is flagged {task_cfg.exclude_flags}")
+    cfg, tcfg = eval_config(cfg, task_cfg, library, len(clips))
+    env = R.build_env("track", cfg, tcfg, device)
+    runner = R.make_runner(env, cfg, None, device)
+    runner.load(str(ckpt), map_location=device)
+    rows = evaluate_clips(env, runner.get_inference_policy(device), clips)
+    return {"library": str(library), **summarise(rows), "left_out": left_out, "per_clip": rows}
+
+
+def _no_nan(x):
+    """NaN (e.g. the jerk of a clip nobody tracked) becomes null: JSON has no NaN."""
+    if isinstance(x, float) and x != x:
+        return None
+    if isinstance(x, dict):
+        return {k: _no_nan(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_no_nan(v) for v in x]
+    return x
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from nap_newton.config import ConfigError
+    from nap_newton.rl import runner as R
+
+    try:
+        cfg, task_cfg = R.load_train_cfg("track", args.config)
+        ckpt = R.latest_checkpoint(args.checkpoint)
+    except (ConfigError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    result: dict = {"checkpoint": str(ckpt), "device": args.device}
+    if args.device.startswith("cuda"):
+        import torch
+
+        result["device"] = torch.cuda.get_device_name(torch.device(args.device))
+    try:
+        result["library"] = _evaluate(
+            args.library or task_cfg.motion_library, cfg, task_cfg, ckpt, args.device, args.include_flagged
+        )
+        if args.files:
+            from nap_newton.motion.library import save_library
+            from nap_newton.motion.loaders import load_motion
+
+            with tempfile.TemporaryDirectory() as tmp:
+                held = Path(tmp) / "held_out.npz"
+                save_library([load_motion(f) for f in args.files], held)
+                cfg, task_cfg = R.load_train_cfg("track", args.config)
+                result["held_out"] = _evaluate(str(held), cfg, task_cfg, ckpt, args.device, args.include_flagged)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    for key in ("library", "held_out"):
+        if key in result:
+            r = result[key]
+            print(
+                f"{key}: {r['clips']} clips, success {r['success_rate']:.3f}, MPJPE {r['mpjpe_mm']:.1f} mm "
+                f"(root-relative {r['mpjpe_root_rel_mm']:.1f}), jerk {r['jerk_success_only']:.0f}; "
+                f"left out {len(r['left_out'])}: {', '.join(x['clip'] for x in r['left_out']) or 'none'}"
+            )
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(_no_nan(result), indent=2, allow_nan=False) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,188 @@
+"""``track``: a PHC-style motion tracker. The character follows motion-library clips from reference-state
+initialisation at random clip times; the episode ends at the clip's end (a time-out), on a fall, or when the
+mean body position error exceeds ``max_error`` (a failure). Clips that fail are sampled more often.
+
+Observations: ``policy`` = proprioception (358) + for each future frame in ``future_frames`` the PHC task
+features (576): reference-minus-current body positions (72), rotations (tan-norm of ref * cur^-1, 144),
+linear (72) and angular (72) velocities, and reference body positions (72) and rotations (144) relative to the
+character; all in the character's heading frame. ``critic`` sees the same.
+Reward: w_pos exp(-k_pos mean|dp|^2) + w_rot exp(-k_rot mean angle^2) + w_vel exp(-k_vel mean|dv|^2)
+        + w_ang exp(-k_ang mean|dw|^2), every term in [0, w].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from nap_newton.envs.base import REPO_ROOT, Task
+from nap_newton.geometry.rotations import (
+    heading_angle,
+    quat_conj,
+    quat_mul,
+    quat_rotate,
+    quat_to_axis_angle,
+    quat_to_tan_norm,
+    yaw_quat,
+)
+from nap_newton.humanoid import spec
+from nap_newton.motion.library import MotionLibrary, MotionState
+
+TASK_OBS_PER_FRAME = 72 + 144 + 72 + 72 + 72 + 144  # 576
+
+
+@dataclass
+class TrackCfg:
+    motion_library: str = "runs/motion/cmu.npz"  # build it with scripts/build_motion_library.py
+    exclude_flags: list[str] = field(default_factory=lambda: ["off the ground plane"])  # report flags to skip
+    future_frames: list[int] = field(default_factory=lambda: [1])
+    max_error: float = 0.25  # mean body position error (m) that ends an episode
+    w_pos: float = 0.5
+    w_rot: float = 0.3
+    w_vel: float = 0.1
+    w_ang: float = 0.1
+    k_pos: float = 100.0
+    k_rot: float = 10.0
+    k_vel: float = 0.1
+    k_ang: float = 0.1
+    fail_weight_momentum: float = 0.9  # per-clip failure rate EMA; sampling weight = failure rate + floor
+    fail_weight_floor: float = 0.05
+    start_at_clip_begin: bool = False  # evaluation: start every episode at t = 0
+
+
+def _rel(state_pos, state_rot, root_pos, heading_inv):
+    """Body positions/rotations relative to the character: heading frame, root-centred."""
+    n, b = state_pos.shape[:2]
+    h = heading_inv[:, None].expand(n, b, 4)
+    return quat_rotate(h, state_pos - root_pos[:, None]), quat_mul(h, state_rot)
+
+
+class TrackTask(Task):
+    cfg: TrackCfg
+
+    def __init__(self, cfg: TrackCfg, env) -> None:
+        super().__init__(cfg, env)
+        path = Path(cfg.motion_library)
+        path = path if path.is_absolute() or path.exists() else REPO_ROOT / path
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"motion library {cfg.motion_library} not found; build it first, e.g. "
+                "`python scripts/build_motion_library.py ../shared/motions/cmu --out runs/motion/cmu.npz`"
+            )
+        self.lib = MotionLibrary(path, device=env.device)
+        self.usable = self._usable_clips()
+        n, dev = env.num_envs, env.device
+        self.clip = torch.zeros(n, dtype=torch.long, device=dev)
+        self.t0 = torch.zeros(n, device=dev)
+        self.fail_rate = torch.full((self.lib.num_clips,), 0.5, device=dev)
+        self.error = torch.zeros(n, device=dev)
+        self._ref: MotionState | None = None
+
+    def _usable_clips(self) -> torch.Tensor:
+        """Clips left after dropping those whose quality flags match ``exclude_flags`` (listed on stdout)."""
+        from nap_newton.motion.quality import library_quality
+
+        keep = torch.ones(self.lib.num_clips, dtype=torch.bool)
+        if self.cfg.exclude_flags:
+            left_out = []
+            for q in library_quality(self.lib):
+                if any(x in f for f in q.flags for x in self.cfg.exclude_flags):
+                    keep[q.clip] = False
+                    left_out.append(Path(q.source).stem)
+            if left_out:
+                print(
+                    f"[track] leaving out {len(left_out)} of {self.lib.num_clips} clips flagged "
+                    f"{self.cfg.exclude_flags}: {', '.join(left_out)}"
+                )
+        if not keep.any():
+            raise ValueError(f"{self.lib.path}: every clip is excluded by {self.cfg.exclude_flags}")
+        return keep.to(self.env.device)
+
+    # ----- reference -----
+    def ref_time(self, offset_frames: int = 0) -> torch.Tensor:
+        return self.t0 + (self.env.frame_count + offset_frames).float() * self.env.frame_dt
+
+    def reference(self, offset_frames: int = 0) -> MotionState:
+        return self.lib.state(self.clip, self.ref_time(offset_frames))
+
+    def reset(self, env_ids: torch.Tensor) -> None:
+        n = len(env_ids)
+        weights = (self.fail_rate + self.cfg.fail_weight_floor) * self.usable.float()
+        self.clip[env_ids] = self.lib.sample_clips(n, weights=weights)
+        if self.cfg.start_at_clip_begin:
+            self.t0[env_ids] = 0.0
+        else:
+            self.t0[env_ids] = self.lib.sample_times(self.clip[env_ids], end_margin=0.5)
+        ref = self.lib.state(self.clip[env_ids], self.t0[env_ids])
+        self.scene.reset(
+            env_ids,
+            ref.root_pos,
+            ref.root_rot,
+            ref.dof_pos,
+            root_lin_vel=ref.root_lin_vel,
+            root_ang_vel=ref.root_ang_vel,
+            dof_vel=ref.dof_vel,
+        )
+
+    def on_episode_end(self, env_ids: torch.Tensor, failed: torch.Tensor) -> None:
+        """Update the per-clip failure rates that weight clip sampling."""
+        m = self.cfg.fail_weight_momentum
+        for c, f in zip(self.clip[env_ids].tolist(), failed.float().tolist(), strict=True):
+            self.fail_rate[c] = m * self.fail_rate[c] + (1 - m) * f
+
+    # ----- per frame -----
+    def pre_frame(self) -> None:
+        self._ref = None
+
+    def _current_ref(self) -> MotionState:
+        if self._ref is None:
+            self._ref = self.reference()
+        return self._ref
+
+    def observations(self) -> dict[str, torch.Tensor]:
+        s = self.scene
+        prop = self.env.proprioception()
+        root, heading_inv = s.root_pos, yaw_quat(-heading_angle(s.root_rot))
+        cur_pos, cur_rot = _rel(s.body_pos, s.body_rot, root, heading_inv)
+        n = self.env.num_envs
+        h = heading_inv[:, None].expand(n, spec.NUM_BODIES, 4)
+        feats = [prop]
+        for k in self.cfg.future_frames:
+            ref = self.reference(k)
+            ref_pos, ref_rot = _rel(ref.body_pos, ref.body_rot, root, heading_inv)
+            feats += [
+                (ref_pos - cur_pos).reshape(n, -1),
+                quat_to_tan_norm(quat_mul(ref_rot, quat_conj(cur_rot))).reshape(n, -1),
+                quat_rotate(h, ref.body_lin_vel - s.body_lin_vel).reshape(n, -1),
+                quat_rotate(h, ref.body_ang_vel - s.body_ang_vel).reshape(n, -1),
+                ref_pos.reshape(n, -1),
+                quat_to_tan_norm(ref_rot).reshape(n, -1),
+            ]
+        obs = torch.cat(feats, dim=-1)
+        return {"policy": obs, "critic": obs}
+
+    def reward(self) -> dict[str, torch.Tensor]:
+        s, c = self.scene, self.cfg
+        ref = self._current_ref()
+        dp = ((ref.body_pos - s.body_pos) ** 2).sum(-1).mean(-1)
+        dr = (quat_to_axis_angle(quat_mul(ref.body_rot, quat_conj(s.body_rot))) ** 2).sum(-1).mean(-1)
+        dv = ((ref.body_lin_vel - s.body_lin_vel) ** 2).sum(-1).mean(-1)
+        dw = ((ref.body_ang_vel - s.body_ang_vel) ** 2).sum(-1).mean(-1)
+        self.error = (ref.body_pos - s.body_pos).norm(dim=-1).mean(-1)
+        return {
+            "pos": c.w_pos * torch.exp(-c.k_pos * dp),
+            "rot": c.w_rot * torch.exp(-c.k_rot * dr),
+            "vel": c.w_vel * torch.exp(-c.k_vel * dv),
+            "ang_vel": c.w_ang * torch.exp(-c.k_ang * dw),
+        }
+
+    def terminated(self) -> torch.Tensor:
+        return self.error > self.cfg.max_error
+
+    def truncated(self) -> torch.Tensor:
+        return self.ref_time(1) > self.lib.clip_duration[self.clip]
+
+    def log(self) -> dict[str, torch.Tensor]:
+        return {"/track/mean_error_m": self.error.mean(), "/track/clip_fail_rate": self.fail_rate[self.usable].mean()}

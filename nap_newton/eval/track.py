@@ -1,0 +1,115 @@
+"""Tracking evaluation: every clip once from its start, one world per clip, deterministic policy.
+
+Per clip: success (no termination over the whole clip), MPJPE in mm (global, and root-relative), jerk
+(m/s^3, the metric of ../shared/specs/nap_method.md: third difference of the 24 body positions at 30 fps,
+L2 per body and frame, mean; failed clips excluded from the mean as the paper does), frames tracked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from nap_newton.rl.vecenv import RslRlVecEnv
+
+
+def jerk(body_pos: np.ndarray, fps: float) -> float:
+    """Mean jerk of (T, 24, 3) body positions: ||third forward difference|| * fps^3 over bodies and frames."""
+    if len(body_pos) < 4:
+        return float("nan")
+    d3 = body_pos[3:] - 3 * body_pos[2:-1] + 3 * body_pos[1:-2] - body_pos[:-3]
+    return float(np.linalg.norm(d3, axis=-1).mean() * fps**3)
+
+
+@torch.inference_mode()
+def evaluate_clips(env: RslRlVecEnv, policy, clip_ids: list[int]) -> list[dict]:
+    """Run each clip in ``clip_ids`` in its own world (env.num_envs must equal len(clip_ids))."""
+    fe = env.env.env
+    task = fe.task
+    n = fe.num_envs
+    assert n == len(clip_ids), "one world per clip"
+    ids = torch.arange(n, device=fe.device)
+    task.clip[:] = torch.tensor(clip_ids, device=fe.device)
+    task.t0[:] = 0.0
+    ref = task.lib.state(task.clip, task.t0)
+    fe.scene.reset(
+        ids,
+        ref.root_pos,
+        ref.root_rot,
+        ref.dof_pos,
+        root_lin_vel=ref.root_lin_vel,
+        root_ang_vel=ref.root_ang_vel,
+        dof_vel=ref.dof_vel,
+    )
+    fe.frame_count.zero_()
+    env.env.layer.reset(ids, fe)
+    lengths = (task.lib.clip_length[task.clip] - 1).tolist()
+    active = torch.ones(n, dtype=torch.bool, device=fe.device)
+    failed = torch.zeros(n, dtype=torch.bool, device=fe.device)
+    err_g = [[] for _ in range(n)]
+    err_r = [[] for _ in range(n)]
+    poses = [[] for _ in range(n)]
+    obs = env.get_observations()
+    for _ in range(max(lengths)):
+        obs, _, done, extras = env.step(policy(obs))
+        # the state the frame was judged on is gone after an auto-reset: use the task's last error for the
+        # ending worlds, and the live state for the others
+        s = fe.scene
+        r = task.reference()
+        live = active & ~done.bool()
+        gpos, rpos = s.body_pos, r.body_pos
+        eg = (gpos - rpos).norm(dim=-1).mean(-1)
+        er = ((gpos - gpos[:, :1]) - (rpos - rpos[:, :1])).norm(dim=-1).mean(-1)
+        for i in live.nonzero().flatten().tolist():
+            err_g[i].append(float(eg[i]))
+            err_r[i].append(float(er[i]))
+            poses[i].append(gpos[i].cpu().numpy().copy())
+        ended = active & done.bool()
+        failed |= ended & ~extras["time_outs"].bool()
+        active &= ~ended
+        if not bool(active.any()):
+            break
+    rows = []
+    for i, c in enumerate(clip_ids):
+        p = np.stack(poses[i]) if poses[i] else np.zeros((0, 24, 3))
+        rows.append(
+            {
+                "clip": c,
+                "source": task.lib.sources[c],
+                "frames": lengths[i],
+                "tracked_frames": len(err_g[i]),
+                "success": not bool(failed[i]) and len(err_g[i]) >= lengths[i] - 1,
+                "mpjpe_mm": 1000 * float(np.mean(err_g[i])) if err_g[i] else float("nan"),
+                "mpjpe_root_rel_mm": 1000 * float(np.mean(err_r[i])) if err_r[i] else float("nan"),
+                "jerk": jerk(p, 1.0 / fe.frame_dt),
+            }
+        )
+    return rows
+
+
+def summarise(rows: list[dict]) -> dict:
+    ok = [r for r in rows if r["success"]]
+
+    def mean(key: str, rs: list[dict]) -> float:
+        vals = [r[key] for r in rs if not math.isnan(r[key])]
+        return float(np.mean(vals)) if vals else float("nan")
+
+    return {
+        "clips": len(rows),
+        "success_rate": len(ok) / max(len(rows), 1),
+        "mpjpe_mm": mean("mpjpe_mm", rows),
+        "mpjpe_root_rel_mm": mean("mpjpe_root_rel_mm", rows),
+        "jerk_success_only": mean("jerk", ok),
+        "failed": [Path(r["source"]).stem for r in rows if not r["success"]],
+    }
+
+
+def eval_config(cfg, task_cfg, library: str, num_clips: int):
+    """The tracking config set up for evaluation: every clip from its start, one world per clip."""
+    task_cfg = dataclasses.replace(task_cfg, motion_library=library, start_at_clip_begin=True)
+    cfg.num_envs = num_clips
+    return cfg, task_cfg

@@ -1,0 +1,114 @@
+"""The tracking task: reward peaks on the reference, termination past the error threshold, training and
+evaluation run end to end on a small library built from a synthetic AMASS clip."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from nap_newton.motion.amass import load_amass
+from nap_newton.motion.library import save_library
+from nap_newton.motion.retarget import ground, mirror, resample
+from nap_newton.rl.runner import build_env, load_train_cfg
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("lib")
+    frames = 90
+    poses = np.zeros((frames, 72))
+    poses[:, 0:3] = [np.pi / 2, 0.0, 0.0]
+    poses[:, 3 * 18 + 1] = np.linspace(0.0, 1.0, frames)  # raise the left forearm slowly
+    trans = np.zeros((frames, 3))
+    trans[:, 2] = 0.9
+    np.savez(tmp / "slow_poses.npz", poses=poses, trans=trans, mocap_framerate=np.array(30.0))
+    clip = ground(resample(load_amass(tmp / "slow_poses.npz")))
+    path = tmp / "lib.npz"
+    save_library([clip, mirror(clip)], path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def env(library):
+    cfg, tcfg = load_train_cfg("track")
+    cfg.num_envs = 3
+    tcfg = dataclasses.replace(tcfg, motion_library=str(library))
+    return build_env("track", cfg, tcfg, "cpu")
+
+
+def _to_reference(fe, offset=None):
+    task = fe.task
+    ref = task.reference()
+    root = ref.root_pos.clone() if offset is None else ref.root_pos + offset
+    fe.scene.reset(
+        torch.arange(fe.num_envs),
+        root,
+        ref.root_rot,
+        ref.dof_pos,
+        root_lin_vel=ref.root_lin_vel,
+        root_ang_vel=ref.root_ang_vel,
+        dof_vel=ref.dof_vel,
+    )
+
+
+def test_reward_highest_on_reference_and_falls_with_error(env):
+    fe = env.env.env
+    task = fe.task
+    rewards = []
+    for dx in (0.0, 0.05, 0.15):
+        _to_reference(fe, torch.tensor([[dx, 0.0, 0.0]]).repeat(3, 1))
+        task.pre_frame()
+        rewards.append(torch.stack(list(task.reward().values())).sum(0))
+    assert (rewards[0] > 0.99).all(), rewards[0]  # every term at its maximum on the reference
+    assert (rewards[1] < rewards[0]).all() and (rewards[2] < rewards[1]).all()
+
+
+def test_termination_past_error_threshold(env):
+    fe = env.env.env
+    task = fe.task
+    for dx, expect in ((0.2, False), (0.3, True)):
+        _to_reference(fe, torch.tensor([[dx, 0.0, 0.0]]).repeat(3, 1))
+        task.pre_frame()
+        task.reward()
+        assert bool(task.terminated().all()) == expect, (dx, task.error)
+
+
+def test_observation_layout(env):
+    obs = env.get_observations()
+    assert obs["policy"].shape == (3, 358 + 576)
+
+
+def test_train_two_iterations_then_evaluate(library, tmp_path):
+    from nap_newton.cli.eval_track import main as eval_main
+    from nap_newton.cli.train import main as train_main
+
+    cfg_path = tmp_path / "track.yaml"
+    text = (load_train_cfg.__globals__["CONFIG_DIR"] / "track.yaml").read_text()
+    cfg_path.write_text(text.replace("motion_library: runs/motion/cmu.npz", f"motion_library: {library}"))
+    run = tmp_path / "run"
+    assert (
+        train_main(
+            [
+                "--task",
+                "track",
+                "--config",
+                str(cfg_path),
+                "--num-envs",
+                "4",
+                "--max-iterations",
+                "2",
+                "--run-dir",
+                str(run),
+            ]
+        )
+        == 0
+    )
+    out = tmp_path / "eval.json"
+    assert eval_main(["--checkpoint", str(run), "--config", str(cfg_path), "--out", str(out)]) == 0
+    res = json.loads(out.read_text())["library"]
+    assert res["clips"] == 2 and 0.0 <= res["success_rate"] <= 1.0
+    assert len(res["per_clip"]) == 2 and all(r["mpjpe_mm"] is not None for r in res["per_clip"])
