@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 
 import pytest
@@ -87,6 +88,24 @@ def test_fall_termination_fires(vec):
     assert out.terminated[1] and not out.terminated[2:].any()
 
 
+@contextlib.contextmanager
+def _frame_rewards(fe):
+    """Collect every frame's reward that the chunked env sees, by spying on the frame step."""
+    seen: list[torch.Tensor] = []
+    real_step = fe.step_frame
+
+    def spy(targets):
+        out = real_step(targets)
+        seen.append(out.reward.clone())
+        return out
+
+    fe.step_frame = spy
+    try:
+        yield seen
+    finally:
+        del fe.step_frame
+
+
 class _Recorder(IdentityLayer):
     def __init__(self, chunk: int) -> None:
         super().__init__(chunk)
@@ -101,19 +120,8 @@ def test_chunk_of_four_gives_discounted_sum_of_frame_rewards(vec):
     fe.reset(torch.arange(4))
     layer = _Recorder(chunk=4)
     chunked = ChunkedEnv(fe, layer, gamma=0.9)
-    frame_rewards = []
-    real_step = fe.step_frame
-
-    def spy(targets):
-        out = real_step(targets)
-        frame_rewards.append(out.reward.clone())
-        return out
-
-    fe.step_frame = spy
-    try:
+    with _frame_rewards(fe) as frame_rewards:
         out = chunked.step(torch.zeros(4, spec.NUM_DOFS))
-    finally:
-        del fe.step_frame
     assert len(frame_rewards) == 4 and len(layer.seen) == 4  # four frames, each state handed back
     expect = sum(0.9**i * r for i, r in enumerate(frame_rewards))
     torch.testing.assert_close(out.reward, expect)
@@ -127,19 +135,8 @@ def test_chunk_stops_accumulating_at_termination(vec):
         torch.tensor([2]), torch.tensor([[0.0, 0.0, 0.12]]), torch.tensor([[0.0, 0.0, 0.0, 1.0]]), torch.zeros(1, 69)
     )
     chunked = ChunkedEnv(fe, IdentityLayer(chunk=4), gamma=0.9)
-    first = []
-    real_step = fe.step_frame
-
-    def spy(targets):
-        out = real_step(targets)
-        first.append(out.reward.clone())
-        return out
-
-    fe.step_frame = spy
-    try:
+    with _frame_rewards(fe) as first:
         out = chunked.step(torch.zeros(4, spec.NUM_DOFS))
-    finally:
-        del fe.step_frame
     assert out.done.tolist() == [False, False, True, False] and not out.time_out[2]
     torch.testing.assert_close(out.reward[2], first[0][2])  # only the frame it terminated in counts
     assert fe.frame_count[2] == 0  # reset at the chunk's end

@@ -33,18 +33,7 @@ def evaluate_clips(env: RslRlVecEnv, policy, clip_ids: list[int]) -> list[dict]:
     n = fe.num_envs
     assert n == len(clip_ids), "one world per clip"
     ids = torch.arange(n, device=fe.device)
-    task.clip[:] = torch.tensor(clip_ids, device=fe.device)
-    task.t0[:] = 0.0
-    ref = task.lib.state(task.clip, task.t0)
-    fe.scene.reset(
-        ids,
-        ref.root_pos,
-        ref.root_rot,
-        ref.dof_pos,
-        root_lin_vel=ref.root_lin_vel,
-        root_ang_vel=ref.root_ang_vel,
-        dof_vel=ref.dof_vel,
-    )
+    task.reset_to(ids, torch.tensor(clip_ids, device=fe.device), torch.zeros(n, device=fe.device))
     fe.frame_count.zero_()
     env.env.layer.reset(ids, fe)
     lengths = (task.lib.clip_length[task.clip] - 1).tolist()

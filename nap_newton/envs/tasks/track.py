@@ -110,12 +110,18 @@ class TrackTask(Task):
     def reset(self, env_ids: torch.Tensor) -> None:
         n = len(env_ids)
         weights = (self.fail_rate + self.cfg.fail_weight_floor) * self.usable.float()
-        self.clip[env_ids] = self.lib.sample_clips(n, weights=weights)
+        clips = self.lib.sample_clips(n, weights=weights)
         if self.cfg.start_at_clip_begin:
-            self.t0[env_ids] = 0.0
+            times = torch.zeros(n, device=self.env.device)
         else:
-            self.t0[env_ids] = self.lib.sample_times(self.clip[env_ids], end_margin=0.5)
-        ref = self.lib.state(self.clip[env_ids], self.t0[env_ids])
+            times = self.lib.sample_times(clips, end_margin=0.5)
+        self.reset_to(env_ids, clips, times)
+
+    def reset_to(self, env_ids: torch.Tensor, clips: torch.Tensor, times: torch.Tensor) -> None:
+        """Reference-state initialisation: worlds ``env_ids`` take the state of ``clips`` at ``times``."""
+        self.clip[env_ids] = clips
+        self.t0[env_ids] = times
+        ref = self.lib.state(clips, times)
         self.scene.reset(
             env_ids,
             ref.root_pos,
