@@ -108,7 +108,18 @@ def test_train_two_iterations_then_evaluate(library, tmp_path):
         == 0
     )
     out = tmp_path / "eval.json"
-    assert eval_main(["--checkpoint", str(run), "--config", str(cfg_path), "--out", str(out)]) == 0
+    assert (
+        eval_main(
+            ["--checkpoint", str(run), "--config", str(cfg_path), "--out", str(out), "--record", str(tmp_path / "traj")]
+        )
+        == 0
+    )
     res = json.loads(out.read_text())["library"]
     assert res["clips"] == 2 and 0.0 <= res["success_rate"] <= 1.0
     assert len(res["per_clip"]) == 2 and all(r["mpjpe_mm"] is not None for r in res["per_clip"])
+    from nap_newton.render.trajectory import Trajectory
+
+    sim = Trajectory.load(tmp_path / "traj/000_slow_poses_sim.npz")
+    ref = Trajectory.load(tmp_path / "traj/000_slow_poses_ref.npz")
+    assert (tmp_path / "traj/001_slow_poses_mirror_sim.npz").is_file()
+    assert sim.num_frames == ref.num_frames == res["per_clip"][0]["tracked_frames"]

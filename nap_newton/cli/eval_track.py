@@ -20,10 +20,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--include-flagged", action="store_true", help="evaluate flagged clips too")
     p.add_argument("--device", default="cpu")
     p.add_argument("--out", default=None, help="JSON file to write")
+    p.add_argument("--record", default=None, help="folder for per-clip simulated and reference trajectories")
     return p.parse_args(argv)
 
 
-def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: bool) -> dict:
+def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: bool, record=None) -> dict:
     from nap_newton.eval.track import eval_config, evaluate_clips, summarise
     from nap_newton.motion.library import MotionLibrary
     from nap_newton.motion.quality import library_quality
@@ -44,7 +45,7 @@ def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: b
     env = R.build_env("track", cfg, tcfg, device)
     runner = R.make_runner(env, cfg, None, device)
     runner.load(str(ckpt), map_location=device)
-    rows = evaluate_clips(env, runner.get_inference_policy(device), clips)
+    rows = evaluate_clips(env, runner.get_inference_policy(device), clips, record)
     return {"library": str(library), **summarise(rows), "left_out": left_out, "per_clip": rows}
 
 
@@ -77,7 +78,13 @@ def main(argv: list[str] | None = None) -> int:
         result["device"] = torch.cuda.get_device_name(torch.device(args.device))
     try:
         result["library"] = _evaluate(
-            args.library or task_cfg.motion_library, cfg, task_cfg, ckpt, args.device, args.include_flagged
+            args.library or task_cfg.motion_library,
+            cfg,
+            task_cfg,
+            ckpt,
+            args.device,
+            args.include_flagged,
+            args.record,
         )
         if args.files:
             from nap_newton.motion.library import save_library
@@ -87,7 +94,15 @@ def main(argv: list[str] | None = None) -> int:
                 held = Path(tmp) / "held_out.npz"
                 save_library([load_motion(f) for f in args.files], held)
                 cfg, task_cfg = R.load_train_cfg("track", args.config)
-                result["held_out"] = _evaluate(str(held), cfg, task_cfg, ckpt, args.device, args.include_flagged)
+                result["held_out"] = _evaluate(
+                    str(held),
+                    cfg,
+                    task_cfg,
+                    ckpt,
+                    args.device,
+                    args.include_flagged,
+                    Path(args.record) / "held_out" if args.record else None,
+                )
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -26,8 +26,10 @@ def jerk(body_pos: np.ndarray, fps: float) -> float:
 
 
 @torch.inference_mode()
-def evaluate_clips(env: RslRlVecEnv, policy, clip_ids: list[int]) -> list[dict]:
-    """Run each clip in ``clip_ids`` in its own world (env.num_envs must equal len(clip_ids))."""
+def evaluate_clips(env: RslRlVecEnv, policy, clip_ids: list[int], record: str | Path | None = None) -> list[dict]:
+    """Run each clip in ``clip_ids`` in its own world (env.num_envs must equal len(clip_ids)). With ``record``,
+    every clip's simulated and reference body transforms are saved there as trajectory files
+    (``<index>_<clip>[_mirror]_sim.npz`` and ``..._ref.npz``) for side-by-side rendering."""
     fe = env.env.env
     task = fe.task
     n = fe.num_envs
@@ -42,6 +44,8 @@ def evaluate_clips(env: RslRlVecEnv, policy, clip_ids: list[int]) -> list[dict]:
     err_g = [[] for _ in range(n)]
     err_r = [[] for _ in range(n)]
     poses = [[] for _ in range(n)]
+    rots = [[] for _ in range(n)]
+    refs = [[] for _ in range(n)]
     obs = env.get_observations()
     for _ in range(max(lengths)):
         obs, _, done, extras = env.step(policy(obs))
@@ -57,11 +61,27 @@ def evaluate_clips(env: RslRlVecEnv, policy, clip_ids: list[int]) -> list[dict]:
             err_g[i].append(float(eg[i]))
             err_r[i].append(float(er[i]))
             poses[i].append(gpos[i].cpu().numpy().copy())
+            if record is not None:
+                rots[i].append(s.body_rot[i].cpu().numpy().copy())
+                refs[i].append((r.body_pos[i].cpu().numpy().copy(), r.body_rot[i].cpu().numpy().copy()))
         ended = active & done.bool()
         failed |= ended & ~extras["time_outs"].bool()
         active &= ~ended
         if not bool(active.any()):
             break
+    if record is not None:
+        from nap_newton.render.trajectory import Trajectory
+
+        fps = 1.0 / fe.frame_dt
+        for i, c in enumerate(clip_ids):
+            if poses[i]:
+                name = f"{c:03d}_{Path(task.lib.sources[c]).stem}{'_mirror' if task.lib.mirrored[c] else ''}"
+                Trajectory(np.stack(poses[i]), np.stack(rots[i]), fps, label=f"{name} sim").save(
+                    Path(record) / f"{name}_sim.npz"
+                )
+                Trajectory(
+                    np.stack([p for p, _ in refs[i]]), np.stack([q for _, q in refs[i]]), fps, label=f"{name} reference"
+                ).save(Path(record) / f"{name}_ref.npz")
     rows = []
     for i, c in enumerate(clip_ids):
         p = np.stack(poses[i]) if poses[i] else np.zeros((0, 24, 3))
