@@ -1,4 +1,8 @@
-"""Train a task with rsl-rl's OnPolicyRunner; logs (tensorboard) and checkpoints go under runs/<task>/<time>/."""
+"""Train a task with rsl-rl's OnPolicyRunner; logs (tensorboard) and checkpoints go under runs/<task>/<time>/.
+
+Several GPUs: `torchrun --nproc-per-node G scripts/train.py --task T --device cuda` runs one simulator and one
+learner per rank on cuda:LOCAL_RANK with seed + rank; gradients are averaged by rsl-rl's multi-GPU mode and
+rank 0 alone writes logs and checkpoints. With --device cpu the ranks use gloo (for tests)."""
 
 from __future__ import annotations
 
@@ -14,7 +18,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--task", required=True, help=f"one of: {', '.join(sorted(TASKS))}")
     p.add_argument("--config", default=None, help="training YAML (default rsl_configs/<task>.yaml)")
-    p.add_argument("--device", default="cpu", help="cpu or cuda:N (simulation and learning)")
+    p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (under torchrun: cuda -> cuda:LOCAL_RANK)")
     p.add_argument("--num-envs", type=int, default=None, help="parallel worlds (default from the config)")
     p.add_argument("--max-iterations", type=int, default=None, help="PPO iterations to run (default from the config)")
     p.add_argument("--resume", default=None, help="run directory or checkpoint to continue from")
@@ -50,18 +54,33 @@ def main(argv: list[str] | None = None) -> int:
         run_dir = Path(args.run_dir) if args.run_dir else ckpt.parent
     else:
         run_dir = Path(args.run_dir) if args.run_dir else R.RUNS_DIR / args.task / time.strftime("%Y-%m-%d_%H-%M-%S")
+    rank, local_rank, world = R.distributed_rank()
+    device = args.device
+    if world > 1 and device.startswith("cuda"):
+        device = f"cuda:{local_rank}"
+    cfg.seed += rank  # different experience per rank, the same initial parameters (rank 0's, broadcast)
     R.seed_everything(cfg.seed)
-    print(f"[train] task={args.task} device={args.device} envs={cfg.num_envs} iterations={iterations} dir={run_dir}")
-    env = R.build_env(args.task, cfg, task_cfg, args.device)
-    runner = R.make_runner(env, cfg, run_dir, args.device)
+    print(
+        f"[train] task={args.task} device={device} envs={cfg.num_envs} iterations={iterations} dir={run_dir}"
+        + (f" rank={rank}/{world}" if world > 1 else "")
+    )
+    env = R.build_env(args.task, cfg, task_cfg, device)
+    runner = R.make_runner(env, cfg, run_dir, device)
     if ckpt is not None:
         R.load_checkpoint(runner, ckpt)
         print(f"[train] resumed from {ckpt} at iteration {runner.current_learning_iteration}")
     t0 = time.monotonic()
     done = R.train(runner, iterations, cfg.runner.save_interval, args.max_minutes, run_dir)
-    print(
-        f"[train] {done} iterations in {time.monotonic() - t0:.1f} s; last checkpoint: {R.latest_checkpoint(run_dir)}"
-    )
+    if world > 1:
+        same = runner.parameters_in_sync()
+        print(f"[train] rank {rank}: parameters identical across {world} ranks: {same}")
+        if not same:
+            return 1
+    if rank == 0:
+        print(
+            f"[train] {done} iterations in {time.monotonic() - t0:.1f} s; "
+            f"last checkpoint: {R.latest_checkpoint(run_dir)}"
+        )
     return 0
 
 

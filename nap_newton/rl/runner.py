@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import random
 import re
 import time
@@ -70,8 +71,47 @@ def rsl_dict(cfg: TrainCfg) -> dict[str, Any]:
     return d
 
 
-def make_runner(env: RslRlVecEnv, cfg: TrainCfg, log_dir: str | Path | None, device: str) -> OnPolicyRunner:
-    return OnPolicyRunner(env, rsl_dict(cfg), log_dir=None if log_dir is None else str(log_dir), device=device)
+class Runner(OnPolicyRunner):
+    """rsl-rl's OnPolicyRunner; under torchrun on the CPU it uses gloo where rsl-rl hard-codes NCCL (which
+    needs CUDA), so the multi-process mode can be exercised and tested without GPUs. On CUDA it is unchanged."""
+
+    def _configure_multi_gpu(self) -> None:
+        world = int(os.getenv("WORLD_SIZE", "1"))
+        if world <= 1 or str(self.device).startswith("cuda"):
+            super()._configure_multi_gpu()
+            return
+        self.gpu_world_size, self.is_distributed = world, True
+        self.gpu_local_rank = int(os.getenv("LOCAL_RANK", "0"))
+        self.gpu_global_rank = int(os.getenv("RANK", "0"))
+        self.cfg["multi_gpu"] = {
+            "global_rank": self.gpu_global_rank,
+            "local_rank": self.gpu_local_rank,
+            "world_size": world,
+        }
+        if not torch.distributed.is_initialized():
+            torch.distributed.init_process_group(backend="gloo", rank=self.gpu_global_rank, world_size=world)
+
+    def parameters_in_sync(self) -> bool:
+        """True when every rank holds the same actor and critic parameters (a cheap all-reduce check)."""
+        if not self.is_distributed:
+            return True
+        flat = torch.cat(
+            [p.detach().flatten() for p in self.alg.get_policy().parameters()]
+            + [p.detach().flatten() for p in self.alg.critic.parameters()]
+        )
+        lo, hi = flat.clone(), flat.clone()
+        torch.distributed.all_reduce(lo, op=torch.distributed.ReduceOp.MIN)
+        torch.distributed.all_reduce(hi, op=torch.distributed.ReduceOp.MAX)
+        return bool(torch.equal(lo, hi))
+
+
+def distributed_rank() -> tuple[int, int, int]:
+    """(global rank, local rank, world size) from torchrun's environment; (0, 0, 1) without it."""
+    return int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0")), int(os.getenv("WORLD_SIZE", "1"))
+
+
+def make_runner(env: RslRlVecEnv, cfg: TrainCfg, log_dir: str | Path | None, device: str) -> Runner:
+    return Runner(env, rsl_dict(cfg), log_dir=None if log_dir is None else str(log_dir), device=device)
 
 
 _CKPT = re.compile(r"model_(\d+)\.pt$")
