@@ -121,7 +121,11 @@ class FrameEnv:
             from nap_newton.terrain.spec import load_terrain_cfg
 
             self.terrain = generate(load_terrain_cfg(_resolve(cfg.terrain)), cfg.terrain_seed)
-            scene_cfg = dataclasses.replace(cfg.scene, ground_plane=False)
+            # heightfield pairs need more contact slots per world: mujoco-warp asks for >= 217 with the
+            # spec's geoms, and raises nconmax itself with a warning when it is smaller
+            scene_cfg = dataclasses.replace(
+                cfg.scene, ground_plane=False, nconmax=max(cfg.scene.nconmax, 256), njmax=max(cfg.scene.njmax, 1024)
+            )
             friction = cfg.scene.humanoid.friction
             self.scene = Scene(scene_cfg, add_static=lambda b: add_terrain(b, self.terrain, friction))
             self.sensor = TerrainSensor(self.terrain, self.num_envs, cfg.scene.device)
