@@ -327,3 +327,11 @@ def test_build_script_names_bad_file(tmp_path):
         timeout=120,
     )
     assert r.returncode == 2 and "bad.bvh" in r.stderr and "Xrotaton" in r.stderr
+
+
+def test_bvh_missing_bones_for_the_map_names_file_and_joint(tmp_path):
+    (tmp_path / "short.bvh").write_text(_BVH)
+    with pytest.raises(MotionFormatError) as e:
+        load_motion(tmp_path / "short.bvh", bone_map="cmu_bvh")
+    msg = str(e.value)
+    assert "short.bvh" in msg and "is not in the skeleton" in msg and "Hips, Knee" in msg
