@@ -49,7 +49,9 @@ actor:
   obs_normalization: true
   distribution_cfg:
     class_name: GaussianDistribution
-    init_std: 0.05
+    # Per-frame noise on PD targets is violent (x pi per hinge at 30 Hz). Measured on the CPU, 32 worlds, 8 s:
+    # zero actions keep episodes 4.65 s long on average, noise std 0.02 -> 1.97 s, 0.05 -> 1.17 s.
+    init_std: 0.02
 critic:
   class_name: MLPModel
   hidden_dims: [512, 256, 128]
