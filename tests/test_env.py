@@ -139,4 +139,5 @@ def test_chunk_stops_accumulating_at_termination(vec):
         out = chunked.step(torch.zeros(4, spec.NUM_DOFS))
     assert out.done.tolist() == [False, False, True, False] and not out.time_out[2]
     torch.testing.assert_close(out.reward[2], first[0][2])  # only the frame it terminated in counts
+    assert float(out.log["/episode/length_s"]) == pytest.approx(1 / 30)  # ended in its first frame
     assert fe.frame_count[2] == 0  # reset at the chunk's end

@@ -79,6 +79,7 @@ class ChunkedEnv:
         time_out = torch.zeros(n, dtype=torch.bool, device=dev)
         fell = torch.zeros(n, dtype=torch.bool, device=dev)
         alive = torch.ones(n, dtype=torch.bool, device=dev)
+        end_frame = self.env.frame_count.clone()  # frame at which each world's episode ended (if it did)
         self.layer.begin_chunk(actions, self.env)
         for i in range(self.chunk):
             out = self.env.step_frame(self.layer.frame_targets(i, self.env))
@@ -91,11 +92,12 @@ class ChunkedEnv:
             fell |= alive & out.terminated
             time_out |= alive & out.truncated & ~out.terminated
             done |= ended
+            end_frame = torch.where(ended, self.env.frame_count, end_frame)
             self.layer.observe_frame(self.env, alive)
             alive &= ~ended
             if not bool(alive.any()):
                 break
-        log = self._episode_log(done, fell)
+        log = self._episode_log(done, fell, end_frame)
         log.update(self.env.task.log())
         ids = done.nonzero(as_tuple=False).squeeze(-1)
         if ids.numel() > 0:
@@ -104,11 +106,11 @@ class ChunkedEnv:
             self.layer.reset(ids, self.env)
         return ChunkOutput(self.env.observations(), reward, done, time_out, log)
 
-    def _episode_log(self, done: torch.Tensor, fell: torch.Tensor) -> dict[str, torch.Tensor]:
+    def _episode_log(self, done: torch.Tensor, fell: torch.Tensor, end_frame: torch.Tensor) -> dict[str, torch.Tensor]:
         """Means over the episodes that ended in this step (per-frame reward terms summed over each episode)."""
         if not bool(done.any()):
             return {}
-        frames = self.env.frame_count[done].float().clamp_min(1.0)
+        frames = end_frame[done].float().clamp_min(1.0)
         log = {
             "/episode/return": self._ep_return[done].mean(),
             "/episode/length_s": (frames * self.env.frame_dt).mean(),
