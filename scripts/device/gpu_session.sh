@@ -15,7 +15,8 @@ minutes=${2:-8}
 out=${OUT:-/tmp/out}
 mkdir -p "$out"
 case "$stage" in bench|stand|track) ;; *) echo "unknown stage '$stage' (bench | stand | track)" >&2; exit 2 ;; esac
-if [ ! -d .dev/site/warp ]; then
+dev=${DEVICE:-cuda:0}; envs=${NUM_ENVS:-4096}; episodes=${EPISODES:-1000}  # overridable for a CPU smoke test
+if ! python3 -c "import warp, newton, rsl_rl" 2>/dev/null && [ ! -d .dev/site/warp ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --target .dev/site .dev/warp_lang-*.whl .dev/whl/*.whl
 fi
 export PYTHONPATH="$PWD/.dev/site:$PWD" WARP_CACHE_PATH="$PWD/.dev/wcache" PYTHONUNBUFFERED=1
@@ -23,20 +24,21 @@ export PYTHONPATH="$PWD/.dev/site:$PWD" WARP_CACHE_PATH="$PWD/.dev/wcache" PYTHO
 if [ -f .dev/wcache.tgz ] && [ ! -d .dev/wcache ]; then tar xzf .dev/wcache.tgz -C .dev; fi
 case "$stage" in
   bench)
-    python3 scripts/bench_sim.py --device cuda:0 --steps 200 --repeats 3 2>&1 | grep -v '^Module' | tee "$out/bench_sim.log"
-    python3 scripts/bench_heightmap.py --device cuda:0 2>&1 | grep -v '^Module' | tee "$out/bench_heightmap.log"
+    python3 scripts/bench_sim.py --device "$dev" --steps 200 --repeats 3 2>&1 | grep -v '^Module' | tee "$out/bench_sim.log"
+    python3 scripts/bench_heightmap.py --device "$dev" 2>&1 | grep -v '^Module' | tee "$out/bench_heightmap.log"
     cp docs/results/sim_throughput.json docs/results/heightmap_cost.json docs/benchmarks.md "$out/" ;;
   stand)
     resume=(); [ -d runs/stand/gpu ] && resume=(--resume runs/stand/gpu)
-    python3 scripts/train.py --task stand --device cuda:0 --num-envs 4096 --max-iterations 100000 \
+    python3 scripts/train.py --task stand --device "$dev" --num-envs "$envs" --max-iterations 100000 \
       --max-minutes "$minutes" --run-dir runs/stand/gpu "${resume[@]}" 2>&1 | grep -E '^\[train\]|Mean episode length|Mean reward' | tee "$out/train.log"
-    python3 scripts/play.py --task stand --checkpoint runs/stand/gpu --device cuda:0 --episodes 1000 --num-envs 1000 \
+    python3 scripts/play.py --task stand --checkpoint runs/stand/gpu --device "$dev" --episodes "$episodes" \
+      --num-envs "$episodes" \
       --out docs/results/stand_eval.json --record "$out/stand_rollout.npz" --record-seconds 6 | tail -12
     cp docs/results/stand_eval.json "$out/"
     cp "$(ls -t runs/stand/gpu/model_*.pt | head -1)" "$out/" ;;
   track)
     resume=(); [ -d runs/track/gpu ] && resume=(--resume runs/track/gpu)
-    python3 scripts/train.py --task track --device cuda:0 --num-envs 4096 --max-iterations 100000 \
+    python3 scripts/train.py --task track --device "$dev" --num-envs "$envs" --max-iterations 100000 \
       --max-minutes "$minutes" --run-dir runs/track/gpu "${resume[@]}" 2>&1 | grep -E '^\[train\]|/track/|Mean episode length' | tee "$out/train.log"
     cp "$(ls -t runs/track/gpu/model_*.pt | head -1)" "$out/" ;;
 esac
