@@ -38,3 +38,17 @@ def test_train_two_iterations_checkpoint_reloads_and_acts_identically(tmp_path):
     rc = train_main(["--task", "stand", "--num-envs", "4", "--max-iterations", "1", "--resume", str(run)])
     assert rc == 0
     assert latest_checkpoint(run).name == "model_2.pt"
+
+
+def test_actor_output_init_scale_starts_near_zero_action():
+    cfg, tcfg = stand_cfg(num_envs=2)
+    env = build_env("stand", cfg, tcfg, "cpu")
+    obs = env.get_observations()
+    out = {}
+    for scale in (None, 0.01):
+        cfg.actor_output_init_scale = scale
+        torch.manual_seed(0)
+        runner = make_runner(env, cfg, None, "cpu")
+        with torch.inference_mode():
+            out[scale] = runner.get_inference_policy("cpu")(obs).abs().mean()
+    assert out[0.01] < 0.05 * out[None]

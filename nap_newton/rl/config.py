@@ -65,6 +65,9 @@ class TrainCfg:
     num_envs: int = 16
     max_iterations: int = 100
     chunk: int = 1  # frames per MDP step for the action layer
+    # Scale of the actor's output layer at initialisation (None: rsl-rl's default). Small values start the
+    # policy near action 0, which for PD targets is the standing pose rather than a random offset from it.
+    actor_output_init_scale: float | None = None
     env: EnvCfg = field(default_factory=EnvCfg)
     task: dict[str, Any] = field(default_factory=dict)  # validated against the task's own dataclass
     runner: RunnerCfg = field(default_factory=RunnerCfg)

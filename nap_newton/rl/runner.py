@@ -111,7 +111,13 @@ def distributed_rank() -> tuple[int, int, int]:
 
 
 def make_runner(env: RslRlVecEnv, cfg: TrainCfg, log_dir: str | Path | None, device: str) -> Runner:
-    return Runner(env, rsl_dict(cfg), log_dir=None if log_dir is None else str(log_dir), device=device)
+    runner = Runner(env, rsl_dict(cfg), log_dir=None if log_dir is None else str(log_dir), device=device)
+    if cfg.actor_output_init_scale is not None:
+        last = [m for m in runner.alg.get_policy().modules() if isinstance(m, torch.nn.Linear)][-1]
+        with torch.no_grad():
+            last.weight.mul_(cfg.actor_output_init_scale)
+            last.bias.mul_(cfg.actor_output_init_scale)
+    return runner
 
 
 _CKPT = re.compile(r"model_(\d+)\.pt$")
