@@ -120,3 +120,17 @@ def quat_to_axis_angle(q: torch.Tensor) -> torch.Tensor:
     angle = 2.0 * torch.atan2(s, q[..., 3:])
     scale = torch.where(s > 1e-8, angle / s.clamp_min(1e-12), torch.full_like(s, 2.0))
     return q[..., :3] * scale
+
+
+def quat_slerp(q0: torch.Tensor, q1: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """Shortest-path spherical interpolation; ``t`` broadcasts as (..., 1)."""
+    dot = (q0 * q1).sum(-1, keepdim=True)
+    q1 = torch.where(dot < 0, -q1, q1)
+    dot = dot.abs().clamp(max=1.0)
+    theta = torch.acos(dot)
+    s = torch.sin(theta)
+    small = s < 1e-6
+    safe = torch.where(small, torch.ones_like(s), s)
+    w0 = torch.where(small, 1 - t, torch.sin((1 - t) * theta) / safe)
+    w1 = torch.where(small, t, torch.sin(t * theta) / safe)
+    return quat_normalize(w0 * q0 + w1 * q1)

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from nap_newton.geometry.rotations import quat_conj, quat_mul, quat_normalize, quat_to_axis_angle
+from nap_newton.geometry.rotations import quat_conj, quat_mul, quat_slerp, quat_to_axis_angle
 from nap_newton.motion.retarget import HumanoidClip, clip_fk
 
 FORMAT_VERSION = 1
@@ -106,18 +106,6 @@ class MotionState:
         return self.body_ang_vel[:, 0]
 
 
-def _slerp(q0: torch.Tensor, q1: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    dot = (q0 * q1).sum(-1, keepdim=True)
-    q1 = torch.where(dot < 0, -q1, q1)
-    dot = dot.abs().clamp(max=1.0)
-    theta = torch.acos(dot)
-    s = torch.sin(theta)
-    small = s < 1e-6
-    w0 = torch.where(small, 1 - t, torch.sin((1 - t) * theta) / torch.where(small, torch.ones_like(s), s))
-    w1 = torch.where(small, t, torch.sin(t * theta) / torch.where(small, torch.ones_like(s), s))
-    return quat_normalize(w0 * q0 + w1 * q1)
-
-
 class MotionLibrary:
     """A loaded library on one torch device."""
 
@@ -185,5 +173,5 @@ class MotionLibrary:
         for k, v in self.frames.items():
             x0, x1 = v[g0], v[g1]
             w = a.view(-1, *([1] * (x0.dim() - 1)))
-            out[k] = _slerp(x0, x1, w) if k in ("root_rot", "body_rot") else (1 - w) * x0 + w * x1
+            out[k] = quat_slerp(x0, x1, w) if k in ("root_rot", "body_rot") else (1 - w) * x0 + w * x1
         return MotionState(**out)

@@ -20,7 +20,15 @@ import numpy as np
 import torch
 import yaml
 
-from nap_newton.geometry.rotations import quat_conj, quat_mul, quat_normalize, quat_rotate
+from nap_newton.geometry.rotations import (
+    euler_xyz_to_quat,
+    quat_conj,
+    quat_mul,
+    quat_normalize,
+    quat_rotate,
+    quat_slerp,
+    quat_to_matrix,
+)
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import humanoid_fk, lowest_points
 from nap_newton.motion.skeleton import MotionFormatError, SkeletonMotion
@@ -131,15 +139,20 @@ def quat_to_euler_xyz(q: np.ndarray) -> np.ndarray:
     r12 = 2 * (y * z - w * x)
     r22 = 1 - 2 * (x * x + y * y)
     one = np.stack((np.arctan2(-r12, r22), np.arcsin(np.clip(r02, -1.0, 1.0)), np.arctan2(-r01, r00)), -1)
-    other = one + np.array([np.pi, 0.0, np.pi])
-    other[..., 1] = np.pi - one[..., 1]
-    other = (other + np.pi) % (2 * np.pi) - np.pi
+    other = _other_branch(one)
     pick = np.abs(other).sum(-1, keepdims=True) < np.abs(one).sum(-1, keepdims=True)
     return np.where(pick, other, one)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _other_branch(one: np.ndarray) -> np.ndarray:
+    """The second X-Y-Z triple of the same rotation: (a + pi, pi - b, c + pi), wrapped."""
+    other = one + np.array([np.pi, 0.0, np.pi])
+    other[..., 1] = np.pi - one[..., 1]
+    return _wrap(other)
 
 
 def euler_xyz_sequence(q: np.ndarray, lock: float = 0.1) -> np.ndarray:
@@ -154,12 +167,10 @@ def euler_xyz_sequence(q: np.ndarray, lock: float = 0.1) -> np.ndarray:
     first = quat_to_euler_xyz(q[0])
     out = np.empty((*q.shape[:-1], 3))
     out[0] = first
-    m = _quat_matrix(q)
+    m = quat_to_matrix(torch.from_numpy(q)).numpy()
     for t in range(1, len(q)):
         one = quat_to_euler_xyz(q[t])
-        other = one + np.array([np.pi, 0.0, np.pi])
-        other[..., 1] = np.pi - one[..., 1]
-        other = _wrap(other)
+        other = _other_branch(one)
         prev = out[t - 1]
         d1 = np.abs(_wrap(one - prev)).sum(-1, keepdims=True)
         d2 = np.abs(_wrap(other - prev)).sum(-1, keepdims=True)
@@ -176,51 +187,11 @@ def euler_xyz_sequence(q: np.ndarray, lock: float = 0.1) -> np.ndarray:
             c = np.arctan2(r1[..., 0], r1[..., 1])
             held = np.stack((a, b, c), -1)
             # keep the held triple only where it reproduces the rotation (continuous motion near the lock)
-            err = np.abs(_euler_matrix_xyz(held) - r).max(axis=(-1, -2))
+            err = np.abs(quat_to_matrix(euler_xyz_to_quat(torch.from_numpy(held))).numpy() - r).max(axis=(-1, -2))
             ang = np.where((near & (err < 1e-4))[..., None], held, ang)
         out[t] = ang
     # Unwrap in time: a hinge passing +-pi continues past it instead of jumping by 2 pi.
     return np.unwrap(out, axis=0)
-
-
-def _euler_matrix_xyz(a: np.ndarray) -> np.ndarray:
-    """Rx(a0) Ry(a1) Rz(a2) as matrices (..., 3, 3)."""
-    cx, cy, cz = np.cos(a[..., 0]), np.cos(a[..., 1]), np.cos(a[..., 2])
-    sx, sy, sz = np.sin(a[..., 0]), np.sin(a[..., 1]), np.sin(a[..., 2])
-    return np.stack(
-        (
-            np.stack((cy * cz, -cy * sz, sy), -1),
-            np.stack((sx * sy * cz + cx * sz, -sx * sy * sz + cx * cz, -sx * cy), -1),
-            np.stack((-cx * sy * cz + sx * sz, cx * sy * sz + sx * cz, cx * cy), -1),
-        ),
-        -2,
-    )
-
-
-def _quat_matrix(q: np.ndarray) -> np.ndarray:
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    return np.stack(
-        (
-            np.stack((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)), -1),
-            np.stack((2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)), -1),
-            np.stack((2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)), -1),
-        ),
-        -2,
-    )
-
-
-def slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Shortest-path spherical interpolation, broadcasting t (..., 1)."""
-    dot = (q0 * q1).sum(-1, keepdims=True)
-    q1 = np.where(dot < 0, -q1, q1)
-    dot = np.abs(dot).clip(max=1.0)
-    theta = np.arccos(dot)
-    s = np.sin(theta)
-    small = s < 1e-6
-    w0 = np.where(small, 1 - t, np.sin((1 - t) * theta) / np.where(small, 1, s))
-    w1 = np.where(small, t, np.sin(t * theta) / np.where(small, 1, s))
-    out = w0 * q0 + w1 * q1
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
 # ----- humanoid keypoints in the zero pose -----
@@ -426,8 +397,13 @@ def resample(clip: HumanoidClip, fps: float = 30.0) -> HumanoidClip:
     i0 = np.clip(np.floor(t).astype(int), 0, clip.num_frames - 2)
     a = (t - i0)[:, None]
     pos = (1 - a) * clip.root_pos[i0] + a * clip.root_pos[i0 + 1]
-    root = slerp(clip.root_rot[i0], clip.root_rot[i0 + 1], a)
-    local = slerp(clip.local_rot[i0], clip.local_rot[i0 + 1], a[:, :, None])
+
+    def slerp(q: np.ndarray, w: np.ndarray) -> np.ndarray:
+        q = torch.from_numpy(q)
+        return quat_slerp(q[i0], q[i0 + 1], torch.from_numpy(w)).numpy()
+
+    root = slerp(clip.root_rot, a)
+    local = slerp(clip.local_rot, a[:, :, None])
     return replace(clip, root_pos=pos, root_rot=root, local_rot=local, fps=fps)
 
 

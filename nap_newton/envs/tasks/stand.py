@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import torch
 
 from nap_newton.envs.base import Task
-from nap_newton.geometry.rotations import quat_mul, quat_rotate, yaw_quat
+from nap_newton.geometry.rotations import euler_xyz_to_quat, quat_mul, quat_rotate, yaw_quat
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import humanoid_fk, lowest_points
 
@@ -56,26 +56,9 @@ class StandTask(Task):
             -2 * self.cfg.pose_noise, 2 * self.cfg.pose_noise
         )
         tilt = torch.randn(n, 2, device=dev) * self.cfg.tilt_noise
-        roll = torch.stack(
-            (
-                torch.sin(tilt[:, 0] / 2),
-                torch.zeros_like(tilt[:, 0]),
-                torch.zeros_like(tilt[:, 0]),
-                torch.cos(tilt[:, 0] / 2),
-            ),
-            -1,
-        )
-        pitch = torch.stack(
-            (
-                torch.zeros_like(tilt[:, 1]),
-                torch.sin(tilt[:, 1] / 2),
-                torch.zeros_like(tilt[:, 1]),
-                torch.cos(tilt[:, 1] / 2),
-            ),
-            -1,
-        )
+        zero = torch.zeros(n, device=dev)
         yaw = yaw_quat(torch.empty(n, device=dev).uniform_(-math.pi, math.pi))
-        rot = quat_mul(yaw, quat_mul(roll, pitch))
+        rot = quat_mul(yaw, euler_xyz_to_quat(torch.stack((tilt[:, 0], tilt[:, 1], zero), -1)))  # roll, pitch
         # Drop height: lowest geom point 5 mm above the ground (the terrain tile's platform, or the plane).
         spawn = self.env.spawn_points(env_ids)
         pos, brot = humanoid_fk(torch.zeros(n, 3, device=dev), rot, dof)
