@@ -27,21 +27,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: bool, record=None) -> dict:
     from nap_newton.eval.track import eval_config, evaluate_clips, summarise
     from nap_newton.motion.library import MotionLibrary
-    from nap_newton.motion.quality import library_quality
+    from nap_newton.motion.quality import flagged_clips
     from nap_newton.rl import runner as R
 
     lib = MotionLibrary(library)
-    left_out = []
-    clips = list(range(lib.num_clips))
-    if not include_flagged and task_cfg.exclude_flags:
-        for q in library_quality(lib):
-            hits = [f for f in q.flags if any(x in f for x in task_cfg.exclude_flags)]
-            if hits:
-                left_out.append({"clip": Path(q.source).stem, "why": hits})
-                clips.remove(q.clip)
+    flagged = {} if include_flagged or not task_cfg.exclude_flags else flagged_clips(lib, task_cfg.exclude_flags)
+    left_out = [{"clip": Path(lib.sources[c]).stem, "why": why} for c, why in flagged.items()]
+    clips = [c for c in range(lib.num_clips) if c not in flagged]
     if not clips:
         raise ValueError(f"{library}: every clip is flagged {task_cfg.exclude_flags}")
-    cfg, tcfg = eval_config(cfg, task_cfg, library, len(clips))
+    cfg, tcfg = eval_config(cfg, task_cfg, library, clips)
     env = R.build_env("track", cfg, tcfg, device)
     runner = R.make_runner(env, cfg, None, device)
     runner.load(str(ckpt), map_location=device)

@@ -117,8 +117,8 @@ def summarise(rows: list[dict]) -> dict:
     }
 
 
-def eval_config(cfg, task_cfg, library: str, num_clips: int):
-    """The tracking config set up for evaluation: every clip from its start, one world per clip."""
-    task_cfg = dataclasses.replace(task_cfg, motion_library=library, start_at_clip_begin=True)
-    cfg.num_envs = num_clips
+def eval_config(cfg, task_cfg, library: str, clips: list[int]):
+    """The tracking config set up for evaluation: the given clips, each from its start, one world per clip."""
+    task_cfg = dataclasses.replace(task_cfg, motion_library=library, start_at_clip_begin=True, clips=list(clips))
+    cfg.num_envs = len(clips)
     return cfg, task_cfg

@@ -110,3 +110,13 @@ def library_quality(lib: MotionLibrary, th: Thresholds | None = None) -> list[Cl
     th = th or Thresholds()
     with torch.no_grad():
         return [clip_quality(lib, i, th) for i in range(lib.num_clips)]
+
+
+def flagged_clips(lib: MotionLibrary, patterns: list[str], th: Thresholds | None = None) -> dict[int, list[str]]:
+    """Clip index -> its flags that contain any of ``patterns`` (clips with no such flag are absent)."""
+    out = {}
+    for q in library_quality(lib, th):
+        hits = [f for f in q.flags if any(p in f for p in patterns)]
+        if hits:
+            out[q.clip] = hits
+    return out

@@ -50,6 +50,7 @@ class TrackCfg:
     fail_weight_momentum: float = 0.9  # per-clip failure rate EMA; sampling weight = failure rate + floor
     fail_weight_floor: float = 0.05
     start_at_clip_begin: bool = False  # evaluation: start every episode at t = 0
+    clips: list[int] | None = None  # sample only these clips (evaluation); None: all but the flagged ones
 
 
 def _rel(state_pos, state_rot, root_pos, heading_inv):
@@ -81,20 +82,22 @@ class TrackTask(Task):
         self._ref: MotionState | None = None
 
     def _usable_clips(self) -> torch.Tensor:
-        """Clips left after dropping those whose quality flags match ``exclude_flags`` (listed on stdout)."""
-        from nap_newton.motion.quality import library_quality
-
+        """The clips to sample: ``clips`` if given, else all but those whose quality flags match
+        ``exclude_flags`` (listed on stdout)."""
         keep = torch.ones(self.lib.num_clips, dtype=torch.bool)
-        if self.cfg.exclude_flags:
-            left_out = []
-            for q in library_quality(self.lib):
-                if any(x in f for f in q.flags for x in self.cfg.exclude_flags):
-                    keep[q.clip] = False
-                    left_out.append(Path(q.source).stem)
+        if self.cfg.clips is not None:
+            keep[:] = False
+            keep[list(self.cfg.clips)] = True
+        elif self.cfg.exclude_flags:
+            from nap_newton.motion.quality import flagged_clips
+
+            left_out = flagged_clips(self.lib, self.cfg.exclude_flags)
+            keep[list(left_out)] = False
             if left_out:
+                names = ", ".join(Path(self.lib.sources[c]).stem for c in left_out)
                 print(
                     f"[track] leaving out {len(left_out)} of {self.lib.num_clips} clips flagged "
-                    f"{self.cfg.exclude_flags}: {', '.join(left_out)}"
+                    f"{self.cfg.exclude_flags}: {names}"
                 )
         if not keep.any():
             raise ValueError(f"{self.lib.path}: every clip is excluded by {self.cfg.exclude_flags}")
