@@ -69,13 +69,10 @@ def main() -> int:
         r["ratio"] = round(r["height_map_ms"] / r["physics_step_ms"], 4)
         print(json.dumps(r), flush=True)
         rows.append(r)
-    jp = Path(args.json)
-    old = json.loads(jp.read_text()) if jp.exists() else []
-    merged = {(o["device"], o["num_envs"]): o for o in old}
-    merged.update({(o["device"], o["num_envs"]): o for o in rows})
-    allrows = sorted(merged.values(), key=lambda o: (o["device"], o["num_envs"]))
-    jp.parent.mkdir(parents=True, exist_ok=True)
-    jp.write_text(json.dumps(allrows, indent=2) + "\n")
+    from nap_newton.eval.results import merge_rows, write_table
+
+    jp, md = Path(args.json), Path(args.md)
+    allrows = merge_rows(jp, rows, key=lambda o: (o["device"], o["num_envs"]))
     table = [
         "| device | worlds | samples/world | physics control step ms | height map ms | ratio | date |",
         "|---|---|---|---|---|---|---|",
@@ -85,18 +82,12 @@ def main() -> int:
         f"{o['height_map_ms']} | {o['ratio']:.2%} | {o['date']} |"
         for o in allrows
     ]
-    begin, end = "<!-- heightmap:begin -->", "<!-- heightmap:end -->"
-    block = "\n".join([begin, *table, end])
-    md = Path(args.md)
-    text = md.read_text() if md.exists() else "# Benchmarks\n"
-    if begin in text:
-        text = text[: text.index(begin)] + block + text[text.index(end) + len(end) :]
-    else:
-        text += (
-            "\n## Height-map cost (scripts/bench_heightmap.py)\n\nTarget: under 10% of a physics control "
-            f"step. Medians.\n\n{block}\n"
-        )
-    md.write_text(text)
+    write_table(
+        md,
+        "heightmap",
+        table,
+        "## Height-map cost (scripts/bench_heightmap.py)\n\nTarget: under 10% of a physics control step. Medians.",
+    )
     print(f"wrote {jp} and {md}")
     return 0
 

@@ -78,13 +78,9 @@ def bench(num_envs: int, device: str, substeps: int, steps: int, repeats: int) -
 
 
 def write(results: list[dict], json_path: Path, md_path: Path) -> None:
-    old = json.loads(json_path.read_text()) if json_path.exists() else []
-    key = lambda r: (r["device"], r["num_envs"], r["substeps"])  # noqa: E731
-    merged = {key(r): r for r in old}
-    merged.update({key(r): r for r in results})
-    rows = sorted(merged.values(), key=lambda r: (r["device"], r["num_envs"]))
-    json_path.parent.mkdir(parents=True, exist_ok=True)
-    json_path.write_text(json.dumps(rows, indent=2) + "\n")
+    from nap_newton.eval.results import merge_rows, write_table
+
+    rows = merge_rows(json_path, results, key=lambda r: (r["device"], r["num_envs"], r["substeps"]))
     table = [
         "| device | worlds | substeps | env control-steps/s (median) | sim s per wall s per world | overflowed worlds "
         "| deepest geom below floor (m) | date |",
@@ -96,14 +92,7 @@ def write(results: list[dict], json_path: Path, md_path: Path) -> None:
             f"{r['sim_seconds_per_wall_second_per_world']} | {r['overflow_worlds']} | "
             f"{r['deepest_below_floor_m']} | {r['date']} |"
         )
-    begin, end = "<!-- sim_throughput:begin -->", "<!-- sim_throughput:end -->"
-    block = "\n".join([begin, *table, end])
-    text = md_path.read_text() if md_path.exists() else "# Benchmarks\n"
-    if begin in text:
-        text = text[: text.index(begin)] + block + text[text.index(end) + len(end) :]
-    else:
-        text += f"\n## Simulation throughput (scripts/bench_sim.py)\n\n{block}\n"
-    md_path.write_text(text)
+    write_table(md_path, "sim_throughput", table, "## Simulation throughput (scripts/bench_sim.py)")
 
 
 def main() -> int:
