@@ -97,11 +97,6 @@ def yaw_quat(angle: torch.Tensor) -> torch.Tensor:
     return torch.stack((z, z, torch.sin(half), torch.cos(half)), dim=-1)
 
 
-def heading_inv_quat(q: torch.Tensor) -> torch.Tensor:
-    """The yaw-only inverse of q: rotates world vectors into the character's heading frame."""
-    return yaw_quat(-heading_angle(q))
-
-
 def euler_xyz_to_quat(angles: torch.Tensor) -> torch.Tensor:
     """Intrinsic X-then-Y-then-Z rotation, R = Rx(a) Ry(b) Rz(c): three hinges in a chain, as MuJoCo and
     Newton's D6 joint compose their angular axes. angles (..., 3) -> (..., 4)."""

@@ -16,8 +16,6 @@ from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import lowest_points
 from nap_newton.motion.library import MotionLibrary
 
-FOOT_IDS = [spec.BODY_NAMES.index(n) for n in spec.FOOT_BODIES]
-
 
 @dataclass
 class Thresholds:

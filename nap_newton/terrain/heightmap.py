@@ -8,8 +8,6 @@ Sample order: row-major over (forward, left) offsets, forward slowest, both from
 
 from __future__ import annotations
 
-import math
-
 import newton
 import numpy as np
 import torch
@@ -100,7 +98,6 @@ class TerrainSensor:
         self.inv_h = 1.0 / terrain.spacing
         off = window_offsets(size, spacing)
         self.num_samples = len(off)
-        self.side = round(math.sqrt(len(off)))
         self.offsets = wp.array(off, dtype=wp.vec2, device=self.device)
         self.out = wp.zeros((num_envs, len(off)), dtype=wp.float32, device=self.device)
         self.out_t = wp.to_torch(self.out)
