@@ -18,6 +18,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+DEFAULT_SOLVER = "it 20, ls 10, tol 1e-8, pyramidal, jac auto"  # rows measured before the column existed
 
 
 def device_name(device: str) -> str:
@@ -30,14 +31,14 @@ def device_name(device: str) -> str:
     return f"CPU ({platform.processor() or platform.machine()}, 1 Warp thread)"
 
 
-def bench(num_envs: int, device: str, substeps: int, steps: int, repeats: int) -> dict:
+def bench(num_envs: int, device: str, substeps: int, steps: int, repeats: int, solver: dict) -> dict:
     import torch
 
     from nap_newton.humanoid.features import lowest_points
     from nap_newton.sim.scene import Scene, SceneCfg
 
     t0 = time.perf_counter()
-    scene = Scene(SceneCfg(num_envs=num_envs, device=device, substeps=substeps))
+    scene = Scene(SceneCfg(num_envs=num_envs, device=device, substeps=substeps, **solver))
     build_s = time.perf_counter() - t0
     gen = torch.Generator(device=scene.torch_device).manual_seed(0)
     targets = torch.zeros_like(scene.pd_targets)
@@ -67,6 +68,7 @@ def bench(num_envs: int, device: str, substeps: int, steps: int, repeats: int) -
         "device": device_name(device),
         "num_envs": num_envs,
         "substeps": substeps,
+        "solver": solver_label(scene.cfg),
         "env_steps_per_s": round(statistics.median(rates), 1),
         "sim_seconds_per_wall_second_per_world": round(statistics.median(rates) / num_envs / 30.0, 3),
         "build_s": round(build_s, 1),
@@ -77,18 +79,27 @@ def bench(num_envs: int, device: str, substeps: int, steps: int, repeats: int) -
     }
 
 
+def solver_label(cfg) -> str:
+    """The solver settings a figure was measured with (they trade accuracy for speed)."""
+    tol = "1e-8" if cfg.tolerance is None else f"{cfg.tolerance:g}"
+    return f"it {cfg.iterations}, ls {cfg.ls_iterations}, tol {tol}, {cfg.cone}, jac {cfg.jacobian or 'auto'}"
+
+
 def write(results: list[dict], json_path: Path, md_path: Path) -> None:
     from nap_newton.eval.results import merge_rows, write_table
 
-    rows = merge_rows(json_path, results, key=lambda r: (r["device"], r["num_envs"], r["substeps"]))
+    rows = merge_rows(
+        json_path, results, key=lambda r: (r["device"], r["num_envs"], r["substeps"], r.get("solver", DEFAULT_SOLVER))
+    )
     table = [
-        "| device | worlds | substeps | env control-steps/s (median) | sim s per wall s per world | overflowed worlds "
-        "| deepest geom below floor (m) | date |",
-        "|---|---|---|---|---|---|---|---|",
+        "| device | worlds | substeps | solver | env control-steps/s (median) | sim s per wall s per world "
+        "| overflowed worlds | deepest geom below floor (m) | date |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         table.append(
-            f"| {r['device']} | {r['num_envs']} | {r['substeps']} | {r['env_steps_per_s']:,.0f} | "
+            f"| {r['device']} | {r['num_envs']} | {r['substeps']} | {r.get('solver', DEFAULT_SOLVER)} | "
+            f"{r['env_steps_per_s']:,.0f} | "
             f"{r['sim_seconds_per_wall_second_per_world']} | {r['overflow_worlds']} | "
             f"{r['deepest_below_floor_m']} | {r['date']} |"
         )
@@ -104,15 +115,29 @@ def main() -> int:
     p.add_argument("--substeps", type=int, default=4)
     p.add_argument("--steps", type=int, default=None, help="timed control steps per repeat (default 30 cpu, 300 cuda)")
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--iterations", type=int, default=None, help="solver iterations (default: SceneCfg's)")
+    p.add_argument("--ls-iterations", type=int, default=None, help="line-search iterations (default: SceneCfg's)")
+    p.add_argument("--tolerance", type=float, default=None, help="solver tolerance (default: MuJoCo's 1e-8)")
+    p.add_argument("--jacobian", choices=["dense", "sparse"], default=None, help="default: MuJoCo's auto")
     p.add_argument("--json", default=str(ROOT / "docs/results/sim_throughput.json"))
     p.add_argument("--md", default=str(ROOT / "docs/benchmarks.md"))
     args = p.parse_args()
     cuda = args.device.startswith("cuda")
     sizes = args.num_envs or ([1024, 4096, 8192] if cuda else [16, 64])
     steps = args.steps or (300 if cuda else 30)
+    solver = {
+        k: v
+        for k, v in dict(
+            iterations=args.iterations,
+            ls_iterations=args.ls_iterations,
+            tolerance=args.tolerance,
+            jacobian=args.jacobian,
+        ).items()
+        if v is not None
+    }
     results = []
     for n in sizes:
-        r = bench(n, args.device, args.substeps, steps, args.repeats)
+        r = bench(n, args.device, args.substeps, steps, args.repeats, solver)
         print(json.dumps(r), flush=True)
         results.append(r)
     write(results, Path(args.json), Path(args.md))

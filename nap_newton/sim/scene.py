@@ -37,6 +37,8 @@ class SceneCfg:
     iterations: int = 20
     ls_iterations: int = 10
     cone: str = "pyramidal"
+    tolerance: float | None = None  # solver convergence tolerance (None: MuJoCo's 1e-8); worlds stop iterating early
+    jacobian: str | None = None  # "dense" | "sparse" (None: MuJoCo's auto, sparse above 60 DoF)
     use_graph: bool = True
     spawn_height: float = spec.PELVIS_HEIGHT + 0.01
     ground_plane: bool = True  # off when a terrain provides the ground
@@ -74,6 +76,8 @@ class Scene:
             iterations=cfg.iterations,
             ls_iterations=cfg.ls_iterations,
             cone=cfg.cone,
+            tolerance=cfg.tolerance,
+            jacobian=cfg.jacobian,
         )
         self.state = self.model.state()
         self._scratch = self.model.state()
