@@ -26,8 +26,8 @@ if [ -f .dev/wcache.tgz ] && [ ! -d .dev/wcache ]; then tar xzf .dev/wcache.tgz 
 case "$stage" in
   bench)
     keep() { cp docs/results/sim_throughput.json docs/results/heightmap_cost.json docs/benchmarks.md "$out/" 2>/dev/null || true; }
-    python3 scripts/bench_sim.py --device "$dev" --steps 200 --repeats 3 2>&1 | grep -v '^Module' | tee "$out/bench_sim.log"; keep
     python3 scripts/bench_heightmap.py --device "$dev" 2>&1 | grep -v '^Module' | tee "$out/bench_heightmap.log"; keep
+    python3 scripts/bench_sim.py --device "$dev" --steps 200 --repeats 3 2>&1 | grep -v '^Module' | tee "$out/bench_sim.log"; keep
     # solver settings that trade accuracy for speed, at 4096 worlds (each row says what it used)
     for variant in "--iterations 10 --ls-iterations 5" "--tolerance 1e-6" "--jacobian dense"; do
       # shellcheck disable=SC2086
