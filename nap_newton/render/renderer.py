@@ -44,6 +44,9 @@ def configure_backend(find_library=ctypes.util.find_library) -> str:
     runs when ``nap_newton.render`` is imported; import it before anything simulates. Raises
     ``RenderBackendError`` with install instructions when the library is missing."""
     backend = default_backend()
+    lib = {"osmesa": "OSMesa", "egl": "EGL"}.get(backend)
+    if lib and find_library(lib) is None:  # the root cause first: without it nothing below can work
+        raise RenderBackendError(f"lib{lib} not found: {INSTALL_HINT}")
     if "mujoco" in sys.modules:
         from mujoco.rendering.classic import gl_context
 
@@ -54,11 +57,8 @@ def configure_backend(find_library=ctypes.util.find_library) -> str:
                 "import nap_newton.render (or set MUJOCO_GL) before building a scene"
             )
     os.environ["MUJOCO_GL"] = backend
-    lib = {"osmesa": "OSMesa", "egl": "EGL"}.get(backend)
     if lib:
         os.environ.setdefault("PYOPENGL_PLATFORM", backend)
-        if find_library(lib) is None:
-            raise RenderBackendError(f"lib{lib} not found: {INSTALL_HINT}")
     return backend
 
 
