@@ -3,7 +3,7 @@
 # getting warp-lang and the wheels there: .dev/warp_lang-*.whl and .dev/whl must be present).
 #   bash scripts/device/gpu_session.sh STAGE [MINUTES]
 # STAGE: bench   -> sim throughput 1024/4096/8192, the height-map cost at 4096, solver-setting variants at 4096
-#                   (about 8 min with cold kernels)
+#                   (about 8 min with cold kernels; SIZES="4096" and VARIANTS="--iterations 10" shorten it)
 #        stand   -> train `stand` for MINUTES (default 8), resuming runs/stand/gpu if it exists, then evaluate
 #                   1000 episodes into docs/results/stand_eval.json
 #        track   -> train `track` for MINUTES (needs runs/motion/cmu.npz: build it here, it is small)
@@ -27,11 +27,18 @@ case "$stage" in
   bench)
     keep() { cp docs/results/sim_throughput.json docs/results/heightmap_cost.json docs/benchmarks.md "$out/" 2>/dev/null || true; }
     python3 scripts/bench_heightmap.py --device "$dev" 2>&1 | grep -v '^Module' | tee "$out/bench_heightmap.log"; keep
-    python3 scripts/bench_sim.py --device "$dev" --steps 200 --repeats 3 2>&1 | grep -v '^Module' | tee "$out/bench_sim.log"; keep
-    # solver settings that trade accuracy for speed, at 4096 worlds (each row says what it used)
-    for variant in "--iterations 10 --ls-iterations 5" "--tolerance 1e-6" "--jacobian dense"; do
+    sizes=${SIZES-1024 4096 8192}  # empty: no default-settings sweep
+    if [ -n "$sizes" ]; then
       # shellcheck disable=SC2086
-      python3 scripts/bench_sim.py --device "$dev" --num-envs 4096 --steps 200 --repeats 3 $variant 2>&1 \
+      python3 scripts/bench_sim.py --device "$dev" --num-envs $sizes --steps 200 --repeats 3 2>&1 \
+        | grep -v '^Module' | tee "$out/bench_sim.log"; keep
+    fi
+    # solver settings that trade accuracy for speed, at VARIANT_ENVS worlds (each row says what it used);
+    # ';'-separated, empty for none
+    IFS=';' read -ra variants <<< "${VARIANTS---iterations 10 --ls-iterations 5;--tolerance 1e-6;--jacobian dense}"
+    for variant in "${variants[@]}"; do
+      # shellcheck disable=SC2086
+      python3 scripts/bench_sim.py --device "$dev" --num-envs "${VARIANT_ENVS:-4096}" --steps 200 --repeats 3 $variant 2>&1 \
         | grep -v '^Module' | tee -a "$out/bench_sim.log"; keep
     done ;;
   stand)
