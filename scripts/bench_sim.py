@@ -82,7 +82,8 @@ def bench(num_envs: int, device: str, substeps: int, steps: int, repeats: int, s
 def solver_label(cfg) -> str:
     """The solver settings a figure was measured with (they trade accuracy for speed)."""
     tol = "1e-8" if cfg.tolerance is None else f"{cfg.tolerance:g}"
-    return f"it {cfg.iterations}, ls {cfg.ls_iterations}, tol {tol}, {cfg.cone}, jac {cfg.jacobian or 'auto'}"
+    gap = "" if cfg.contact_gap == 0.1 else f", gap {cfg.contact_gap:g}"
+    return f"it {cfg.iterations}, ls {cfg.ls_iterations}, tol {tol}, {cfg.cone}, jac {cfg.jacobian or 'auto'}{gap}"
 
 
 def write(results: list[dict], json_path: Path, md_path: Path) -> None:
@@ -119,6 +120,7 @@ def main() -> int:
     p.add_argument("--ls-iterations", type=int, default=None, help="line-search iterations (default: SceneCfg's)")
     p.add_argument("--tolerance", type=float, default=None, help="solver tolerance (default: MuJoCo's 1e-8)")
     p.add_argument("--jacobian", choices=["dense", "sparse"], default=None, help="default: MuJoCo's auto")
+    p.add_argument("--contact-gap", type=float, default=None, help="contact detection gap in m (default: SceneCfg's)")
     p.add_argument("--json", default=str(ROOT / "docs/results/sim_throughput.json"))
     p.add_argument("--md", default=str(ROOT / "docs/benchmarks.md"))
     args = p.parse_args()
@@ -132,6 +134,7 @@ def main() -> int:
             ls_iterations=args.ls_iterations,
             tolerance=args.tolerance,
             jacobian=args.jacobian,
+            contact_gap=args.contact_gap,
         ).items()
         if v is not None
     }

@@ -39,6 +39,9 @@ class SceneCfg:
     cone: str = "pyramidal"
     tolerance: float | None = None  # solver convergence tolerance (None: MuJoCo's 1e-8); worlds stop iterating early
     jacobian: str | None = None  # "dense" | "sparse" (None: MuJoCo's auto, sparse above 60 DoF)
+    # Contacts are detected this far (m) before geoms touch (Newton's default 0.1); they cost collision work and
+    # contact capacity while inactive, so a few centimetres suffice at 120 Hz substeps.
+    contact_gap: float = 0.1
     use_graph: bool = True
     spawn_height: float = spec.PELVIS_HEIGHT + 0.01
     ground_plane: bool = True  # off when a terrain provides the ground
@@ -56,12 +59,14 @@ class Scene:
         self.sim_dt = self.control_dt / cfg.substeps
 
         template = newton.ModelBuilder()
+        template.rigid_gap = cfg.contact_gap
         newton.solvers.SolverMuJoCo.register_custom_attributes(template)
         add_humanoid(template, cfg.humanoid)
         self.bodies_per_world = template.body_count
         self.coords_per_world = template.joint_coord_count
         self.dofs_per_world = template.joint_dof_count
         builder = newton.ModelBuilder()
+        builder.rigid_gap = cfg.contact_gap
         newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
         builder.replicate(template, cfg.num_envs)
         if cfg.ground_plane:

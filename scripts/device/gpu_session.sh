@@ -35,7 +35,7 @@ case "$stage" in
     fi
     # solver settings that trade accuracy for speed, at VARIANT_ENVS worlds (each row says what it used);
     # ';'-separated, empty for none
-    IFS=';' read -ra variants <<< "${VARIANTS---iterations 10 --ls-iterations 5;--tolerance 1e-6;--jacobian dense}"
+    IFS=';' read -ra variants <<< "${VARIANTS---iterations 10 --ls-iterations 5;--tolerance 1e-6;--jacobian dense;--contact-gap 0.02}"
     for variant in "${variants[@]}"; do
       # shellcheck disable=SC2086
       python3 scripts/bench_sim.py --device "$dev" --num-envs "${VARIANT_ENVS:-4096}" --steps 200 --repeats 3 $variant 2>&1 \
