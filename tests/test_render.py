@@ -1,5 +1,6 @@
 """Headless rendering: the character shows where its body projects, videos have the expected frames,
-a missing GL library says how to install it, trajectories survive a save/load and a real rollout records."""
+a missing GL library says how to install it (and leaves simulation working), trajectories survive a save/load
+and a real rollout records."""
 
 from __future__ import annotations
 
@@ -57,6 +58,24 @@ def test_missing_gl_library_says_how_to_install(monkeypatch):
     monkeypatch.setenv("MUJOCO_GL", "osmesa")
     with pytest.raises(RenderBackendError, match="apt-get install libosmesa6"):
         configure_backend(find_library=lambda name: None)
+
+
+def test_missing_gl_library_leaves_simulation_working():
+    """Without libOSMesa, importing the renderer must not break `import mujoco` (i.e. every Scene)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import ctypes.util, os; ctypes.util.find_library = lambda name: None; "
+        "os.environ.pop('MUJOCO_GL', None); os.environ.pop('DISPLAY', None); "
+        "import nap_newton.render, mujoco; assert 'MUJOCO_GL' not in os.environ, os.environ['MUJOCO_GL']; "
+        "from nap_newton.render.renderer import RenderBackendError, configure_backend\n"
+        "try:\n configure_backend()\nexcept RenderBackendError as e:\n print('hint:', e)"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "apt-get install libosmesa6" in out.stdout
 
 
 def test_trajectory_roundtrip(tmp_path):
