@@ -123,3 +123,20 @@ def test_train_two_iterations_then_evaluate(library, tmp_path):
     ref = Trajectory.load(tmp_path / "traj/000_slow_poses_ref.npz")
     assert (tmp_path / "traj/001_slow_poses_mirror_sim.npz").is_file()
     assert sim.num_frames == ref.num_frames == res["per_clip"][0]["tracked_frames"]
+
+
+def test_reference_pd_baseline_and_argument_errors(library, tmp_path, capsys):
+    from nap_newton.cli.eval_track import main as eval_main
+
+    cfg_path = tmp_path / "track.yaml"
+    text = (load_train_cfg.__globals__["CONFIG_DIR"] / "track.yaml").read_text()
+    cfg_path.write_text(text.replace("motion_library: runs/motion/cmu.npz", f"motion_library: {library}"))
+    assert eval_main(["--config", str(cfg_path)]) == 2
+    assert "either --checkpoint or --baseline" in capsys.readouterr().err
+    out = tmp_path / "ref.json"
+    assert eval_main(["--baseline", "reference-pd", "--config", str(cfg_path), "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["baseline"] == "reference-pd" and res["checkpoint"] is None
+    rows = res["library"]["per_clip"]
+    # open-loop PD on the reference follows it for a while (slow poses): the first frames track within 0.25 m
+    assert len(rows) == 2 and all(r["tracked_frames"] >= 5 and r["mpjpe_mm"] < 250 for r in rows)

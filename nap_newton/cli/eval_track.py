@@ -13,7 +13,14 @@ from pathlib import Path
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--checkpoint", required=True, help="model_N.pt or a run folder")
+    p.add_argument("--checkpoint", default=None, help="model_N.pt or a run folder (required unless --baseline)")
+    p.add_argument(
+        "--baseline",
+        choices=["reference-pd"],
+        default=None,
+        help="evaluate no policy: reference-pd sets the PD targets to the reference's next-frame joint angles "
+        "(what the physics does with the motion before any learning)",
+    )
     p.add_argument("--config", default=None, help="training YAML (default rsl_configs/track.yaml)")
     p.add_argument("--library", default=None, help="motion library (default: the config's)")
     p.add_argument("--files", nargs="*", default=[], help="held-out motion files, evaluated as their own set")
@@ -22,6 +29,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", default=None, help="JSON file to write")
     p.add_argument("--record", default=None, help="folder for per-clip simulated and reference trajectories")
     return p.parse_args(argv)
+
+
+def reference_pd_policy(env):
+    """PD targets = the reference's joint angles one frame ahead (open loop: no feedback, no learning)."""
+    fe, layer = env.env.env, env.env.layer
+
+    def policy(obs):
+        return fe.task.reference(1).dof_pos / layer.scale
+
+    return policy
 
 
 def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: bool, record=None) -> dict:
@@ -38,9 +55,13 @@ def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: b
         raise ValueError(f"{library}: every clip is flagged {task_cfg.exclude_flags}")
     cfg, tcfg = eval_config(cfg, task_cfg, library, clips)
     env = R.build_env("track", cfg, tcfg, device)
-    runner = R.make_runner(env, cfg, None, device)
-    runner.load(str(ckpt), map_location=device)
-    rows = evaluate_clips(env, runner.get_inference_policy(device), clips, record)
+    if ckpt is None:
+        policy = reference_pd_policy(env)
+    else:
+        runner = R.make_runner(env, cfg, None, device)
+        runner.load(str(ckpt), map_location=device)
+        policy = runner.get_inference_policy(device)
+    rows = evaluate_clips(env, policy, clips, record)
     return {"library": str(library), **summarise(rows), "left_out": left_out, "per_clip": rows}
 
 
@@ -62,11 +83,13 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         cfg, task_cfg = R.load_train_cfg("track", args.config)
-        ckpt = R.latest_checkpoint(args.checkpoint)
-    except (ConfigError, FileNotFoundError) as e:
+        if (args.checkpoint is None) == (args.baseline is None):
+            raise ValueError("give either --checkpoint or --baseline")
+        ckpt = R.latest_checkpoint(args.checkpoint) if args.checkpoint else None
+    except (ConfigError, FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    result: dict = {"checkpoint": str(ckpt), "device": args.device}
+    result: dict = {"checkpoint": str(ckpt) if ckpt else None, "baseline": args.baseline, "device": args.device}
     if args.device.startswith("cuda"):
         import torch
 
