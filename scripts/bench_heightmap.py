@@ -74,6 +74,31 @@ def sensor_only(n: int, device: str, terrain_path: str, steps: int, sim_json: Pa
     }
 
 
+def write(rows: list[dict], jp: Path, md: Path) -> None:
+    """Merge ``rows`` into the JSON (one row per device, size and physics source) and rewrite the table."""
+    from nap_newton.eval.results import merge_rows, write_table
+
+    allrows = merge_rows(
+        jp, rows, key=lambda o: (o["device"], o["num_envs"], o.get("physics", "measured").startswith("measured"))
+    )
+    table = [
+        "| device | worlds | samples/world | physics control step ms | height map ms | ratio | physics step from "
+        "| date |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    table += [
+        f"| {o['device']} | {o['num_envs']} | {o['samples_per_world']} | {o['physics_step_ms'] or 'n/a'} | "
+        f"{o['height_map_ms']} | {_pct(o['ratio'])} | {o.get('physics', 'measured here')} | {o['date']} |"
+        for o in allrows
+    ]
+    write_table(
+        md,
+        "heightmap",
+        table,
+        "## Height-map cost (scripts/bench_heightmap.py)\n\nTarget: under 10% of a physics control step. Medians.",
+    )
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--device", default="cpu")
@@ -132,28 +157,8 @@ def main() -> int:
         r["ratio"] = round(r["height_map_ms"] / r["physics_step_ms"], 4)
         print(json.dumps(r), flush=True)
         rows.append(r)
-    from nap_newton.eval.results import merge_rows, write_table
-
     jp, md = Path(args.json), Path(args.md)
-    allrows = merge_rows(
-        jp, rows, key=lambda o: (o["device"], o["num_envs"], o.get("physics", "measured").startswith("measured"))
-    )
-    table = [
-        "| device | worlds | samples/world | physics control step ms | height map ms | ratio | physics step from "
-        "| date |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    table += [
-        f"| {o['device']} | {o['num_envs']} | {o['samples_per_world']} | {o['physics_step_ms'] or 'n/a'} | "
-        f"{o['height_map_ms']} | {_pct(o['ratio'])} | {o.get('physics', 'measured here')} | {o['date']} |"
-        for o in allrows
-    ]
-    write_table(
-        md,
-        "heightmap",
-        table,
-        "## Height-map cost (scripts/bench_heightmap.py)\n\nTarget: under 10% of a physics control step. Medians.",
-    )
+    write(rows, jp, md)
     print(f"wrote {jp} and {md}")
     return 0
 
