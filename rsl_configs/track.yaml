@@ -22,6 +22,10 @@ task:
   exclude_flags: ["off the ground plane"]
   future_frames: [1]
   max_error: 0.25
+  # PD targets = reference joint angles (next frame) + action * scale: action 0 is open-loop reference PD.
+  # Measured on the CPU, 16 worlds, 40 iterations: mean episode 13-14 frames and mean body error 0.13 m,
+  # against 7-8 frames and 0.17 m with absolute targets.
+  residual_actions: true
 runner:
   num_steps_per_env: 32
   save_interval: 50

@@ -140,3 +140,21 @@ def test_reference_pd_baseline_and_argument_errors(library, tmp_path, capsys):
     rows = res["library"]["per_clip"]
     # open-loop PD on the reference follows it for a while (slow poses): the first frames track within 0.25 m
     assert len(rows) == 2 and all(r["tracked_frames"] >= 5 and r["mpjpe_mm"] < 250 for r in rows)
+
+
+@pytest.mark.parametrize("residual", [False, True])
+def test_action_zero_means_reference_pd_only_with_residual_actions(env, residual):
+    fe, layer = env.env.env, env.env.layer
+    old = fe.task.cfg.residual_actions
+    fe.task.cfg.residual_actions = residual
+    try:
+        ids = torch.arange(fe.num_envs)
+        fe.task.reset_to(ids, torch.zeros_like(ids), torch.full((fe.num_envs,), 2.0))  # forearm raised ~0.7 rad
+        fe.frame_count.zero_()
+        layer.begin_chunk(torch.zeros(fe.num_envs, 69), fe)
+        targets = layer.frame_targets(0, fe)
+        expected = fe.task.reference(1).dof_pos if residual else torch.zeros(fe.num_envs, 69)
+        torch.testing.assert_close(targets, expected)
+        assert residual == bool(targets.abs().max() > 0.5)
+    finally:
+        fe.task.cfg.residual_actions = old

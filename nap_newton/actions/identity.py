@@ -1,4 +1,5 @@
-"""The identity layer: the policy's action is the PD target (times the spec's action scale), held for k frames."""
+"""The identity layer: the policy's action is the PD target (times the spec's action scale), held for k frames,
+added to the task's per-frame ``pd_offset`` where it has one (a tracking reference)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from nap_newton.humanoid import spec
 
 
 class IdentityLayer:
-    """PD target = action * scale (pi per hinge, 5 rad on knee flexion), offset 0, no clipping."""
+    """PD target = action * scale (pi per hinge, 5 rad on knee flexion) + the task's offset, no clipping."""
 
     action_dim = spec.NUM_DOFS
 
@@ -25,7 +26,8 @@ class IdentityLayer:
 
     def frame_targets(self, frame: int, env: FrameEnv) -> torch.Tensor:
         assert self._targets is not None, "begin_chunk must come first"
-        return self._targets
+        offset = env.task.pd_offset()
+        return self._targets if offset is None else self._targets + offset
 
     def observe_frame(self, env: FrameEnv, alive: torch.Tensor) -> None:
         pass

@@ -36,7 +36,8 @@ def reference_pd_policy(env):
     fe, layer = env.env.env, env.env.layer
 
     def policy(obs):
-        return fe.task.reference(1).dof_pos / layer.scale
+        target, offset = fe.task.reference(1).dof_pos, fe.task.pd_offset()
+        return (target if offset is None else target - offset) / layer.scale
 
     return policy
 

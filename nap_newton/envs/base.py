@@ -106,6 +106,11 @@ class Task:
         """World positions (num_envs, 3) of the task's targets, for rendering. Default: none."""
         return {}
 
+    def pd_offset(self) -> torch.Tensor | None:
+        """PD targets (num_envs, 69) that action layers act around this frame, e.g. a reference pose, so that
+        action 0 means "follow it". Default: none (the layer's targets are absolute)."""
+        return None
+
 
 class FrameEnv:
     """N worlds of one task, stepped frame by frame; knows nothing of actions beyond PD targets."""

@@ -8,6 +8,8 @@ linear (72) and angular (72) velocities, and reference body positions (72) and r
 character; all in the character's heading frame. ``critic`` sees the same.
 Reward: w_pos exp(-k_pos mean|dp|^2) + w_rot exp(-k_rot mean angle^2) + w_vel exp(-k_vel mean|dv|^2)
         + w_ang exp(-k_ang mean|dw|^2), every term in [0, w].
+Actions: with ``residual_actions`` the PD targets are the reference's next-frame joint angles plus the
+layer's targets (``pd_offset``), so action 0 means open-loop PD on the reference.
 """
 
 from __future__ import annotations
@@ -39,6 +41,9 @@ class TrackCfg:
     exclude_flags: list[str] = field(default_factory=lambda: ["off the ground plane"])  # report flags to skip
     future_frames: list[int] = field(default_factory=lambda: [1])
     max_error: float = 0.25  # mean body position error (m) that ends an episode
+    # Actions as residuals on the reference's next-frame joint angles (action 0 = open-loop reference PD),
+    # instead of absolute PD targets.
+    residual_actions: bool = False
     w_pos: float = 0.5
     w_rot: float = 0.3
     w_vel: float = 0.1
@@ -144,6 +149,9 @@ class TrackTask(Task):
     # ----- per frame -----
     def pre_frame(self) -> None:
         self._ref = None
+
+    def pd_offset(self) -> torch.Tensor | None:
+        return self.reference(1).dof_pos if self.cfg.residual_actions else None
 
     def _current_ref(self) -> MotionState:
         if self._ref is None:
