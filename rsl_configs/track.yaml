@@ -23,8 +23,8 @@ task:
   future_frames: [1]
   max_error: 0.25
   # PD targets = reference joint angles (next frame) + action * scale: action 0 is open-loop reference PD.
-  # Measured on the CPU, 16 worlds, 40 iterations: mean episode 13-14 frames and mean body error 0.13 m,
-  # against 7-8 frames and 0.17 m with absolute targets.
+  # Measured on the CPU, 16 worlds, iterations 5-40: mean episode 12.8-14.1 frames and mean body error
+  # 0.127-0.134 m, against 7.2-8.3 frames and 0.172-0.175 m with absolute targets.
   residual_actions: true
 runner:
   num_steps_per_env: 32
