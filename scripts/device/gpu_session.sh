@@ -6,7 +6,8 @@
 #                   (about 8 min with cold kernels; SIZES="4096" and VARIANTS="--iterations 10" shorten it)
 #        stand   -> train `stand` for MINUTES (default 8), resuming runs/stand/gpu if it exists, then evaluate
 #                   1000 episodes into docs/results/stand_eval.json
-#        track   -> train `track` for MINUTES (needs runs/motion/cmu.npz: build it here, it is small)
+#        track   -> train `track` for MINUTES (needs runs/motion/cmu.npz, 37 MB: build it locally, carry
+#                   ["runs/motion"] in a call of its own, the machine keeps it while held)
 # Results are copied to $OUT (the device tool brings that folder back) as well as written in place. runs/ is
 # git-ignored: to resume on a fresh machine, carry the run folder (e.g. carry ["runs/stand/gpu"]).
 set -euo pipefail
