@@ -7,7 +7,8 @@
 #        stand   -> train `stand` for MINUTES (default 8), resuming runs/stand/gpu if it exists, then evaluate
 #                   1000 episodes into docs/results/stand_eval.json
 #        track   -> train `track` for MINUTES (needs runs/motion/cmu.npz, 37 MB: build it locally, carry
-#                   ["runs/motion"] in a call of its own, the machine keeps it while held)
+#                   ["runs/motion"] in a call of its own, the machine keeps it while held), then evaluate
+#                   the library into docs/results/tracker_eval.json
 # Results are copied to $OUT (the device tool brings that folder back) as well as written in place. runs/ is
 # git-ignored: to resume on a fresh machine, carry the run folder (e.g. carry ["runs/stand/gpu"]).
 set -euo pipefail
@@ -55,6 +56,10 @@ case "$stage" in
     resume=(); [ -d runs/track/gpu ] && resume=(--resume runs/track/gpu)
     python3 scripts/train.py --task track --device "$dev" --num-envs "$envs" --max-iterations 100000 \
       --max-minutes "$minutes" --run-dir runs/track/gpu "${resume[@]}" 2>&1 | grep -E '^\[train\]|/track/|Mean episode length' | tee "$out/train.log"
-    cp "$(ls -t runs/track/gpu/model_*.pt | head -1)" "$out/" ;;
+    cp "$(ls -t runs/track/gpu/model_*.pt | head -1)" "$out/"
+    # per-clip success and MPJPE on the library (one world per clip); the training log has wall-clock and samples
+    python3 scripts/eval_track.py --checkpoint runs/track/gpu --device "$dev" --out docs/results/tracker_eval.json \
+      2>&1 | grep -E '^(library|held_out|error)'
+    cp docs/results/tracker_eval.json "$out/" ;;
 esac
 tar czf "$out/wcache.tgz" -C .dev wcache 2>/dev/null || true
