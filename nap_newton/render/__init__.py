@@ -4,14 +4,14 @@ Importing this package picks MuJoCo's GL backend (OSMesa without a display) befo
 anything else, because mujoco reads MUJOCO_GL only once.
 """
 
-import ctypes.util as _cutil
-import os as _os
+import contextlib as _contextlib
+import sys as _sys
 
-if "mujoco" not in __import__("sys").modules:
-    _gl = _os.environ.get("MUJOCO_GL") or ("glfw" if _os.environ.get("DISPLAY") else "osmesa")
-    # Only where the library exists: MUJOCO_GL=osmesa without libOSMesa breaks `import mujoco`, i.e. simulation
-    # too. Without it the renderer raises its install hint when asked to render, and nothing else is affected.
-    if _gl not in ("osmesa", "egl") or _cutil.find_library({"osmesa": "OSMesa", "egl": "EGL"}[_gl]):
-        _os.environ.setdefault("MUJOCO_GL", _gl)
-        if _gl in ("osmesa", "egl"):
-            _os.environ.setdefault("PYOPENGL_PLATFORM", _gl)
+if "mujoco" not in _sys.modules:
+    from nap_newton.render.renderer import RenderBackendError as _NoGL
+    from nap_newton.render.renderer import configure_backend as _configure
+
+    # Without its library (libOSMesa, libEGL) the backend is left unset: MUJOCO_GL=osmesa without libOSMesa
+    # would break `import mujoco`, i.e. simulation too. The renderer raises its install hint when asked to render.
+    with _contextlib.suppress(_NoGL):
+        _configure()
