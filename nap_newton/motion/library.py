@@ -160,18 +160,28 @@ class MotionLibrary:
         span = (self.clip_duration[clip_ids] - end_margin).clamp_min(0.0)
         return torch.rand(len(clip_ids), device=self.device, generator=generator) * span
 
-    def state(self, clip_ids: torch.Tensor, times: torch.Tensor) -> MotionState:
-        """Reference state of each (clip, time), interpolated between the two surrounding frames."""
+    def _frames_around(
+        self, clip_ids: torch.Tensor, times: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Global indices of the two frames around each (clip, time) and the blend weight between them."""
         clip_ids = clip_ids.to(self.device, torch.long)
         times = times.to(self.device, torch.float32)
         f = (times.clamp_min(0.0) * self.clip_fps[clip_ids]).clamp(max=(self.clip_length[clip_ids] - 1).float())
         i0 = f.floor().long().clamp(max=self.clip_length[clip_ids] - 2).clamp_min(0)
         i1 = (i0 + 1).clamp(max=self.clip_length[clip_ids] - 1)
         a = (f - i0.float()).clamp(0.0, 1.0)
-        g0, g1 = self.clip_start[clip_ids] + i0, self.clip_start[clip_ids] + i1
-        out = {}
-        for k, v in self.frames.items():
-            x0, x1 = v[g0], v[g1]
-            w = a.view(-1, *([1] * (x0.dim() - 1)))
-            out[k] = quat_slerp(x0, x1, w) if k in ("root_rot", "body_rot") else (1 - w) * x0 + w * x1
-        return MotionState(**out)
+        return self.clip_start[clip_ids] + i0, self.clip_start[clip_ids] + i1, a
+
+    def _blend(self, key: str, g0: torch.Tensor, g1: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        x0, x1 = self.frames[key][g0], self.frames[key][g1]
+        w = a.view(-1, *([1] * (x0.dim() - 1)))
+        return quat_slerp(x0, x1, w) if key in ("root_rot", "body_rot") else (1 - w) * x0 + w * x1
+
+    def state(self, clip_ids: torch.Tensor, times: torch.Tensor) -> MotionState:
+        """Reference state of each (clip, time), interpolated between the two surrounding frames."""
+        g0, g1, a = self._frames_around(clip_ids, times)
+        return MotionState(**{k: self._blend(k, g0, g1, a) for k in self.frames})
+
+    def dof_pos(self, clip_ids: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
+        """``state(...).dof_pos`` alone (per-frame PD offsets need only the joint angles)."""
+        return self._blend("dof_pos", *self._frames_around(clip_ids, times))

@@ -151,7 +151,7 @@ class TrackTask(Task):
         self._ref = None
 
     def pd_offset(self) -> torch.Tensor | None:
-        return self.reference(1).dof_pos if self.cfg.residual_actions else None
+        return self.lib.dof_pos(self.clip, self.ref_time(1)) if self.cfg.residual_actions else None
 
     def _current_ref(self) -> MotionState:
         if self._ref is None:
