@@ -29,7 +29,7 @@ def _pct(ratio: float | None) -> str:
 def sensor_only(n: int, device: str, terrain_path: str, steps: int, sim_json: Path) -> dict:
     """The height-map kernel on random poses over the terrain; the physics step from a bench_sim row."""
     import torch
-    from bench_sim import DEFAULT_SOLVER, device_name
+    from bench_sim import DEFAULT_SOLVER, device_name, solver_label
 
     from nap_newton.terrain.generator import generate
     from nap_newton.terrain.heightmap import TerrainSensor
@@ -51,12 +51,10 @@ def sensor_only(n: int, device: str, terrain_path: str, steps: int, sim_json: Pa
         t = time.perf_counter()
         sensor.height_map(centre, root_z, heading)  # synchronises on a GPU before returning
         times.append(time.perf_counter() - t)
-    name = device_name(device)
+    name, default = device_name(device), solver_label()  # the physics this project runs by default
     rows = json.loads(sim_json.read_text()) if sim_json.exists() else []
     match = [
-        r
-        for r in rows
-        if r["device"] == name and r["num_envs"] == n and r.get("solver", DEFAULT_SOLVER) == DEFAULT_SOLVER
+        r for r in rows if r["device"] == name and r["num_envs"] == n and r.get("solver", DEFAULT_SOLVER) == default
     ]
     phys_ms = round(1e3 * n / match[0]["env_steps_per_s"], 3) if match else None
     hm_ms = round(1e3 * statistics.median(times), 3)

@@ -79,10 +79,14 @@ def bench(num_envs: int, device: str, substeps: int, steps: int, repeats: int, s
     }
 
 
-def solver_label(cfg) -> str:
-    """The solver settings a figure was measured with (they trade accuracy for speed)."""
+def solver_label(cfg=None) -> str:
+    """The solver settings a figure was measured with (they trade accuracy for speed); None: SceneCfg's defaults.
+    The contact gap is named only where it differs from the default."""
+    from nap_newton.sim.scene import SceneCfg
+
+    cfg = cfg or SceneCfg()
     tol = "1e-8" if cfg.tolerance is None else f"{cfg.tolerance:g}"
-    gap = "" if cfg.contact_gap == 0.1 else f", gap {cfg.contact_gap:g}"
+    gap = "" if cfg.contact_gap == SceneCfg.contact_gap else f", gap {cfg.contact_gap:g}"
     return f"it {cfg.iterations}, ls {cfg.ls_iterations}, tol {tol}, {cfg.cone}, jac {cfg.jacobian or 'auto'}{gap}"
 
 
