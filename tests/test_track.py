@@ -77,6 +77,31 @@ def test_termination_past_error_threshold(env):
         assert bool(task.terminated().all()) == expect, (dx, task.error)
 
 
+def test_failing_clips_are_sampled_more_often(env):
+    """Ended episodes move their clip's failure rate (an EMA per episode), and resets favour failing clips."""
+    task = env.env.env.task
+    saved = task.fail_rate.clone()
+    m = task.cfg.fail_weight_momentum
+    try:
+        task.fail_rate.fill_(0.5)
+        task.clip[:] = torch.tensor([0, 0, 1])
+        task.on_episode_end(torch.arange(3), torch.tensor([True, True, False]))
+        # two failures of clip 0 are two EMA steps toward 1; one success of clip 1 one step toward 0
+        torch.testing.assert_close(task.fail_rate, torch.tensor([m * (m * 0.5 + 1 - m) + 1 - m, m * 0.5]))
+        for _ in range(40):
+            task.clip[:] = torch.tensor([0, 0, 1])
+            task.on_episode_end(torch.arange(3), torch.tensor([True, True, False]))
+        assert task.fail_rate[0] > 0.99 and task.fail_rate[1] < 0.01
+        picks = []
+        for _ in range(40):
+            task.reset(torch.arange(3))
+            picks.append(task.clip.clone())
+        share = (torch.cat(picks) == 0).float().mean()
+        assert share > 0.85, share  # weights 1 + floor vs 0 + floor: about 95%
+    finally:
+        task.fail_rate.copy_(saved)
+
+
 def test_observation_layout(env):
     obs = env.get_observations()
     assert obs["policy"].shape == (3, 358 + 576)

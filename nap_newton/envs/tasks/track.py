@@ -141,10 +141,14 @@ class TrackTask(Task):
         )
 
     def on_episode_end(self, env_ids: torch.Tensor, failed: torch.Tensor) -> None:
-        """Update the per-clip failure rates that weight clip sampling."""
-        m = self.cfg.fail_weight_momentum
-        for c, f in zip(self.clip[env_ids].tolist(), failed.float().tolist(), strict=True):
-            self.fail_rate[c] = m * self.fail_rate[c] + (1 - m) * f
+        """Update the per-clip failure rates that weight clip sampling: an EMA step per ended episode; the k
+        episodes of a clip that end in the same step move its rate k steps toward their mean failure. Batched
+        (no per-episode Python loop): at 4096 worlds hundreds of episodes can end in one step."""
+        clips = self.clip[env_ids]
+        count = torch.bincount(clips, minlength=self.lib.num_clips).to(self.fail_rate.dtype)
+        fails = torch.bincount(clips, weights=failed.to(self.fail_rate.dtype), minlength=self.lib.num_clips)
+        keep = self.cfg.fail_weight_momentum**count  # 1 where no episode of the clip ended
+        self.fail_rate.mul_(keep).add_((1 - keep) * fails / count.clamp_min(1))
 
     # ----- per frame -----
     def pre_frame(self) -> None:
