@@ -6,7 +6,7 @@ import torch
 
 from conftest import stand_cfg
 from nap_newton.cli.train import main as train_main
-from nap_newton.rl.runner import build_env, latest_checkpoint, make_runner
+from nap_newton.rl.runner import build_env, latest_checkpoint, make_runner, train
 
 
 def test_train_two_iterations_checkpoint_reloads_and_acts_identically(tmp_path):
@@ -38,6 +38,16 @@ def test_train_two_iterations_checkpoint_reloads_and_acts_identically(tmp_path):
     rc = train_main(["--task", "stand", "--num-envs", "4", "--max-iterations", "1", "--resume", str(run)])
     assert rc == 0
     assert latest_checkpoint(run).name == "model_2.pt"
+
+
+def test_chunked_training_keeps_one_checkpoint_per_chunk(tmp_path):
+    """Chunks of save_interval iterations each end with one checkpoint (not a second at the next chunk's start)."""
+    cfg, tcfg = stand_cfg(num_envs=2)
+    cfg.runner.num_steps_per_env, cfg.runner.save_interval = 2, 2
+    runner = make_runner(build_env("stand", cfg, tcfg, "cpu"), cfg, tmp_path, "cpu")
+    assert train(runner, 6, cfg.runner.save_interval, None, tmp_path) == 6
+    saved = sorted(int(p.stem.split("_")[1]) for p in tmp_path.glob("model_*.pt"))
+    assert saved == [0, 1, 3, 5], saved  # iteration 0, then each chunk's last
 
 
 def test_actor_output_init_scale_starts_near_zero_action():

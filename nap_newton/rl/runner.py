@@ -6,6 +6,7 @@ import dataclasses
 import os
 import random
 import re
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -148,6 +149,10 @@ def train(
     """Run ``iterations`` PPO iterations in chunks of ``save_interval`` (each chunk ends with a checkpoint),
     stopping early, after a checkpoint, once ``max_minutes`` of wall-clock time have passed.
     Returns the number of iterations run."""
+    # Every learn() call ends by saving its last iteration: that is the chunk's checkpoint. rsl-rl's periodic save
+    # (it % save_interval == 0) would also fire on each chunk's first iteration and double the disk use (two
+    # 8.5 MB `stand` checkpoints per chunk); it is left to fire at iteration 0 only.
+    runner.cfg["save_interval"] = sys.maxsize
     start = time.monotonic()
     done = 0
     first = True
