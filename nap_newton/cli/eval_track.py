@@ -33,11 +33,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def reference_pd_policy(env):
     """PD targets = the reference's joint angles one frame ahead (open loop: no feedback, no learning)."""
+    import torch
+
     fe, layer = env.env.env, env.env.layer
+    task = fe.task
 
     def policy(obs):
-        target, offset = fe.task.reference(1).dof_pos, fe.task.pd_offset()
-        return (target if offset is None else target - offset) / layer.scale
+        if task.cfg.residual_actions:  # the layer already adds the reference (pd_offset): action 0 is the baseline
+            return torch.zeros(fe.num_envs, layer.action_dim, device=fe.device)
+        return task.lib.dof_pos(task.clip, task.ref_time(1)) / layer.scale
 
     return policy
 
