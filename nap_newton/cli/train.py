@@ -74,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     if world > 1:
         same = runner.parameters_in_sync()
         print(f"[train] rank {rank}: parameters identical across {world} ranks: {same}")
+        R.shutdown_distributed()
         if not same:
             return 1
     if rank == 0:

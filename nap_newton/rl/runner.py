@@ -111,6 +111,15 @@ def distributed_rank() -> tuple[int, int, int]:
     return int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0")), int(os.getenv("WORLD_SIZE", "1"))
 
 
+def shutdown_distributed() -> None:
+    """Wait for every rank, then destroy the process group. Left to interpreter teardown, the gloo group's
+    threads can be destructed while still joinable, and the process aborts ("terminate called without an active
+    exception", SIGABRT) after training has finished, which torchrun reports as a failed run."""
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        torch.distributed.barrier()
+        torch.distributed.destroy_process_group()
+
+
 def make_runner(env: RslRlVecEnv, cfg: TrainCfg, log_dir: str | Path | None, device: str) -> Runner:
     runner = Runner(env, rsl_dict(cfg), log_dir=None if log_dir is None else str(log_dir), device=device)
     if cfg.actor_output_init_scale is not None:
