@@ -2,6 +2,9 @@
 """Evaluate a tracker: see `python scripts/eval_track.py --help`."""
 
 import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runs from a clone without an install
 
 from nap_newton.cli.eval_track import main
 

@@ -2,6 +2,9 @@
 """Render motions, rollouts and trajectories: see `python scripts/render.py --help`."""
 
 import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runs from a clone without an install
 
 from nap_newton.cli.render import main
 
