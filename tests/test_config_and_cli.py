@@ -54,6 +54,26 @@ def test_missing_file_and_bad_yaml(tmp_path):
         load(TrainCfg, tmp_path / "x.yaml")
 
 
+def test_base_config_merges_and_names_errors(tmp_path):
+    cfg, _ = load_train_cfg("stand", ROOT / "rsl_configs/stand_cpu_finetune.yaml")
+    base, _ = load_train_cfg("stand")
+    assert (cfg.num_envs, cfg.runner.save_interval, cfg.algorithm.desired_kl) == (64, 50, 0.005)
+    # everything the variant does not name comes from the base, nested sections key by key
+    # (values that differ from the dataclass defaults, so a lost base shows)
+    assert cfg.runner.experiment_name == "stand" and cfg.actor.distribution_cfg.init_std == 0.02
+    assert cfg.task == base.task and cfg.actor_output_init_scale == 0.01 and cfg.max_iterations == 50
+    (tmp_path / "a.yaml").write_text("base: b.yaml\n")
+    (tmp_path / "b.yaml").write_text("base: a.yaml\n")
+    with pytest.raises(ConfigError, match="chain loops"):
+        load(TrainCfg, tmp_path / "a.yaml")
+    (tmp_path / "c.yaml").write_text("base: gone.yaml\n")
+    with pytest.raises(ConfigError, match=r"gone.yaml \(the base of .*c.yaml\)"):
+        load(TrainCfg, tmp_path / "c.yaml")
+    (tmp_path / "d.yaml").write_text(f"base: {ROOT / 'rsl_configs/stand.yaml'}\nalgorithm:\n  desired_k: 0.1\n")
+    with pytest.raises(ConfigError, match=r"algorithm\.desired_k.*desired_kl"):
+        load(TrainCfg, tmp_path / "d.yaml")
+
+
 def test_unknown_task_lists_valid():
     with pytest.raises(ConfigError, match=r"unknown task .sit.; valid tasks: stand, track"):
         get_task("sit")
