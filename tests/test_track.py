@@ -60,19 +60,69 @@ def test_reward_highest_on_reference_and_falls_with_error(env):
     task = fe.task
     rewards = []
     for dx in (0.0, 0.05, 0.15):
-        _to_reference(fe, torch.tensor([[dx, 0.0, 0.0]]).repeat(3, 1))
         task.pre_frame()
+        _to_reference(fe, torch.tensor([[dx, 0.0, 0.0]]).repeat(3, 1))
         rewards.append(torch.stack(list(task.reward().values())).sum(0))
     assert (rewards[0] > 0.99).all(), rewards[0]  # every term at its maximum on the reference
     assert (rewards[1] < rewards[0]).all() and (rewards[2] < rewards[1]).all()
+
+
+def test_reward_terms_match_phc_computed_by_hand(env):
+    """Known errors on every body: 5 cm along x, 0.2 rad about z, (0.3, 0.4, 0) m/s, (1, 2, 2) rad/s. PHC averages
+    the squared components and the bodies, so (worked out by hand, weights 0.5/0.3/0.1/0.1, k 100/10/0.1/0.1):
+    pos 0.5 exp(-100 * 0.0025 / 3), rot 0.3 exp(-10 * 0.04), vel 0.1 exp(-0.1 * 0.25 / 3), ang 0.1 exp(-0.1 * 9 / 3)."""
+    from nap_newton.geometry.rotations import quat_mul
+    from nap_newton.motion.library import MotionState
+
+    fe = env.env.env
+    task, s = fe.task, fe.scene
+    task.pre_frame()
+    _to_reference(fe)
+    n, b = fe.num_envs, 24
+    half = 0.1  # half of the 0.2 rad rotation about z, xyzw
+    qz = torch.tensor([0.0, 0.0, np.sin(half), np.cos(half)], dtype=torch.float32).expand(n, b, 4)
+    task._ref = MotionState(
+        root_pos=s.root_pos.clone(),
+        root_rot=s.root_rot.clone(),
+        dof_pos=s.dof_pos.clone(),
+        dof_vel=s.dof_vel.clone(),
+        body_pos=s.body_pos + torch.tensor([0.05, 0.0, 0.0]),
+        body_rot=quat_mul(qz, s.body_rot.clone()),
+        body_lin_vel=s.body_lin_vel + torch.tensor([0.3, 0.4, 0.0]),
+        body_ang_vel=s.body_ang_vel + torch.tensor([1.0, 2.0, 2.0]),
+    )
+    terms = task.reward()
+    expected = {"pos": 0.4600222, "rot": 0.2010960, "vel": 0.0991701, "ang_vel": 0.0740818}
+    for key, value in expected.items():
+        torch.testing.assert_close(terms[key], torch.full((n,), value), atol=2e-6, rtol=0, msg=f"{key}: {terms[key]}")
+    torch.testing.assert_close(task.error, torch.full((n,), 0.05), atol=1e-6, rtol=0)
+    task._ref = None
+
+
+def test_first_step_of_a_fresh_run_fails_no_world(library):
+    """rsl-rl's ``init_at_random_ep_len`` writes random lengths into the env's episode counter before the first
+    rollout; the reference clock is the task's own, so every world still follows the state it was reset to."""
+    cfg, tcfg = load_train_cfg("track")
+    cfg.num_envs = 6
+    vec = build_env("track", cfg, dataclasses.replace(tcfg, motion_library=str(library)), "cpu")
+    task = vec.env.env.task
+    torch.manual_seed(0)
+    # the statement OnPolicyRunner.learn runs (rsl-rl 5.5, on_policy_runner.py), then the worst case on top
+    vec.episode_length_buf = torch.randint_like(vec.episode_length_buf, high=int(vec.max_episode_length))
+    assert int(vec.episode_length_buf.max()) > 100  # the counter really moved
+    rates = task.fail_rate.clone()
+    _, _, done, extras = vec.step(torch.zeros(cfg.num_envs, vec.num_actions))
+    assert not bool(done.any()), (task.error, extras["time_outs"])
+    assert float(task.error.max()) < 0.05, task.error  # one frame of reference PD from the reference state
+    torch.testing.assert_close(task.fail_rate, rates)  # no episode ended, so no clip's weight moved
 
 
 def test_termination_past_error_threshold(env):
     fe = env.env.env
     task = fe.task
     for dx, expect in ((0.2, False), (0.3, True)):
-        _to_reference(fe, torch.tensor([[dx, 0.0, 0.0]]).repeat(3, 1))
         task.pre_frame()
+        _to_reference(fe, torch.tensor([[dx, 0.0, 0.0]]).repeat(3, 1))
         task.reward()
         assert bool(task.terminated().all()) == expect, (dx, task.error)
 

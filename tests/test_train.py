@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
+
 import torch
 
 from conftest import stand_cfg
 from nap_newton.cli.train import main as train_main
-from nap_newton.rl.runner import build_env, latest_checkpoint, make_runner, train
+from nap_newton.rl.runner import build_env, latest_checkpoint, load_checkpoint, make_runner, train
 
 
 def test_train_two_iterations_checkpoint_reloads_and_acts_identically(tmp_path):
@@ -38,6 +40,37 @@ def test_train_two_iterations_checkpoint_reloads_and_acts_identically(tmp_path):
     rc = train_main(["--task", "stand", "--num-envs", "4", "--max-iterations", "1", "--resume", str(run)])
     assert rc == 0
     assert latest_checkpoint(run).name == "model_2.pt"
+    # the ledger adds the resumed session: stand.yaml collects 32 steps of 1 frame per world per iteration
+    ledger = json.loads((run / "training.json").read_text())
+    assert [(s["start_iteration"], s["iterations"]) for s in ledger["sessions"]] == [(0, 2), (2, 1)]
+    assert [s["env_frames"] for s in ledger["sessions"]] == [2 * 4 * 32, 4 * 32]
+    assert ledger["iterations"] == 3 and ledger["env_frames"] == 384 and ledger["devices"] == ["cpu"]
+
+
+def test_compact_checkpoint_acts_like_the_full_one_and_resumes(tmp_path):
+    """export_compact drops the optimizer and halves the weights: the policy's actions move by fp16 rounding only
+    (far less than the exploration noise), and training resumes from it at the next iteration."""
+    from nap_newton.cli.export import main as export_main
+
+    run = tmp_path / "run"
+    assert train_main(["--task", "stand", "--num-envs", "4", "--max-iterations", "2", "--run-dir", str(run)]) == 0
+    full = latest_checkpoint(run)
+    compact = tmp_path / "compact" / "model_1.pt"
+    assert export_main([str(run), "--out", str(compact)]) == 0
+    assert compact.stat().st_size < 0.2 * full.stat().st_size  # no Adam moments (2x), fp16 weights (0.5x)
+    cfg, tcfg = stand_cfg(num_envs=4)
+    env = build_env("stand", cfg, tcfg, "cpu")
+    obs = env.get_observations()
+    actions = []
+    for path in (full, compact):
+        runner = make_runner(env, cfg, None, "cpu")
+        load_checkpoint(runner, path)
+        assert runner.current_learning_iteration == 2
+        with torch.inference_mode():
+            actions.append(runner.get_inference_policy("cpu")(obs))
+    assert 0 < float((actions[0] - actions[1]).abs().max()) < 1e-3
+    rc = train_main(["--task", "stand", "--num-envs", "4", "--max-iterations", "1", "--resume", str(compact)])
+    assert rc == 0 and latest_checkpoint(compact.parent).name == "model_2.pt"
 
 
 def test_chunked_training_keeps_one_checkpoint_per_chunk(tmp_path):

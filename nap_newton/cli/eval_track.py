@@ -64,7 +64,7 @@ def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: b
         policy = reference_pd_policy(env)
     else:
         runner = R.make_runner(env, cfg, None, device)
-        runner.load(str(ckpt), map_location=device)
+        R.load_checkpoint(runner, ckpt)
         policy = runner.get_inference_policy(device)
     rows = evaluate_clips(env, policy, clips, record)
     return {"library": str(library), **summarise(rows), "left_out": left_out, "per_clip": rows}
@@ -94,11 +94,12 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    result: dict = {"checkpoint": str(ckpt) if ckpt else None, "baseline": args.baseline, "device": args.device}
-    if args.device.startswith("cuda"):
-        import torch
-
-        result["device"] = torch.cuda.get_device_name(torch.device(args.device))
+    result: dict = {
+        "checkpoint": str(ckpt) if ckpt else None,
+        "baseline": args.baseline,
+        "device": R.device_label(args.device),
+        "training": R.load_ledger(ckpt.parent) if ckpt else None,  # samples, wall-clock and devices behind it
+    }
     try:
         result["library"] = _evaluate(
             args.library or task_cfg.motion_library,

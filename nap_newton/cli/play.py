@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     R.seed_everything(args.seed)
     env = R.build_env(args.task, cfg, task_cfg, args.device)
     runner = R.make_runner(env, cfg, None, args.device)
-    runner.load(str(ckpt), map_location=args.device)
+    R.load_checkpoint(runner, ckpt)
     policy = runner.get_inference_policy(args.device)
     recorder = None
     if args.record:
@@ -54,12 +54,14 @@ def main(argv: list[str] | None = None) -> int:
     if recorder is not None:
         recorder.trajectory(label=f"{args.task} {ckpt.name}").save(args.record)
         print(f"recorded {len(recorder.pos)} frames of world 0 to {args.record}")
-    device_name = args.device
-    if args.device.startswith("cuda"):
-        import torch
-
-        device_name = torch.cuda.get_device_name(torch.device(args.device))
-    stats = {"task": args.task, "checkpoint": str(ckpt), "device": device_name, "num_envs": cfg.num_envs, **stats}
+    stats = {
+        "task": args.task,
+        "checkpoint": str(ckpt),
+        "device": R.device_label(args.device),
+        "num_envs": cfg.num_envs,
+        "training": R.load_ledger(ckpt.parent),
+        **stats,
+    }
     print(json.dumps(stats, indent=2))
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -65,7 +65,7 @@ def _rollout_trajectory(
     env = R.build_env(task, cfg, task_cfg, "cpu")
     runner = R.make_runner(env, cfg, None, "cpu")
     ckpt = R.latest_checkpoint(checkpoint)
-    runner.load(str(ckpt), map_location="cpu")
+    R.load_checkpoint(runner, ckpt)
     policy = runner.get_inference_policy("cpu")
     frame_env = env.env.env
     frames = round((seconds or cfg.env.episode_length_s) / frame_env.frame_dt)

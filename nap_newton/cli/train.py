@@ -69,8 +69,18 @@ def main(argv: list[str] | None = None) -> int:
     if ckpt is not None:
         R.load_checkpoint(runner, ckpt)
         print(f"[train] resumed from {ckpt} at iteration {runner.current_learning_iteration}")
+    ledger = None
+    if rank == 0:
+        ledger = R.TrainingLedger(
+            run_dir,
+            device=device,
+            num_envs=cfg.num_envs,
+            steps_per_env=cfg.runner.num_steps_per_env,
+            chunk=cfg.chunk,
+            world=world,
+        )
     t0 = time.monotonic()
-    done = R.train(runner, iterations, cfg.runner.save_interval, args.max_minutes, run_dir)
+    done = R.train(runner, iterations, cfg.runner.save_interval, args.max_minutes, run_dir, ledger)
     if world > 1:
         same = runner.parameters_in_sync()
         print(f"[train] rank {rank}: parameters identical across {world} ranks: {same}")
@@ -81,6 +91,11 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"[train] {done} iterations in {time.monotonic() - t0:.1f} s; "
             f"last checkpoint: {R.latest_checkpoint(run_dir)}"
+        )
+        total = R.load_ledger(run_dir)
+        print(
+            f"[train] run so far: {total['iterations']} iterations, {total['env_frames']:,} env frames, "
+            f"{total['wall_s']:.0f} s on {', '.join(total['devices'])}"
         )
     return 0
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import random
 import re
@@ -148,21 +149,83 @@ def latest_checkpoint(run: str | Path) -> Path:
     return ckpts[-1][1]
 
 
+class TrainingLedger:
+    """``training.json`` in a run folder: one entry per training session (start iteration, iterations, env frames,
+    wall-clock, device, worlds), rewritten atomically after every chunk, so that a run resumed across several
+    machines still says how many samples and how much time its checkpoints cost (evaluations copy it)."""
+
+    FILE = "training.json"
+
+    def __init__(self, run_dir: Path, *, device: str, num_envs: int, steps_per_env: int, chunk: int, world: int):
+        self.path = Path(run_dir) / self.FILE
+        self.sessions = load_ledger(run_dir)["sessions"]
+        self.frames_per_iteration = num_envs * steps_per_env * chunk * world
+        self.entry: dict[str, Any] = {
+            "device": device_label(device),
+            "num_envs": num_envs,
+            "world_size": world,
+            "start_iteration": None,
+            "iterations": 0,
+            "env_frames": 0,
+            "wall_s": 0.0,
+        }
+
+    def record(self, start_iteration: int, iterations: int, wall_s: float) -> None:
+        self.entry.update(
+            start_iteration=start_iteration,
+            iterations=iterations,
+            env_frames=iterations * self.frames_per_iteration,
+            wall_s=round(wall_s, 1),
+        )
+        sessions = [*self.sessions, self.entry]
+        data = {"sessions": sessions, **ledger_totals(sessions)}
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(data, indent=2) + "\n")
+        tmp.replace(self.path)
+
+
+def ledger_totals(sessions: list[dict[str, Any]]) -> dict[str, Any]:
+    return {
+        "iterations": sum(s["iterations"] for s in sessions),
+        "env_frames": sum(s["env_frames"] for s in sessions),
+        "wall_s": round(sum(s["wall_s"] for s in sessions), 1),
+        "devices": sorted({s["device"] for s in sessions}),
+    }
+
+
+def load_ledger(run_dir: str | Path) -> dict[str, Any]:
+    """A run folder's training ledger (empty when the run predates it or has none)."""
+    path = Path(run_dir) / TrainingLedger.FILE
+    if not path.is_file():
+        return {"sessions": [], **ledger_totals([])}
+    return json.loads(path.read_text())
+
+
+def device_label(device: str) -> str:
+    """'cpu', or the GPU's name (e.g. 'NVIDIA H100 80GB HBM3'): every figure names the device it came from."""
+    if str(device).startswith("cuda"):
+        return torch.cuda.get_device_name(torch.device(device))
+    return str(device)
+
+
 def train(
     runner: OnPolicyRunner,
     iterations: int,
     save_interval: int,
     max_minutes: float | None = None,
     log_dir: Path | None = None,
+    ledger: TrainingLedger | None = None,
 ) -> int:
-    """Run ``iterations`` PPO iterations in chunks of ``save_interval`` (each chunk ends with a checkpoint),
-    stopping early, after a checkpoint, once ``max_minutes`` of wall-clock time have passed.
+    """Run ``iterations`` PPO iterations in chunks of ``save_interval`` (each chunk ends with a checkpoint and an
+    update of ``ledger``), stopping early, after a checkpoint, once ``max_minutes`` of wall-clock time have passed.
     Returns the number of iterations run."""
     # Every learn() call ends by saving its last iteration: that is the chunk's checkpoint. rsl-rl's periodic save
     # (it % save_interval == 0) would also fire on each chunk's first iteration and double the disk use (two
     # 8.5 MB `stand` checkpoints per chunk); it is left to fire at iteration 0 only.
     runner.cfg["save_interval"] = sys.maxsize
     start = time.monotonic()
+    start_iteration = runner.current_learning_iteration
     done = 0
     first = True
     while done < iterations:
@@ -172,6 +235,8 @@ def train(
         # rsl-rl leaves current_learning_iteration at the last iteration run; the next one is +1.
         runner.current_learning_iteration += 1
         done += n
+        if ledger is not None:
+            ledger.record(start_iteration, done, time.monotonic() - start)
         elapsed = (time.monotonic() - start) / 60.0
         if max_minutes is not None and done < iterations:
             per_chunk = elapsed / max(done / n, 1)
@@ -184,6 +249,31 @@ def train(
     return done
 
 
-def load_checkpoint(runner: OnPolicyRunner, path: Path) -> None:
-    runner.load(str(path), map_location=runner.device)
-    runner.current_learning_iteration += 1
+def load_checkpoint(runner: OnPolicyRunner, path: str | Path) -> None:
+    """Load a checkpoint for evaluation or to continue training (the iteration count goes on after it). A compact
+    checkpoint (``export_compact``: no optimizer state) restarts Adam's moments and keeps everything else."""
+    data = torch.load(str(path), weights_only=False, map_location=runner.device)
+    has_optimizer = "optimizer_state_dict" in data
+    runner.alg.load(data, {"actor": True, "critic": True, "optimizer": has_optimizer, "iteration": True}, True)
+    runner.current_learning_iteration = data["iter"] + 1
+
+
+def export_compact(src: str | Path, dst: str | Path) -> Path:
+    """A checkpoint small enough to commit and to carry between machines: actor and critic only (no optimizer
+    state, about a third of the size), weight matrices in fp16 (half again); biases and observation-normaliser
+    statistics stay fp32 (a normaliser's sample count passes fp16's 65 504 within one iteration)."""
+    data = torch.load(str(src), weights_only=False, map_location="cpu")
+
+    def shrink(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        return {k: v.half() if v.is_floating_point() and v.dim() >= 2 else v for k, v in state.items()}
+
+    out = {
+        "actor_state_dict": shrink(data["actor_state_dict"]),
+        "critic_state_dict": shrink(data["critic_state_dict"]),
+        "iter": data["iter"],
+        "infos": {**(data.get("infos") or {}), "compact_from": Path(src).name},
+    }
+    dst = Path(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(out, dst)
+    return dst

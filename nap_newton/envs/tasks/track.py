@@ -6,8 +6,12 @@ Observations: ``policy`` = proprioception (358) + for each future frame in ``fut
 features (576): reference-minus-current body positions (72), rotations (tan-norm of ref * cur^-1, 144),
 linear (72) and angular (72) velocities, and reference body positions (72) and rotations (144) relative to the
 character; all in the character's heading frame. ``critic`` sees the same.
-Reward: w_pos exp(-k_pos mean|dp|^2) + w_rot exp(-k_rot mean angle^2) + w_vel exp(-k_vel mean|dv|^2)
-        + w_ang exp(-k_ang mean|dw|^2), every term in [0, w].
+Reward (PHC's): w_pos exp(-k_pos mean dp^2) + w_rot exp(-k_rot mean angle^2) + w_vel exp(-k_vel mean dv^2)
+        + w_ang exp(-k_ang mean dw^2), every term in [0, w]; the means run over bodies *and* x, y, z (PHC's
+        ``.mean(-1).mean(-1)``), so 5 cm of error on every body along one axis gives exp(-100 * 0.05^2 / 3) = 0.92.
+Clock: the reference time is the clip time the world started at plus the task's own frame counter, which only
+``reset_to`` and ``pre_frame`` change: rsl-rl's random initial episode lengths (written into the env's frame
+counter to spread time limits) must not move the reference away from the state the world was reset to.
 Actions: with ``residual_actions`` the PD targets are the reference's next-frame joint angles plus the
 layer's targets (``pd_offset``), so action 0 means open-loop PD on the reference.
 """
@@ -82,6 +86,7 @@ class TrackTask(Task):
         n, dev = env.num_envs, env.device
         self.clip = torch.zeros(n, dtype=torch.long, device=dev)
         self.t0 = torch.zeros(n, device=dev)
+        self.frame = torch.zeros(n, dtype=torch.long, device=dev)  # frames since reset_to: the task's own clock
         self.fail_rate = torch.full((self.lib.num_clips,), 0.5, device=dev)
         self.error = torch.zeros(n, device=dev)
         self._ref: MotionState | None = None
@@ -110,7 +115,7 @@ class TrackTask(Task):
 
     # ----- reference -----
     def ref_time(self, offset_frames: int = 0) -> torch.Tensor:
-        return self.t0 + (self.env.frame_count + offset_frames).float() * self.env.frame_dt
+        return self.t0 + (self.frame + offset_frames).float() * self.env.frame_dt
 
     def reference(self, offset_frames: int = 0) -> MotionState:
         return self.lib.state(self.clip, self.ref_time(offset_frames))
@@ -129,6 +134,7 @@ class TrackTask(Task):
         """Reference-state initialisation: worlds ``env_ids`` take the state of ``clips`` at ``times``."""
         self.clip[env_ids] = clips
         self.t0[env_ids] = times
+        self.frame[env_ids] = 0
         ref = self.lib.state(clips, times)
         self.scene.reset(
             env_ids,
@@ -152,6 +158,9 @@ class TrackTask(Task):
 
     # ----- per frame -----
     def pre_frame(self) -> None:
+        """The frame about to be simulated: advance the reference clock (the reward and termination of this frame
+        compare the state after physics with the reference one frame on)."""
+        self.frame += 1
         self._ref = None
 
     def pd_offset(self) -> torch.Tensor | None:
@@ -187,10 +196,11 @@ class TrackTask(Task):
     def reward(self) -> dict[str, torch.Tensor]:
         s, c = self.scene, self.cfg
         ref = self._current_ref()
-        dp = ((ref.body_pos - s.body_pos) ** 2).sum(-1).mean(-1)
+        # PHC averages the squared components (x, y, z) and the bodies; the rotation error is one angle per body
+        dp = ((ref.body_pos - s.body_pos) ** 2).mean(-1).mean(-1)
         dr = (quat_to_axis_angle(quat_mul(ref.body_rot, quat_conj(s.body_rot))) ** 2).sum(-1).mean(-1)
-        dv = ((ref.body_lin_vel - s.body_lin_vel) ** 2).sum(-1).mean(-1)
-        dw = ((ref.body_ang_vel - s.body_ang_vel) ** 2).sum(-1).mean(-1)
+        dv = ((ref.body_lin_vel - s.body_lin_vel) ** 2).mean(-1).mean(-1)
+        dw = ((ref.body_ang_vel - s.body_ang_vel) ** 2).mean(-1).mean(-1)
         self.error = (ref.body_pos - s.body_pos).norm(dim=-1).mean(-1)
         return {
             "pos": c.w_pos * torch.exp(-c.k_pos * dp),

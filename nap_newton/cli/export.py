@@ -1,0 +1,33 @@
+"""Write a compact copy of a checkpoint (actor and critic, fp16 weights, no optimizer state): the form that is
+committed as a later stage's teacher and carried between machines to resume training (Adam restarts)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("checkpoint", help="a model_N.pt, or a run directory (its newest checkpoint is taken)")
+    p.add_argument("--out", required=True, help="file to write")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from nap_newton.rl import runner as R
+
+    try:
+        src = R.latest_checkpoint(args.checkpoint)
+    except FileNotFoundError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    dst = R.export_compact(src, args.out)
+    print(f"wrote {dst} ({dst.stat().st_size / 1e6:.1f} MB) from {src} ({Path(src).stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
