@@ -141,3 +141,22 @@ def test_chunk_stops_accumulating_at_termination(vec):
     torch.testing.assert_close(out.reward[2], first[0][2])  # only the frame it terminated in counts
     assert float(out.log["/episode/length_s"]) == pytest.approx(1 / 30)  # ended in its first frame
     assert fe.frame_count[2] == 0  # reset at the chunk's end
+
+
+@pytest.mark.parametrize("plant", ["nan", "fast"])
+def test_diverged_world_fails_is_reset_and_never_reaches_the_policy(vec, plant):
+    """A world the solver loses (NaN here, or hinges spinning at 1000 rad/s) ends that frame as a failure with
+    reward 0, is counted in /episode/diverged, and the observations handed on are finite in every world; the
+    other worlds go on untouched."""
+    fe = vec.env.env
+    fe.reset(torch.arange(4))
+    fe.scene.joint_qd[2, 6:] = float("nan") if plant == "nan" else 1000.0
+    obs, rew, done, extras = vec.step(torch.zeros(4, 69))
+    assert done.tolist() == [0, 0, 1, 0] and not extras["time_outs"].any()
+    assert rew[2] == 0.0 and torch.isfinite(rew).all() and (rew[[0, 1, 3]] > 0).all()
+    log = extras["log"]
+    assert float(log["/episode/diverged"]) == 1.0 and float(log["/episode/fell"]) == 1.0
+    assert all(torch.isfinite(v).all() for v in obs.values())
+    assert torch.isfinite(fe.scene.body_qd).all() and int(fe.frame_count[2]) == 0  # reset to a fresh episode
+    _, rew, done, _ = vec.step(torch.zeros(4, 69))
+    assert not done.any() and torch.isfinite(rew).all()  # the reset world steps normally again

@@ -38,6 +38,11 @@ class TerminationCfg:
     fall_height: float = 0.15
     contact: bool = True
     contact_margin: float = 0.01  # a geom whose lowest point is within this of the ground is touching it
+    # Divergence guard: a world whose state is non-finite, whose bodies move faster than these, whose root is
+    # this far from the origin, or whose contacts overflowed is a failure that frame (and is reset).
+    max_lin_speed: float = 50.0  # m/s (a sprinter's hand peaks near 20)
+    max_ang_speed: float = 200.0  # rad/s
+    max_extent: float = 1.0e4  # m
 
 
 @dataclass
@@ -57,6 +62,7 @@ class FrameOutput:
     terminated: torch.Tensor
     truncated: torch.Tensor
     reward_terms: dict[str, torch.Tensor]
+    diverged: torch.Tensor  # the part of ``terminated`` that is the divergence guard's (rewards zeroed there)
 
 
 class Task:
@@ -195,19 +201,31 @@ class FrameEnv:
             fell = fell | (low < t.contact_margin).any(dim=1)
         return fell
 
+    def diverged(self) -> torch.Tensor:
+        """(num_envs,) bool: worlds the solver lost (non-finite or absurd state, or overflowed contacts). The fall
+        test is false for NaN, so without this a lost world would run to its time-out and poison PPO's batch."""
+        t, s = self.cfg.termination, self.scene
+        finite = torch.isfinite(s.body_q).flatten(1).all(1) & torch.isfinite(s.body_qd).flatten(1).all(1)
+        fast = (s.body_lin_vel.norm(dim=-1).amax(1) > t.max_lin_speed) | (
+            s.body_ang_vel.norm(dim=-1).amax(1) > t.max_ang_speed
+        )
+        far = s.root_pos.abs().amax(1) > t.max_extent
+        return ~finite | fast | far | s.overflowed()
+
     def step_frame(self, pd_targets: torch.Tensor) -> FrameOutput:
         """Apply one frame of PD targets (num_envs, 69), simulate, and judge the frame. No auto-reset here."""
         self.scene.pd_targets.copy_(pd_targets)
         self.task.pre_frame()
         self.scene.step()
         self.frame_count += 1
-        terms = self.task.reward()
+        diverged = self.diverged()
+        terms = {k: torch.where(diverged, 0.0, v) for k, v in self.task.reward().items()}
         reward = torch.stack(list(terms.values())).sum(0) if terms else torch.zeros(self.num_envs, device=self.device)
-        terminated = self.fallen() | self.task.terminated()
+        terminated = self.fallen() | self.task.terminated() | diverged
         truncated = (self.frame_count >= self.max_episode_frames) | self.task.truncated()
         for hook in self.frame_hooks:
             hook(self)
-        return FrameOutput(reward, terminated, truncated, terms)
+        return FrameOutput(reward, terminated, truncated, terms, diverged)
 
     def observations(self) -> dict[str, torch.Tensor]:
         return self.task.observations()

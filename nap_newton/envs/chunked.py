@@ -78,6 +78,7 @@ class ChunkedEnv:
         done = torch.zeros(n, dtype=torch.bool, device=dev)
         time_out = torch.zeros(n, dtype=torch.bool, device=dev)
         fell = torch.zeros(n, dtype=torch.bool, device=dev)
+        diverged = torch.zeros(n, dtype=torch.bool, device=dev)
         alive = torch.ones(n, dtype=torch.bool, device=dev)
         end_frame = self.env.frame_count.clone()  # frame at which each world's episode ended (if it did)
         self.layer.begin_chunk(actions, self.env)
@@ -90,6 +91,7 @@ class ChunkedEnv:
                 self._ep_terms[key] += live * val
             ended = alive & (out.terminated | out.truncated)
             fell |= alive & out.terminated
+            diverged |= alive & out.diverged
             time_out |= alive & out.truncated & ~out.terminated
             done |= ended
             end_frame = torch.where(ended, self.env.frame_count, end_frame)
@@ -97,7 +99,7 @@ class ChunkedEnv:
             alive &= ~ended
             if not bool(alive.any()):
                 break
-        log = self._episode_log(done, fell, end_frame)
+        log = self._episode_log(done, fell, diverged, end_frame)
         log.update(self.env.task.log())
         ids = done.nonzero(as_tuple=False).squeeze(-1)
         if ids.numel() > 0:
@@ -106,7 +108,9 @@ class ChunkedEnv:
             self.layer.reset(ids, self.env)
         return ChunkOutput(self.env.observations(), reward, done, time_out, log)
 
-    def _episode_log(self, done: torch.Tensor, fell: torch.Tensor, end_frame: torch.Tensor) -> dict[str, torch.Tensor]:
+    def _episode_log(
+        self, done: torch.Tensor, fell: torch.Tensor, diverged: torch.Tensor, end_frame: torch.Tensor
+    ) -> dict[str, torch.Tensor]:
         """Means over the episodes that ended in this step (per-frame reward terms summed over each episode)."""
         if not bool(done.any()):
             return {}
@@ -115,6 +119,7 @@ class ChunkedEnv:
             "/episode/return": self._ep_return[done].mean(),
             "/episode/length_s": (frames * self.env.frame_dt).mean(),
             "/episode/fell": fell[done].float().mean(),
+            "/episode/diverged": diverged[done].float().mean(),  # lost by the solver (counted in fell too)
             "/episode/time_out": (~fell[done]).float().mean(),
         }
         for key, val in self._ep_terms.items():

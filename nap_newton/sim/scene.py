@@ -194,6 +194,16 @@ class Scene:
         """Writable (num_envs, 69) view of the PD position targets."""
         return self.joint_target[:, ROOT_Q:]
 
+    def overflowed(self) -> torch.Tensor:
+        """(num_envs,) bool: worlds whose last substep overflowed a contact or constraint buffer, so that their
+        dynamics dropped contacts (CUDA only: mujoco-warp's observable; on the CPU no world is reported)."""
+        if self._observables is None:
+            return torch.zeros(self.num_envs, dtype=torch.bool, device=self.torch_device)
+        flags = wp.to_torch(self._observables.overflow).reshape(-1)
+        if flags.numel() != self.num_envs:  # one flag for the whole batch: every world is suspect
+            return (flags != 0).any().expand(self.num_envs)
+        return flags != 0
+
     def overflow_worlds(self) -> int:
         """Number of worlds whose last substep overflowed a contact/constraint buffer (CUDA only, else 0)."""
         if self._observables is None:

@@ -22,10 +22,12 @@ out=${OUT:-/tmp/out}
 mkdir -p "$out"
 case "$stage" in unpack|bench|stand|track) ;; *) echo "unknown stage '$stage' (unpack | bench | stand | track)" >&2; exit 2 ;; esac
 if [ "$stage" = unpack ]; then
-  cat .dev/b*/bpart_* | tar x -C .dev
+  # parts in their global order (bpart_00, bpart_01, ...), whichever .dev/bN folder each travelled in
+  ls .dev/b[0-9]*/bpart_* | awk -F/ '{print $NF, $0}' | sort | cut -d' ' -f2 | xargs cat | tar x -C .dev
   python3 -c "import tarfile; tarfile.open('.dev/site.tar.xz').extractall('.dev')"
-  mkdir -p runs/motion && mv .dev/cmu.npz runs/motion/cmu.npz && rm -rf .dev/b[0-9]* .dev/site.tar.xz
-  echo "unpacked: $(du -sh .dev/site | cut -f1) of packages, runs/motion/cmu.npz $(du -h runs/motion/cmu.npz | cut -f1)"
+  if [ -f .dev/cmu.npz ]; then mkdir -p runs/motion && mv .dev/cmu.npz runs/motion/cmu.npz; fi
+  rm -rf .dev/b[0-9]* .dev/site.tar.xz
+  echo "unpacked: $(du -sh .dev/site | cut -f1) of packages; motion library: $(du -h runs/motion/cmu.npz 2>/dev/null | cut -f1)"
   exit 0
 fi
 dev=${DEVICE:-cuda:0}; envs=${NUM_ENVS:-4096}; episodes=${EPISODES:-1000}  # overridable for a CPU smoke test
