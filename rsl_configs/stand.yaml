@@ -3,7 +3,9 @@
 seed: 1
 num_envs: 16
 max_iterations: 50
-chunk: 1
+action:
+  name: identity  # actions/registry.py; raw PD targets (x the spec's action scale)
+  chunk: 1  # frames per MDP step
 # Start near action 0 (the standing pose): measured on the CPU with noise std 0.02, the initial policy keeps
 # episodes 0.69 s long with rsl-rl's default output layer and 1.97 s with it scaled by 0.01.
 actor_output_init_scale: 0.01

@@ -3,7 +3,9 @@
 seed: 1
 num_envs: 16
 max_iterations: 50
-chunk: 1
+action:
+  name: identity  # actions/registry.py; raw PD targets (x the spec's action scale)
+  chunk: 1  # frames per MDP step
 env:
   episode_length_s: 300.0  # clips end episodes (a time-out) long before this
   scene:

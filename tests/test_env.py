@@ -10,10 +10,14 @@ import torch
 from tensordict import TensorDict
 
 from conftest import stand_cfg
-from nap_newton.actions.identity import IdentityLayer
-from nap_newton.envs.chunked import ChunkedEnv
+from nap_newton.actions.identity import IdentityCfg, IdentityLayer
+from nap_newton.envs.chunked import ChunkedEnv, chunk_weights
 from nap_newton.humanoid import spec
 from nap_newton.rl.runner import build_env
+
+
+def identity(chunk: int, n: int = 4) -> IdentityLayer:
+    return IdentityLayer(IdentityCfg(chunk=chunk), n, "cpu")
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +41,7 @@ def test_vecenv_contract(vec):
 def test_observations_are_clones(vec):
     obs = vec.get_observations()
     kept = obs["policy"].clone()
-    scene = vec.env.env.scene
+    scene = vec.unwrapped.frame_env.scene
     assert obs["policy"].data_ptr() != scene.body_q.data_ptr()
     vec.step(torch.zeros(4, 69))
     torch.testing.assert_close(obs["policy"], kept)  # a later step does not write into what we hold
@@ -45,21 +49,21 @@ def test_observations_are_clones(vec):
 
 
 def test_time_outs_and_auto_reset(vec):
-    vec.env.env.reset(torch.arange(4))
+    vec.unwrapped.frame_env.reset(torch.arange(4))
     outs = [vec.step(torch.zeros(4, 69)) for _ in range(6)]
     _, _, done, extras = outs[-1]
     for _, _, d, _ in outs[:-1]:
         assert not d.any()  # nobody falls from a near-standing pose in 0.2 s with zero targets
     assert done.all() and extras["time_outs"].all()
     assert "/episode/length_s" in extras["log"]
-    assert (vec.env.env.frame_count == 0).all()  # auto-reset at the chunk end
+    assert (vec.unwrapped.frame_env.frame_count == 0).all()  # auto-reset at the chunk end
     assert (vec.episode_length_buf == 0).all()
 
 
 def test_rollout_under_inference_mode(vec):
     """rsl-rl collects rollouts under torch.inference_mode(); the env must keep working outside it after,
     also when its very first step ran inside it."""
-    fresh = ChunkedEnv(vec.env.env, IdentityLayer(chunk=1))
+    fresh = ChunkedEnv(vec.unwrapped.frame_env, identity(1))
     with torch.inference_mode():
         fresh.step(torch.zeros(4, 69))
     fresh.step(torch.zeros(4, 69))
@@ -71,7 +75,7 @@ def test_rollout_under_inference_mode(vec):
 
 
 def test_fall_termination_fires(vec):
-    fe = vec.env.env
+    fe = vec.unwrapped.frame_env
     fe.reset(torch.arange(4))
     low = torch.tensor([[0.0, 0.0, 0.12]])  # pelvis below 0.15 m
     kneeling = torch.tensor([[0.0, 0.0, 0.5]])  # pelvis above 0.15 m, but the knees are on the ground
@@ -108,7 +112,7 @@ def _frame_rewards(fe):
 
 class _Recorder(IdentityLayer):
     def __init__(self, chunk: int) -> None:
-        super().__init__(chunk)
+        super().__init__(IdentityCfg(chunk=chunk), 4, "cpu")
         self.seen: list[torch.Tensor] = []
 
     def observe_frame(self, env, alive):
@@ -116,25 +120,52 @@ class _Recorder(IdentityLayer):
 
 
 def test_chunk_of_four_gives_discounted_sum_of_frame_rewards(vec):
-    fe = vec.env.env
+    """gamma is per MDP step; frame i of a k = 4 chunk is weighted gamma ** (i / 4): for gamma 0.9 the weights are
+    1, 0.9740037, 0.9486833, 0.9240211 (worked out by hand)."""
+    fe = vec.unwrapped.frame_env
     fe.reset(torch.arange(4))
     layer = _Recorder(chunk=4)
     chunked = ChunkedEnv(fe, layer, gamma=0.9)
     with _frame_rewards(fe) as frame_rewards:
         out = chunked.step(torch.zeros(4, spec.NUM_DOFS))
     assert len(frame_rewards) == 4 and len(layer.seen) == 4  # four frames, each state handed back
-    expect = sum(0.9**i * r for i, r in enumerate(frame_rewards))
+    weights = (1.0, 0.9740037, 0.9486833, 0.9240211)
+    expect = sum(w * r for w, r in zip(weights, frame_rewards, strict=True))
     torch.testing.assert_close(out.reward, expect)
     assert not out.done.any()
 
 
+def test_discount_across_chunks_matches_the_per_frame_discount():
+    """With gamma 0.99 per chunk of k = 4 frames, a reward of 1 every frame is worth the same whether summed per
+    frame at 0.99 ** (1/4) = 0.9974906 (1 / (1 - 0.9974906) = 398.497) or per chunk: chunk reward 3.984969,
+    discounted by PPO's 0.99 per step (3.984969 / 0.01). The paper's choice (0.99 per frame inside the chunk)
+    would give 3.940399 / 0.01 = 394.04 instead."""
+    weights = chunk_weights(0.99, 4)
+    assert weights == pytest.approx([1.0, 0.9974906, 0.9949874, 0.9924906], abs=1e-7)
+    chunk_reward = sum(weights)
+    assert chunk_reward == pytest.approx(3.984969, abs=1e-6)
+    across = sum(0.99**t * chunk_reward for t in range(20000))
+    assert across == pytest.approx(398.497, abs=1e-3)
+
+
+def test_ppo_discounts_each_chunk_by_the_configured_gamma():
+    from nap_newton.rl.runner import make_runner
+
+    cfg, tcfg = stand_cfg(num_envs=2)
+    cfg.action = {"name": "identity", "chunk": 4}
+    cfg.algorithm.gamma = 0.97
+    vec4 = build_env("stand", cfg, tcfg, "cpu")
+    assert vec4.unwrapped.chunk == 4 and vec4.unwrapped.gamma == 0.97
+    assert make_runner(vec4, cfg, None, "cpu").alg.gamma == 0.97  # one value: PPO's per-step discount
+
+
 def test_chunk_stops_accumulating_at_termination(vec):
-    fe = vec.env.env
+    fe = vec.unwrapped.frame_env
     fe.reset(torch.arange(4))
     fe.scene.reset(
         torch.tensor([2]), torch.tensor([[0.0, 0.0, 0.12]]), torch.tensor([[0.0, 0.0, 0.0, 1.0]]), torch.zeros(1, 69)
     )
-    chunked = ChunkedEnv(fe, IdentityLayer(chunk=4), gamma=0.9)
+    chunked = ChunkedEnv(fe, identity(4), gamma=0.9)
     with _frame_rewards(fe) as first:
         out = chunked.step(torch.zeros(4, spec.NUM_DOFS))
     assert out.done.tolist() == [False, False, True, False] and not out.time_out[2]
@@ -148,7 +179,7 @@ def test_diverged_world_fails_is_reset_and_never_reaches_the_policy(vec, plant):
     """A world the solver loses (NaN here, or hinges spinning at 1000 rad/s) ends that frame as a failure with
     reward 0, is counted in /episode/diverged, and the observations handed on are finite in every world; the
     other worlds go on untouched."""
-    fe = vec.env.env
+    fe = vec.unwrapped.frame_env
     fe.reset(torch.arange(4))
     fe.scene.joint_qd[2, 6:] = float("nan") if plant == "nan" else 1000.0
     obs, rew, done, extras = vec.step(torch.zeros(4, 69))

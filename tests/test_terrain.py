@@ -207,7 +207,7 @@ def test_stand_on_terrain_env_spawns_on_tiles():
     cfg.env.terrain = "terrains/nap_uneven.yaml"
     cfg.runner.obs_groups = {"actor": ["policy", "height_map"], "critic": ["critic", "height_map"]}
     env = build_env("stand", cfg, tcfg, "cpu")
-    fe = env.env.env
+    fe = env.unwrapped.frame_env
     spawn = fe.spawn_points(torch.arange(2))
     torch.testing.assert_close(fe.scene.root_pos[:, :2], spawn[:, :2])
     _, _, done, _ = env.step(torch.zeros(2, 69))

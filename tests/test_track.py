@@ -56,7 +56,7 @@ def _to_reference(fe, offset=None):
 
 
 def test_reward_highest_on_reference_and_falls_with_error(env):
-    fe = env.env.env
+    fe = env.unwrapped.frame_env
     task = fe.task
     rewards = []
     for dx in (0.0, 0.05, 0.15):
@@ -74,7 +74,7 @@ def test_reward_terms_match_phc_computed_by_hand(env):
     from nap_newton.geometry.rotations import quat_mul
     from nap_newton.motion.library import MotionState
 
-    fe = env.env.env
+    fe = env.unwrapped.frame_env
     task, s = fe.task, fe.scene
     task.pre_frame()
     _to_reference(fe)
@@ -105,7 +105,7 @@ def test_first_step_of_a_fresh_run_fails_no_world(library):
     cfg, tcfg = load_train_cfg("track")
     cfg.num_envs = 6
     vec = build_env("track", cfg, dataclasses.replace(tcfg, motion_library=str(library)), "cpu")
-    task = vec.env.env.task
+    task = vec.unwrapped.frame_env.task
     torch.manual_seed(0)
     # the statement OnPolicyRunner.learn runs (rsl-rl 5.5, on_policy_runner.py), then the worst case on top
     vec.episode_length_buf = torch.randint_like(vec.episode_length_buf, high=int(vec.max_episode_length))
@@ -118,7 +118,7 @@ def test_first_step_of_a_fresh_run_fails_no_world(library):
 
 
 def test_termination_past_error_threshold(env):
-    fe = env.env.env
+    fe = env.unwrapped.frame_env
     task = fe.task
     for dx, expect in ((0.2, False), (0.3, True)):
         task.pre_frame()
@@ -129,7 +129,7 @@ def test_termination_past_error_threshold(env):
 
 def test_failing_clips_are_sampled_more_often(env):
     """Ended episodes move their clip's failure rate (an EMA per episode), and resets favour failing clips."""
-    task = env.env.env.task
+    task = env.unwrapped.frame_env.task
     saved = task.fail_rate.clone()
     m = task.cfg.fail_weight_momentum
     try:
@@ -219,17 +219,19 @@ def test_reference_pd_baseline_and_argument_errors(library, tmp_path, capsys):
 
 @pytest.mark.parametrize("residual", [False, True])
 def test_action_zero_means_reference_pd_only_with_residual_actions(env, residual):
-    fe, layer = env.env.env, env.env.layer
+    """The frame env adds the task's offset to the layer's targets: with residual actions, action 0 applies the
+    reference's next-frame joint angles; without, the standing pose (all zero)."""
+    fe = env.unwrapped.frame_env
     old = fe.task.cfg.residual_actions
     fe.task.cfg.residual_actions = residual
     try:
         ids = torch.arange(fe.num_envs)
         fe.task.reset_to(ids, torch.zeros_like(ids), torch.full((fe.num_envs,), 2.0))  # forearm raised ~0.7 rad
         fe.frame_count.zero_()
-        layer.begin_chunk(torch.zeros(fe.num_envs, 69), fe)
-        targets = layer.frame_targets(0, fe)
         expected = fe.task.reference(1).dof_pos if residual else torch.zeros(fe.num_envs, 69)
-        torch.testing.assert_close(targets, expected)
-        assert residual == bool(targets.abs().max() > 0.5)
+        env.unwrapped.step(torch.zeros(fe.num_envs, 69))
+        applied = fe.scene.pd_targets.clone()
+        torch.testing.assert_close(applied, expected)
+        assert residual == bool(applied.abs().max() > 0.5)
     finally:
         fe.task.cfg.residual_actions = old

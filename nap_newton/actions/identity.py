@@ -1,33 +1,36 @@
-"""The identity layer: the policy's action is the PD target (times the spec's action scale), held for k frames,
-added to the task's per-frame ``pd_offset`` where it has one (a tracking reference)."""
+"""The identity layer: the policy's action is the PD target (times the spec's action scale), held for k frames."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 
+from nap_newton.actions.base import ActionCfg, scale_actions
 from nap_newton.envs.base import FrameEnv
 from nap_newton.humanoid import spec
 
 
+@dataclass
+class IdentityCfg(ActionCfg):
+    name: str = "identity"
+
+
 class IdentityLayer:
-    """PD target = action * scale (pi per hinge, 5 rad on knee flexion) + the task's offset, no clipping."""
+    """PD target = action * scale (pi per hinge, 5 rad on knee flexion), no clipping; raw PPO's action space."""
 
     action_dim = spec.NUM_DOFS
 
-    def __init__(self, chunk: int = 1, device: torch.device | str = "cpu") -> None:
-        if chunk < 1:
-            raise ValueError(f"chunk must be >= 1, got {chunk}")
-        self.chunk = chunk
-        self.scale = torch.as_tensor(spec.action_scale(), dtype=torch.float32, device=device)
-        self._targets: torch.Tensor | None = None
+    def __init__(self, cfg: IdentityCfg, num_envs: int, device: torch.device | str) -> None:
+        self.cfg = cfg
+        self.chunk = cfg.chunk
+        self._targets = torch.zeros(num_envs, spec.NUM_DOFS, device=device)
 
     def begin_chunk(self, actions: torch.Tensor, env: FrameEnv) -> None:
-        self._targets = actions * self.scale
+        self._targets = scale_actions(actions)
 
     def frame_targets(self, frame: int, env: FrameEnv) -> torch.Tensor:
-        assert self._targets is not None, "begin_chunk must come first"
-        offset = env.task.pd_offset()
-        return self._targets if offset is None else self._targets + offset
+        return self._targets
 
     def observe_frame(self, env: FrameEnv, alive: torch.Tensor) -> None:
         pass

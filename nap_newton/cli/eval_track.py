@@ -5,7 +5,6 @@ left out of the figures, and listed next to them."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 from pathlib import Path
@@ -31,22 +30,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def reference_pd_policy(env):
-    """PD targets = the reference's joint angles one frame ahead (open loop: no feedback, no learning)."""
-    import torch
-
-    fe, layer = env.env.env, env.env.layer
-    task = fe.task
-
-    def policy(obs):
-        if task.cfg.residual_actions:  # the layer already adds the reference (pd_offset): action 0 is the baseline
-            return torch.zeros(fe.num_envs, layer.action_dim, device=fe.device)
-        return task.lib.dof_pos(task.clip, task.ref_time(1)) / layer.scale
-
-    return policy
-
-
 def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: bool, record=None) -> dict:
+    from nap_newton.eval.policies import reference_pd_policy
     from nap_newton.eval.track import eval_config, evaluate_clips, summarise
     from nap_newton.motion.library import MotionLibrary
     from nap_newton.motion.quality import flagged_clips
@@ -59,26 +44,15 @@ def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: b
     if not clips:
         raise ValueError(f"{library}: every clip is flagged {task_cfg.exclude_flags}")
     cfg, tcfg = eval_config(cfg, task_cfg, library, clips)
-    env = R.build_env("track", cfg, tcfg, device)
+    vec = R.build_env("track", cfg, tcfg, device)
     if ckpt is None:
-        policy = reference_pd_policy(env)
+        policy = reference_pd_policy(vec.unwrapped)
     else:
-        runner = R.make_runner(env, cfg, None, device)
+        runner = R.make_runner(vec, cfg, None, device)
         R.load_checkpoint(runner, ckpt)
-        policy = runner.get_inference_policy(device)
-    rows = evaluate_clips(env, policy, clips, record)
+        policy = R.inference_policy(runner, device)
+    rows = evaluate_clips(vec.unwrapped, policy, clips, record)
     return {"library": str(library), **summarise(rows), "left_out": left_out, "per_clip": rows}
-
-
-def _no_nan(x):
-    """NaN (e.g. the jerk of a clip nobody tracked) becomes null: JSON has no NaN."""
-    if isinstance(x, float) and x != x:
-        return None
-    if isinstance(x, dict):
-        return {k: _no_nan(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_no_nan(v) for v in x]
-    return x
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -139,8 +113,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"left out {len(r['left_out'])}: {', '.join(x['clip'] for x in r['left_out']) or 'none'}"
             )
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(_no_nan(result), indent=2, allow_nan=False) + "\n")
+        from nap_newton.eval.results import write_json
+
+        write_json(args.out, result)
     return 0
 
 

@@ -1,11 +1,12 @@
-"""Run a trained checkpoint for a number of episodes and print episode statistics (optionally as JSON)."""
+"""Evaluate a trained checkpoint, or a scripted agent (zero / random / reference-pd actions, to check an MDP),
+for a number of whole episodes of any task: the task's success rule, episode length, return, the task's metrics
+and jerk, printed and optionally written as JSON."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
-from pathlib import Path
 
 from nap_newton.config import ConfigError
 from nap_newton.envs.registry import TASKS
@@ -14,7 +15,9 @@ from nap_newton.envs.registry import TASKS
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--task", required=True, help=f"one of: {', '.join(sorted(TASKS))}")
-    p.add_argument("--checkpoint", required=True, help="model_N.pt or a run directory (latest checkpoint)")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--checkpoint", help="model_N.pt or a run directory (latest checkpoint)")
+    who.add_argument("--policy", choices=["zero", "random", "reference-pd"], help="a scripted agent instead")
     p.add_argument("--config", default=None, help="training YAML (default rsl_configs/<task>.yaml)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--num-envs", type=int, default=None, help="parallel worlds (default: min(episodes, config))")
@@ -29,43 +32,49 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from nap_newton.eval.episodes import run_episodes
+    from nap_newton.eval.policies import SCRIPTED
+    from nap_newton.eval.results import json_safe, write_json
     from nap_newton.rl import runner as R
 
     try:
         cfg, task_cfg = R.load_train_cfg(args.task, args.config)
-        ckpt = R.latest_checkpoint(args.checkpoint)
+        ckpt = R.latest_checkpoint(args.checkpoint) if args.checkpoint else None
     except (ConfigError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     cfg.num_envs = args.num_envs or min(args.episodes, max(cfg.num_envs, 1))
     R.seed_everything(args.seed)
-    env = R.build_env(args.task, cfg, task_cfg, args.device)
-    runner = R.make_runner(env, cfg, None, args.device)
-    R.load_checkpoint(runner, ckpt)
-    policy = runner.get_inference_policy(args.device)
+    vec = R.build_env(args.task, cfg, task_cfg, args.device)
+    env = vec.unwrapped
+    if ckpt is not None:
+        runner = R.make_runner(vec, cfg, None, args.device)
+        R.load_checkpoint(runner, ckpt)
+        policy = R.inference_policy(runner, args.device)
+    else:
+        policy = SCRIPTED[args.policy](env)
     recorder = None
     if args.record:
         from nap_newton.render.record import TrajectoryRecorder
 
-        frame_env = env.env.env
         seconds = args.record_seconds or cfg.env.episode_length_s
-        recorder = TrajectoryRecorder(frame_env, world=0, max_frames=round(seconds / frame_env.frame_dt))
+        recorder = TrajectoryRecorder(env.frame_env, world=0, max_frames=round(seconds / env.frame_env.frame_dt))
     stats = run_episodes(env, policy, args.episodes)
+    label = ckpt.name if ckpt is not None else f"{args.policy} agent"
     if recorder is not None:
-        recorder.trajectory(label=f"{args.task} {ckpt.name}").save(args.record)
+        recorder.trajectory(label=f"{args.task} {label}").save(args.record)
         print(f"recorded {len(recorder.pos)} frames of world 0 to {args.record}")
     stats = {
         "task": args.task,
-        "checkpoint": str(ckpt),
+        "checkpoint": str(ckpt) if ckpt is not None else None,
+        "policy": args.policy,
         "device": R.device_label(args.device),
         "num_envs": cfg.num_envs,
-        "training": R.load_ledger(ckpt.parent),
+        "training": R.load_ledger(ckpt.parent) if ckpt is not None else None,
         **stats,
     }
-    print(json.dumps(stats, indent=2))
+    print(json.dumps(json_safe(stats), indent=2))
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(stats, indent=2) + "\n")
+        write_json(args.out, stats)
     return 0
 
 

@@ -62,18 +62,18 @@ def _rollout_trajectory(
     if terrain:
         cfg.env.terrain, cfg.env.terrain_seed = terrain, terrain_seed
     R.seed_everything(seed)
-    env = R.build_env(task, cfg, task_cfg, "cpu")
-    runner = R.make_runner(env, cfg, None, "cpu")
+    vec = R.build_env(task, cfg, task_cfg, "cpu")
+    runner = R.make_runner(vec, cfg, None, "cpu")
     ckpt = R.latest_checkpoint(checkpoint)
     R.load_checkpoint(runner, ckpt)
-    policy = runner.get_inference_policy("cpu")
-    frame_env = env.env.env
-    frames = round((seconds or cfg.env.episode_length_s) / frame_env.frame_dt)
-    rec = TrajectoryRecorder(frame_env, max_frames=frames)
-    obs = env.get_observations()
+    policy = R.inference_policy(runner, "cpu")
+    env = vec.unwrapped
+    frames = round((seconds or cfg.env.episode_length_s) / env.frame_env.frame_dt)
+    rec = TrajectoryRecorder(env.frame_env, max_frames=frames)
+    obs = env.observations()
     with torch.inference_mode():
         while not rec.full:
-            obs, *_ = env.step(policy(obs))
+            obs = env.step(policy(obs)).observations
     return rec.trajectory(label=f"{task} {ckpt.name}")
 
 

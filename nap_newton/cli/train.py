@@ -64,8 +64,8 @@ def main(argv: list[str] | None = None) -> int:
         f"[train] task={args.task} device={device} envs={cfg.num_envs} iterations={iterations} dir={run_dir}"
         + (f" rank={rank}/{world}" if world > 1 else "")
     )
-    env = R.build_env(args.task, cfg, task_cfg, device)
-    runner = R.make_runner(env, cfg, run_dir, device)
+    vec = R.build_env(args.task, cfg, task_cfg, device)
+    runner = R.make_runner(vec, cfg, run_dir, device)
     if ckpt is not None:
         R.load_checkpoint(runner, ckpt)
         print(f"[train] resumed from {ckpt} at iteration {runner.current_learning_iteration}")
@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
             device=device,
             num_envs=cfg.num_envs,
             steps_per_env=cfg.runner.num_steps_per_env,
-            chunk=cfg.chunk,
+            chunk=vec.unwrapped.chunk,
             world=world,
         )
     t0 = time.monotonic()

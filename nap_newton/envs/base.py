@@ -9,26 +9,20 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
+import newton
 import torch
 
 from nap_newton.geometry.rotations import heading_angle
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import lowest_points, proprioception
+from nap_newton.paths import project_path
 from nap_newton.sim.scene import Scene, SceneCfg
 
 FOOT_IDS = tuple(spec.BODY_NAMES.index(n) for n in spec.FOOT_BODIES)
 NON_FOOT_IDS = tuple(i for i in range(spec.NUM_BODIES) if i not in FOOT_IDS)
 HEAD_ID = spec.BODY_NAMES.index("Head")
-REPO_ROOT = Path(__file__).resolve().parents[2]
-
-
-def _resolve(path: str) -> Path:
-    """A terrain path as given, or relative to the repository (``terrains/nap_uneven.yaml``)."""
-    p = Path(path)
-    return p if p.is_file() or p.is_absolute() else REPO_ROOT / p
 
 
 @dataclass
@@ -101,8 +95,26 @@ class Task:
         """Task-specific time limits (e.g. the reference clip ended): a time-out, not a failure. Default: none."""
         return torch.zeros(self.env.num_envs, dtype=torch.bool, device=self.env.device)
 
+    @classmethod
+    def add_static(cls, cfg: Any, builder: newton.ModelBuilder, num_envs: int) -> None:
+        """Static geometry the task needs in the scene (a sofa, a seat), added to the builder before the scene
+        is finalised; the task object does not exist yet. A shape added with ``body=-1`` is in every world.
+        Default: none."""
+
     def on_episode_end(self, env_ids: torch.Tensor, failed: torch.Tensor) -> None:
         """Worlds ``env_ids`` finished an episode (``failed``: terminated rather than timed out). Default: none."""
+
+    def success(self, env_ids: torch.Tensor, failed: torch.Tensor) -> torch.Tensor:
+        """Whether the episodes ending now in ``env_ids`` succeeded, by the task's own rule (called before
+        ``on_episode_end`` and the reset, with the state of the frame that ended them). Default: the episode
+        ran to its time limit without failing (``stand``, ``track``); goal tasks judge whether the goal was
+        reached."""
+        return ~failed
+
+    def metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Per-episode numbers (one per world in ``env_ids``) for evaluation, e.g. a velocity error, taken when
+        the episodes end. Default: none."""
+        return {}
 
     def log(self) -> dict[str, torch.Tensor]:
         """Per-step numbers for the training log (keys start with '/'). Default: none."""
@@ -113,39 +125,45 @@ class Task:
         return {}
 
     def pd_offset(self) -> torch.Tensor | None:
-        """PD targets (num_envs, 69) that action layers act around this frame, e.g. a reference pose, so that
-        action 0 means "follow it". Default: none (the layer's targets are absolute)."""
+        """PD targets (num_envs, 69) that the frame env adds to the action layer's targets this frame, e.g. a
+        reference pose, so that action 0 means "follow it". Default: none (the layer's targets are absolute)."""
         return None
 
 
 class FrameEnv:
-    """N worlds of one task, stepped frame by frame; knows nothing of actions beyond PD targets."""
+    """N worlds of one task, stepped frame by frame; knows nothing of actions beyond PD targets. It owns what
+    spans episodes: the frame counter for the time limit, the terrain curriculum, and the end-of-episode
+    bookkeeping (task hooks, curriculum update, reset)."""
 
     def __init__(self, cfg: EnvCfg, task_cls: type[Task], task_cfg: Any) -> None:
         self.cfg = cfg
         self.num_envs = cfg.scene.num_envs
         self.terrain = self.sensor = self.curriculum = None
+        scene_cfg = cfg.scene
+        statics: list[Callable[[newton.ModelBuilder], None]] = []
         if cfg.terrain:
-            from nap_newton.terrain.curriculum import TerrainCurriculum
             from nap_newton.terrain.generator import generate
-            from nap_newton.terrain.heightmap import TerrainSensor, add_terrain
+            from nap_newton.terrain.heightmap import add_terrain
             from nap_newton.terrain.spec import load_terrain_cfg
 
-            self.terrain = generate(load_terrain_cfg(_resolve(cfg.terrain)), cfg.terrain_seed)
+            self.terrain = generate(load_terrain_cfg(project_path(cfg.terrain)), cfg.terrain_seed)
             # heightfield pairs need more contact slots per world: mujoco-warp asks for >= 217 with the
             # spec's geoms, and raises nconmax itself with a warning when it is smaller
             scene_cfg = dataclasses.replace(
                 cfg.scene, ground_plane=False, nconmax=max(cfg.scene.nconmax, 256), njmax=max(cfg.scene.njmax, 1024)
             )
             friction = cfg.scene.humanoid.friction
-            self.scene = Scene(scene_cfg, add_static=lambda b: add_terrain(b, self.terrain, friction))
-            self.sensor = TerrainSensor(self.terrain, self.num_envs, cfg.scene.device)
-            self.curriculum = TerrainCurriculum(
-                self.terrain, self.num_envs, self.scene.torch_device, seed=cfg.terrain_seed
-            )
-        else:
-            self.scene = Scene(cfg.scene)
+            terrain = self.terrain
+            statics.append(lambda b: add_terrain(b, terrain, friction))
+        statics.append(lambda b: task_cls.add_static(task_cfg, b, self.num_envs))
+        self.scene = Scene(scene_cfg, add_static=lambda b: [add(b) for add in statics])
         self.device = self.scene.torch_device
+        if self.terrain is not None:
+            from nap_newton.terrain.curriculum import TerrainCurriculum
+            from nap_newton.terrain.heightmap import TerrainSensor
+
+            self.sensor = TerrainSensor(self.terrain, self.num_envs, cfg.scene.device)
+            self.curriculum = TerrainCurriculum(self.terrain, self.num_envs, self.device, seed=cfg.terrain_seed)
         self.spawn_xy = torch.zeros(self.num_envs, 2, device=self.device)
         self.frame_dt = self.scene.control_dt
         self.max_episode_frames = round(cfg.episode_length_s / self.frame_dt)
@@ -156,13 +174,23 @@ class FrameEnv:
         self.reset(torch.arange(self.num_envs, device=self.device))
 
     def reset(self, env_ids: torch.Tensor) -> None:
+        """Start new episodes in ``env_ids``: at the world's terrain tile (or the origin), then the task's reset."""
         if self.curriculum is not None:
-            moved = (self.scene.root_pos[env_ids, :2] - self.spawn_xy[env_ids]).norm(dim=-1)
-            started = self.frame_count[env_ids] > 0  # the very first reset has no episode behind it
-            self.curriculum.update(env_ids[started], moved[started])
             self.spawn_xy[env_ids] = self.curriculum.origins(env_ids)[:, :2]
         self.task.reset(env_ids)
         self.frame_count[env_ids] = 0
+
+    def end_episodes(self, env_ids: torch.Tensor, failed: torch.Tensor, returns: torch.Tensor) -> None:
+        """Episodes in ``env_ids`` ended (``failed``: terminated; ``returns``: undiscounted). The task learns of
+        it, the curriculum moves each world by how far it got and hears the returns, and the worlds reset."""
+        if env_ids.numel() == 0:
+            return
+        self.task.on_episode_end(env_ids, failed)
+        if self.curriculum is not None:
+            moved = (self.scene.root_pos[env_ids, :2] - self.spawn_xy[env_ids]).norm(dim=-1)
+            self.curriculum.update(env_ids, moved)
+            self.curriculum.record_returns(returns)
+        self.reset(env_ids)
 
     def spawn_points(self, env_ids: torch.Tensor) -> torch.Tensor:
         """Where new episodes start (n, 3): the world's terrain tile centre, or the origin on flat ground."""
@@ -213,8 +241,10 @@ class FrameEnv:
         return ~finite | fast | far | s.overflowed()
 
     def step_frame(self, pd_targets: torch.Tensor) -> FrameOutput:
-        """Apply one frame of PD targets (num_envs, 69), simulate, and judge the frame. No auto-reset here."""
-        self.scene.pd_targets.copy_(pd_targets)
+        """Apply one frame of PD targets (num_envs, 69) on top of the task's offset (``Task.pd_offset``, taken
+        before the frame: the reference one frame ahead), simulate, and judge the frame. No auto-reset here."""
+        offset = self.task.pd_offset()
+        self.scene.pd_targets.copy_(pd_targets if offset is None else pd_targets + offset)
         self.task.pre_frame()
         self.scene.step()
         self.frame_count += 1

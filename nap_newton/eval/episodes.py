@@ -1,4 +1,10 @@
-"""Run a policy for a fixed number of whole episodes and summarise them (success = reached the time limit)."""
+"""The generic evaluation loop: run a policy for a fixed number of whole episodes of any task and report the
+task's success rule, episode length, return, the task's own metrics and jerk as one JSON-ready dict.
+
+Jerk is the metric of ../shared/specs/nap_method.md: per episode, the world positions of the 24 bodies at the
+frame rate, third forward difference times fps^3, L2 per body and frame, mean over bodies and frames; the mean
+over episodes leaves out failed (fallen) episodes, as the paper does.
+"""
 
 from __future__ import annotations
 
@@ -6,51 +12,138 @@ import math
 import time
 from collections.abc import Callable
 
+import numpy as np
 import torch
-from tensordict import TensorDict
 
-from nap_newton.rl.vecenv import RslRlVecEnv
+from nap_newton.envs.base import FrameEnv
+from nap_newton.envs.chunked import ChunkedEnv
+
+Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
+
+
+def jerk(body_pos: np.ndarray, fps: float) -> float:
+    """Mean jerk of (T, 24, 3) body positions: ||third forward difference|| * fps^3 over bodies and frames."""
+    if len(body_pos) < 4:
+        return float("nan")
+    d3 = body_pos[3:] - 3 * body_pos[2:-1] + 3 * body_pos[1:-2] - body_pos[:-3]
+    return float(np.linalg.norm(d3, axis=-1).mean() * fps**3)
+
+
+class JerkMeter:
+    """Per-world running jerk of the current episode, fed after every frame a world lives through (the same
+    number ``jerk`` gives on that episode's recorded body positions, without recording them)."""
+
+    def __init__(self, frame_env: FrameEnv) -> None:
+        n, dev = frame_env.num_envs, frame_env.device
+        self.fps = 1.0 / frame_env.frame_dt
+        self.hist = torch.zeros(3, n, *frame_env.scene.body_pos.shape[1:], device=dev)  # p_{t-1}, p_{t-2}, p_{t-3}
+        self.count = torch.zeros(n, dtype=torch.long, device=dev)  # frames seen, the reset state included
+        self.total = torch.zeros(n, dtype=torch.float64, device=dev)
+        self.terms = torch.zeros(n, dtype=torch.long, device=dev)
+        self.start(torch.arange(n, device=dev), frame_env)
+
+    def start(self, env_ids: torch.Tensor, frame_env: FrameEnv) -> None:
+        """Episodes begin in ``env_ids`` at the current (reset) state."""
+        self.hist[:, env_ids] = 0.0
+        self.hist[0, env_ids] = frame_env.scene.body_pos[env_ids]
+        self.count[env_ids] = 1
+        self.total[env_ids] = 0.0
+        self.terms[env_ids] = 0
+
+    def observe(self, frame_env: FrameEnv, alive: torch.Tensor) -> None:
+        p = frame_env.scene.body_pos
+        d3 = p - 3 * self.hist[0] + 3 * self.hist[1] - self.hist[2]
+        use = alive & (self.count >= 3)
+        self.total += torch.where(use, d3.norm(dim=-1).mean(-1).double(), 0.0)
+        self.terms += use.long()
+        shifted = torch.stack((p, self.hist[0], self.hist[1]))
+        self.hist = torch.where(alive[None, :, None, None], shifted, self.hist)
+        self.count += alive.long()
+
+    def take(self, env_ids: torch.Tensor) -> torch.Tensor:
+        """The finished episodes' jerk (m/s^3; NaN under 4 frames)."""
+        t = self.terms[env_ids]
+        return torch.where(t > 0, self.total[env_ids] / t.clamp_min(1) * self.fps**3, float("nan"))
 
 
 @torch.inference_mode()
-def run_episodes(
-    env: RslRlVecEnv, policy: Callable[[TensorDict], torch.Tensor], episodes: int, progress: bool = True
-) -> dict:
+def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool = True) -> dict:
     """Each world contributes its first ``ceil(episodes / num_envs)`` episodes, so short (failed) episodes are
-    not over-represented; exactly ``episodes`` are kept, in world order."""
+    not over-represented; exactly ``episodes`` are kept, in world order. Success is the task's own rule."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    fe = env.frame_env
     n = env.num_envs
     quota = math.ceil(episodes / n)
-    counts = torch.zeros(n, dtype=torch.long, device=env.device)
-    ret = torch.zeros(n, device=env.device)
-    steps = torch.zeros(n, dtype=torch.long, device=env.device)
-    records: list[tuple[int, int, float, float, bool]] = []  # (world, index, length_s, return, success)
-    obs = env.get_observations()
-    frame_dt = env.env.env.frame_dt
-    t0, last = time.monotonic(), 0.0
-    while bool((counts < quota).any()):
-        obs, rew, done, extras = env.step(policy(obs))
-        ret += rew
-        steps += 1
-        ids = done.nonzero(as_tuple=False).squeeze(-1)
-        if ids.numel():
-            frames = (steps[ids] * env.env.chunk).tolist()  # chunk frames per step (upper bound at a fall)
-            for j, i in enumerate(ids.tolist()):
-                if counts[i] < quota:
-                    ok = bool(extras["time_outs"][i])
-                    records.append((i, int(counts[i]), frames[j] * frame_dt, float(ret[i]), ok))
-            counts[ids] += 1
-            ret[ids] = 0.0
-            steps[ids] = 0
-        if progress and time.monotonic() - last > 10.0:
-            last = time.monotonic()
-            print(f"[eval] {int(counts.clamp(max=quota).sum())}/{n * quota} episodes, {last - t0:.0f} s", flush=True)
-    records.sort(key=lambda r: (r[1], r[0]))
+    counts = [0] * n
+    meter = JerkMeter(fe)
+    records: list[dict] = []
+    obs = env.observations()
+    t0, last = time.monotonic(), time.monotonic()
+    env.frame_observers.append(meter.observe)
+    try:
+        while min(counts) < quota:
+            out = env.step(policy(obs))
+            obs = out.observations
+            ends = out.episodes
+            if ends is not None:
+                jerks = meter.take(ends.env_ids).tolist()
+                meter.start(ends.env_ids, fe)
+                rows = zip(
+                    ends.env_ids.tolist(),
+                    ends.success.tolist(),
+                    ends.failed.tolist(),
+                    ends.diverged.tolist(),
+                    ends.frames.tolist(),
+                    ends.returns.tolist(),
+                    jerks,
+                    strict=True,
+                )
+                metrics = {k: v.tolist() for k, v in ends.metrics.items()}
+                for j, (i, ok, failed, diverged, frames, ret, jk) in enumerate(rows):
+                    if counts[i] < quota:
+                        records.append(
+                            {
+                                "world": i,
+                                "index": counts[i],
+                                "success": bool(ok),
+                                "failed": bool(failed),
+                                "diverged": bool(diverged),
+                                "length_s": frames * fe.frame_dt,
+                                "return": ret,
+                                "jerk": jk,
+                                **{k: v[j] for k, v in metrics.items()},
+                            }
+                        )
+                    counts[i] += 1
+            if progress and time.monotonic() - last > 10.0:
+                last = time.monotonic()
+                done = sum(min(c, quota) for c in counts)
+                print(f"[eval] {done}/{n * quota} episodes, {last - t0:.0f} s", flush=True)
+    finally:
+        env.frame_observers.remove(meter.observe)
+    return summarise_episodes(records, episodes, time.monotonic() - t0)
+
+
+def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dict:
+    """The kept episodes' means; jerk over the episodes that did not fail."""
+    records.sort(key=lambda r: (r["index"], r["world"]))
     kept = records[:episodes]
-    success = sum(r[4] for r in kept)
+    fixed = {"world", "index", "success", "failed", "diverged", "length_s", "return", "jerk"}
+    metric_keys = sorted({k for r in kept for k in r} - fixed)
+
+    def mean(vals: list[float]) -> float:
+        vals = [v for v in vals if not math.isnan(v)]
+        return float(np.mean(vals)) if vals else float("nan")
+
     return {
         "episodes": len(kept),
-        "success_rate": success / len(kept),
-        "mean_length_s": sum(r[2] for r in kept) / len(kept),
-        "mean_return": sum(r[3] for r in kept) / len(kept),
-        "wall_s": time.monotonic() - t0,
+        "success_rate": sum(r["success"] for r in kept) / len(kept),
+        "mean_length_s": mean([r["length_s"] for r in kept]),
+        "mean_return": mean([r["return"] for r in kept]),
+        "failed": sum(r["failed"] for r in kept),
+        "diverged": sum(r["diverged"] for r in kept),
+        "jerk": mean([r["jerk"] for r in kept if not r["failed"]]),
+        "metrics": {k: mean([r[k] for r in kept if k in r]) for k in metric_keys},
+        "wall_s": wall_s,
     }

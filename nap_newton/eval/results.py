@@ -7,6 +7,26 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 
+def json_safe(x):
+    """NaN (e.g. the jerk of an episode nobody finished) becomes null: JSON has no NaN."""
+    if isinstance(x, float) and x != x:
+        return None
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [json_safe(v) for v in x]
+    return x
+
+
+def write_json(path: str | Path, data) -> None:
+    """``data`` as strict JSON (NaN as null), the parent folder made, written atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n")
+    tmp.replace(path)
+
+
 def merge_rows(path: Path, rows: Sequence[dict], key: Callable[[dict], tuple]) -> list[dict]:
     """Add ``rows`` to the JSON list at ``path`` (a row replaces an older one with the same key), sorted by key."""
     old = json.loads(path.read_text()) if path.exists() else []

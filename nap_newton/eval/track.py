@@ -14,30 +14,25 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from nap_newton.rl.vecenv import RslRlVecEnv
-
-
-def jerk(body_pos: np.ndarray, fps: float) -> float:
-    """Mean jerk of (T, 24, 3) body positions: ||third forward difference|| * fps^3 over bodies and frames."""
-    if len(body_pos) < 4:
-        return float("nan")
-    d3 = body_pos[3:] - 3 * body_pos[2:-1] + 3 * body_pos[1:-2] - body_pos[:-3]
-    return float(np.linalg.norm(d3, axis=-1).mean() * fps**3)
+from nap_newton.envs.chunked import ChunkedEnv
+from nap_newton.eval.episodes import Policy, jerk
 
 
 @torch.inference_mode()
-def evaluate_clips(env: RslRlVecEnv, policy, clip_ids: list[int], record: str | Path | None = None) -> list[dict]:
+def evaluate_clips(
+    env: ChunkedEnv, policy: Policy, clip_ids: list[int], record: str | Path | None = None
+) -> list[dict]:
     """Run each clip in ``clip_ids`` in its own world (env.num_envs must equal len(clip_ids)). With ``record``,
     every clip's simulated and reference body transforms are saved there as trajectory files
     (``<index>_<clip>[_mirror]_sim.npz`` and ``..._ref.npz``) for side-by-side rendering."""
-    fe = env.env.env
+    fe = env.frame_env
     task = fe.task
     n = fe.num_envs
     assert n == len(clip_ids), "one world per clip"
     ids = torch.arange(n, device=fe.device)
     task.reset_to(ids, torch.tensor(clip_ids, device=fe.device), torch.zeros(n, device=fe.device))
     fe.frame_count.zero_()
-    env.env.layer.reset(ids, fe)
+    env.layer.reset(ids, fe)
     lengths = (task.lib.clip_length[task.clip] - 1).tolist()
     active = torch.ones(n, dtype=torch.bool, device=fe.device)
     failed = torch.zeros(n, dtype=torch.bool, device=fe.device)
@@ -46,9 +41,10 @@ def evaluate_clips(env: RslRlVecEnv, policy, clip_ids: list[int], record: str | 
     poses = [[] for _ in range(n)]
     rots = [[] for _ in range(n)]
     refs = [[] for _ in range(n)]
-    obs = env.get_observations()
+    obs = env.observations()
     for _ in range(max(lengths)):
-        obs, _, done, extras = env.step(policy(obs))
+        out = env.step(policy(obs))
+        obs, done = out.observations, out.done
         # the state the frame was judged on is gone after an auto-reset: use the task's last error for the
         # ending worlds, and the live state for the others
         s = fe.scene
@@ -65,7 +61,7 @@ def evaluate_clips(env: RslRlVecEnv, policy, clip_ids: list[int], record: str | 
                 rots[i].append(s.body_rot[i].cpu().numpy().copy())
                 refs[i].append((r.body_pos[i].cpu().numpy().copy(), r.body_rot[i].cpu().numpy().copy()))
         ended = active & done.bool()
-        failed |= ended & ~extras["time_outs"].bool()
+        failed |= ended & ~out.time_out
         active &= ~ended
         if not bool(active.any()):
             break

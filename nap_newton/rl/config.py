@@ -37,6 +37,8 @@ class AlgorithmCfg:
     num_learning_epochs: int = 5
     num_mini_batches: int = 4
     clip_param: float = 0.2
+    # The discount per MDP step (one chunk of k frames); frame i of a chunk is weighted gamma ** (i / k) in the
+    # chunk's reward, i.e. gamma ** (1 / k) per frame throughout (envs/chunked.py).
     gamma: float = 0.99
     lam: float = 0.95
     value_loss_coef: float = 1.0
@@ -64,12 +66,14 @@ class TrainCfg:
     seed: int = 1
     num_envs: int = 16
     max_iterations: int = 100
-    chunk: int = 1  # frames per MDP step for the action layer
     # Scale of the actor's output layer at initialisation (None: rsl-rl's default). Small values start the
     # policy near action 0, which for PD targets is the standing pose rather than a random offset from it.
     actor_output_init_scale: float | None = None
     env: EnvCfg = field(default_factory=EnvCfg)
     task: dict[str, Any] = field(default_factory=dict)  # validated against the task's own dataclass
+    # the action layer: ``name`` (actions/registry.py), ``chunk`` (frames per MDP step) and the layer's own keys,
+    # validated against its dataclass
+    action: dict[str, Any] = field(default_factory=dict)
     runner: RunnerCfg = field(default_factory=RunnerCfg)
     algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)
     actor: ModelCfg = field(default_factory=lambda: ModelCfg(distribution_cfg=DistributionCfg()))

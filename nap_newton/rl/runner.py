@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import random
@@ -16,17 +15,16 @@ import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from nap_newton.actions.identity import IdentityLayer
-from nap_newton.config import ConfigError, load, to_dict
-from nap_newton.envs.base import FrameEnv
-from nap_newton.envs.chunked import ChunkedEnv
+from nap_newton.actions.registry import layer_config
+from nap_newton.compose import make_env
+from nap_newton.config import ConfigError, load, load_yaml, to_dict
 from nap_newton.envs.registry import get_task, task_config
+from nap_newton.paths import CONFIG_DIR, RUNS_DIR
 from nap_newton.rl.config import TrainCfg
 from nap_newton.rl.vecenv import RslRlVecEnv
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-CONFIG_DIR = REPO_ROOT / "rsl_configs"
-RUNS_DIR = REPO_ROOT / "runs"
+# Set once, elsewhere: the world count at the top level (and --num-envs), the device by --device.
+_SCENE_KEYS_SET_ELSEWHERE = {"num_envs": "the top-level 'num_envs' (or --num-envs)", "device": "--device"}
 
 
 def default_config_path(task: str) -> Path:
@@ -35,11 +33,17 @@ def default_config_path(task: str) -> Path:
 
 
 def load_train_cfg(task: str, path: str | Path | None = None) -> tuple[TrainCfg, Any]:
-    """The task's training config and its validated task config (both errors name the file and key)."""
+    """The task's training config and its validated task config; the action section is validated too. Errors
+    name the file and key."""
     path = Path(path) if path else default_config_path(task)
+    scene = (load_yaml(path).get("env") or {}).get("scene") or {}
+    for key, where in _SCENE_KEYS_SET_ELSEWHERE.items():
+        if key in scene:
+            raise ConfigError(f"{path}: env.scene.{key} is not set here; it comes from {where}")
     cfg = load(TrainCfg, path)
     try:
         tcfg = task_config(task, cfg.task)
+        layer_config(cfg.action)
     except ConfigError as e:
         raise ConfigError(f"{path}: {e}") from e
     return cfg, tcfg
@@ -52,13 +56,11 @@ def seed_everything(seed: int) -> None:
 
 
 def build_env(task: str, cfg: TrainCfg, task_cfg: Any, device: str) -> RslRlVecEnv:
-    """Scene on ``device`` with ``cfg.num_envs`` worlds, the task, the identity action layer and the bridge."""
-    scene_cfg = dataclasses.replace(cfg.env.scene, num_envs=cfg.num_envs, device=device)
-    env_cfg = dataclasses.replace(cfg.env, scene=scene_cfg)
-    frame_env = FrameEnv(env_cfg, get_task(task).task_cls, task_cfg)
-    layer = IdentityLayer(chunk=cfg.chunk, device=frame_env.device)
-    chunked = ChunkedEnv(frame_env, layer, gamma=cfg.algorithm.gamma)
-    return RslRlVecEnv(chunked, cfg={"task": task, "train": to_dict(cfg), "task_cfg": to_dict(task_cfg)})
+    """The composition root's environment (``compose.make_env``) wrapped for rsl-rl's runner."""
+    return RslRlVecEnv(
+        make_env(task, cfg, task_cfg, device),
+        cfg={"task": task, "train": to_dict(cfg), "task_cfg": to_dict(task_cfg)},
+    )
 
 
 def rsl_dict(cfg: TrainCfg) -> dict[str, Any]:
@@ -119,6 +121,20 @@ def shutdown_distributed() -> None:
     if torch.distributed.is_available() and torch.distributed.is_initialized():
         torch.distributed.barrier()
         torch.distributed.destroy_process_group()
+
+
+def inference_policy(runner: OnPolicyRunner, device: str):
+    """The runner's deterministic policy as ``policy(obs dict) -> actions`` (what evaluation takes): rsl-rl's
+    models read a TensorDict of observation groups."""
+    from tensordict import TensorDict
+
+    model = runner.get_inference_policy(device)
+
+    def policy(obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        n = next(iter(obs.values())).shape[0]
+        return model(TensorDict(dict(obs), batch_size=[n], device=device))
+
+    return policy
 
 
 def make_runner(env: RslRlVecEnv, cfg: TrainCfg, log_dir: str | Path | None, device: str) -> Runner:

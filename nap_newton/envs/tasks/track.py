@@ -23,7 +23,7 @@ from pathlib import Path
 
 import torch
 
-from nap_newton.envs.base import REPO_ROOT, Task
+from nap_newton.envs.base import Task
 from nap_newton.geometry.rotations import (
     heading_angle,
     quat_conj,
@@ -35,6 +35,7 @@ from nap_newton.geometry.rotations import (
 )
 from nap_newton.humanoid import spec
 from nap_newton.motion.library import MotionLibrary, MotionState
+from nap_newton.paths import project_path
 
 TASK_OBS_PER_FRAME = 72 + 144 + 72 + 72 + 72 + 144  # 576
 
@@ -74,8 +75,7 @@ class TrackTask(Task):
 
     def __init__(self, cfg: TrackCfg, env) -> None:
         super().__init__(cfg, env)
-        path = Path(cfg.motion_library)
-        path = path if path.is_absolute() or path.exists() else REPO_ROOT / path
+        path = project_path(cfg.motion_library)
         if not path.is_file():
             raise FileNotFoundError(
                 f"motion library {cfg.motion_library} not found; build it first, e.g. "
