@@ -17,6 +17,50 @@ class ConfigError(ValueError):
     """A config file or dict does not match its dataclass."""
 
 
+def ranged(
+    default: Any = dataclasses.MISSING,
+    *,
+    ge: float | None = None,
+    gt: float | None = None,
+    le: float | None = None,
+    lt: float | None = None,
+    default_factory: Any = dataclasses.MISSING,
+) -> Any:
+    """A dataclass field whose number (or every number of a list, or None) must lie in a range; ``from_dict``
+    checks it when the value is read and names the key, the value and the range (``chunk: 0`` ends there,
+    not in a traceback from inside the simulator)."""
+    meta = {"range": (ge, gt, le, lt)}
+    if default_factory is not dataclasses.MISSING:
+        return dataclasses.field(default_factory=default_factory, metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def _range_text(ge, gt, le, lt) -> str:
+    lo = f">= {ge:g}" if ge is not None else f"> {gt:g}" if gt is not None else ""
+    hi = f"<= {le:g}" if le is not None else f"< {lt:g}" if lt is not None else ""
+    return " and ".join(x for x in (lo, hi) if x)
+
+
+def check_range(value: Any, bounds: tuple, where: str) -> None:
+    """Raise a ConfigError naming ``where`` unless ``value`` (a number, a list of numbers, or None) is in range."""
+    if value is None:
+        return
+    if isinstance(value, list | tuple):
+        for i, v in enumerate(value):
+            check_range(v, bounds, f"{where}[{i}]")
+        return
+    ge, gt, le, lt = bounds
+    ok = (
+        value == value  # NaN is never in range
+        and (ge is None or value >= ge)
+        and (gt is None or value > gt)
+        and (le is None or value <= le)
+        and (lt is None or value < lt)
+    )
+    if not ok:
+        raise ConfigError(f"{where}: {value!r} is out of range (must be {_range_text(*bounds)})")
+
+
 def _is_dataclass_type(tp: Any) -> bool:
     return isinstance(tp, type) and dataclasses.is_dataclass(tp)
 
@@ -83,6 +127,9 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
         if key not in fields:
             raise ConfigError(f"unknown config key '{path}'; valid keys here: {', '.join(sorted(fields))}")
         kwargs[key] = _convert(value, hints[key], path)
+        bounds = fields[key].metadata.get("range")
+        if bounds is not None:
+            check_range(kwargs[key], bounds, path)
     try:
         return cls(**kwargs)
     except TypeError as e:

@@ -1,75 +1,12 @@
 #!/usr/bin/env python3
-"""Generate a terrain from a spec: writes the mesh (OBJ or PLY), the heightfield (npz) and a PNG preview."""
+"""See `python scripts/generate_terrain.py --help` (the code lives in nap_newton/cli/)."""
 
-from __future__ import annotations
-
-import argparse
-import json
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runs from a clone without an install
 
-
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--config", required=True, help="terrain spec, e.g. terrains/nap_uneven.yaml")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--mesh-format", choices=["ply", "obj"], default="ply")
-    p.add_argument("--mesh-stride", type=int, default=1, help="keep every n-th grid point in the mesh")
-    args = p.parse_args()
-
-    from nap_newton.config import ConfigError
-    from nap_newton.terrain.generator import generate
-    from nap_newton.terrain.preview import save_preview
-    from nap_newton.terrain.spec import load_terrain_cfg
-
-    try:
-        cfg = load_terrain_cfg(args.config)
-    except ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    t = generate(cfg, args.seed)
-    stem = f"{cfg.name}_seed{args.seed}"
-    np_path = out / f"{stem}_heightfield.npz"
-    import numpy as np
-
-    np.savez_compressed(
-        np_path,
-        heights=t.heights,
-        spacing=np.array(t.spacing),
-        origins=t.origins,
-        column_types=np.array(t.column_types),
-        seed=np.array(args.seed),
-    )
-    mesh_path = out / f"{stem}.{args.mesh_format}"
-    t.mesh(args.mesh_stride).export(mesh_path)
-    png = save_preview(t, out / f"{stem}_preview.png")
-    (out / f"{stem}_tiles.json").write_text(
-        json.dumps(
-            {
-                "levels": cfg.num_levels,
-                "columns": t.column_types,
-                "params": t.tile_params,
-                "origins": t.origins.round(4).tolist(),
-            },
-            indent=1,
-        )
-        + "\n"
-    )
-    sx, sy = t.size
-    print(
-        f"{cfg.name} seed {args.seed}: {sx:.0f} x {sy:.0f} m, {t.heights.shape[1]} x {t.heights.shape[0]} "
-        f"points at {t.spacing} m, heights {t.heights.min():.2f}..{t.heights.max():.2f} m"
-    )
-    for f in (mesh_path, np_path, png):
-        print(f"  wrote {f} ({f.stat().st_size / 1e6:.1f} MB)")
-    return 0
-
+from nap_newton.cli.terrain import main
 
 if __name__ == "__main__":
     sys.exit(main())

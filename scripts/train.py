@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Train a task: see `python scripts/train.py --help`."""
+"""Train a task: see `python scripts/train.py --help` (the code lives in nap_newton/cli/)."""
 
 import sys
 from pathlib import Path

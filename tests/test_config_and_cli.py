@@ -94,6 +94,8 @@ def _run(*args: str) -> subprocess.CompletedProcess:
         "bench_sim.py",
         "build_motion_library.py",
         "motion_report.py",
+        "eval_track.py",
+        "export_checkpoint.py",
     ],
 )
 def test_scripts_have_help(script):
@@ -106,3 +108,44 @@ def test_train_script_rejects_unknown_task_and_resume():
     assert r.returncode == 2 and "valid tasks: stand, track" in r.stderr
     r = _run("scripts/train.py", "--task", "stand", "--resume", "/no/such/run")
     assert r.returncode == 2 and "no checkpoint or run directory" in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("runner:\n  save_interval: 0\n", "runner.save_interval: 0 is out of range (must be >= 1)"),
+        ("runner:\n  save_interval: -5\n", "runner.save_interval: -5 is out of range (must be >= 1)"),
+        ("env:\n  scene:\n    substeps: 0\n", "env.scene.substeps: 0 is out of range (must be >= 1)"),
+        ("env:\n  episode_length_s: -1\n", "env.episode_length_s: -1.0 is out of range (must be > 0)"),
+        ("algorithm:\n  num_mini_batches: 0\n", "algorithm.num_mini_batches: 0 is out of range (must be >= 1)"),
+        ("algorithm:\n  gamma: 1.5\n", "algorithm.gamma: 1.5 is out of range (must be > 0 and <= 1)"),
+        ("num_envs: 0\n", "num_envs: 0 is out of range (must be >= 1)"),
+        ("actor:\n  hidden_dims: [256, 0]\n", "actor.hidden_dims[1]: 0 is out of range (must be >= 1)"),
+        ("task:\n  push_velocity: -0.5\n", "task.push_velocity: -0.5 is out of range (must be >= 0)"),
+    ],
+)
+def test_out_of_range_numbers_are_named_when_read(tmp_path, text, message):
+    path = tmp_path / "bad.yaml"
+    path.write_text(f"base: {ROOT / 'rsl_configs/stand.yaml'}\n{text}")
+    with pytest.raises(ConfigError) as e:
+        load_train_cfg("stand", path)
+    assert message in str(e.value) and "bad.yaml" in str(e.value)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["scripts/train.py", "--task", "stand", "--num-envs", "0"], "argument --num-envs: must be >= 1, got 0"),
+        (["scripts/train.py", "--task", "stand", "--max-iterations", "0"], "--max-iterations: must be >= 1, got 0"),
+        (["scripts/train.py", "--task", "stand", "--max-minutes", "-1"], "--max-minutes: must be > 0, got -1"),
+        (["scripts/play.py", "--task", "stand", "--policy", "zero", "--episodes", "0"], "--episodes: must be >= 1"),
+        (
+            ["scripts/generate_terrain.py", "--config", "terrains/flat.yaml", "--out", "X", "--mesh-stride", "0"],
+            "--mesh-stride: must be >= 1, got 0",
+        ),
+    ],
+)
+def test_out_of_range_flags_fail_before_any_work(args, message):
+    r = _run(*args)
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert not (ROOT / "X").exists()

@@ -147,6 +147,8 @@ def test_asf_amc_chain_positions(tmp_path):
         (None, ["1", "root 0 0 0 0 0 0", "elbow 3"], "bone 'elbow' is not in the skeleton"),
         (None, ["1", "root 0 0 0 0 0 0", "upper 0 0"], "line 5"),
         (("    upper lower\n", "    upper lower\n    lower hand\n"), ["1"], "no bonedata"),
+        (None, ["1", "root 0 0 0 0 nan 0"], "line 4: root: not a finite number in 0 0 0 0 nan 0"),
+        (None, ["1", "root 0 0 0 0 0 0", "upper inf 0 0"], "line 5: upper: not a finite number"),
     ],
 )
 def test_asf_amc_errors_name_file_and_line(tmp_path, asf_patch, amc_rows, needle):
@@ -201,6 +203,8 @@ def test_bvh_chain_positions(tmp_path):
         (("0 90 0 0 0 0 0 0 90\n", "0 90 0 0 0 0 0 0\n"), "line 20"),
         (("MOTION\n", ""), "line 16: unexpected 'Frames:'"),
         (None, "no MOTION section (truncated file?)"),
+        (("0 90 0 0 0 0 0 0 90\n", "0 90 0 0 nan 0 0 0 90\n"), "line 20: frame 1 has a non-finite value (nan)"),
+        (("OFFSET 0 -40 0\n    CHANNELS", "OFFSET 0 inf 0\n    CHANNELS"), "OFFSET values are not finite numbers"),
     ],
 )
 def test_bvh_errors_name_file_and_line(tmp_path, patch, needle):

@@ -156,6 +156,11 @@ def test_promotion_and_demotion():
         (("step_height: [0.02, 0.18]", "step_height: [-0.02, 0.18]"), "stairs_up.params.step_height: must not be neg"),
         (("tile_size: 8.0", "tile_sise: 8.0"), "unknown config key 'tile_sise'"),
         (("slope_deg: [0.0, 20.0]\n  rough", "slope: [0.0, 20.0]\n  rough"), "unknown parameter(s) ['slope']"),
+        (("slope_deg: [0.0, 20.0]\n  rough", "slope_deg: [0, 90]\n  rough"), "slopes must lie within +-60 degrees"),
+        (("block_size: [1.0, 0.6]", "block_size: [9.0, 0.6]"), "block_size: must fit in a tile (8 m), got [9.0, 0.6]"),
+        # 48 m x 168 m at 1e-4 m
+        (("horizontal_scale: 0.1", "horizontal_scale: 0.0001"), "horizontal_scale: 0.0001 m gives a 8.06e+11-sample"),
+        (("platform: 1.5", "platform: 12.0"), "platform: must fit in a tile (8 m), got 12.0"),
     ],
 )
 def test_malformed_spec_names_the_field(tmp_path, patch, needle):

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import torch
 
+from nap_newton.config import ranged
 from nap_newton.humanoid import spec
 
 
@@ -18,11 +19,7 @@ class ActionCfg:
     """The YAML ``action:`` section's common keys; each layer's config adds its own (a checkpoint, DDIM steps)."""
 
     name: str = "identity"
-    chunk: int = 1  # frames per MDP step: the policy acts once per chunk, the frames run open loop
-
-    def __post_init__(self) -> None:
-        if self.chunk < 1:
-            raise ValueError(f"action.chunk must be >= 1, got {self.chunk}")
+    chunk: int = ranged(1, ge=1)  # frames per MDP step: the policy acts once per chunk, the frames run open loop
 
 
 _SCALE: dict[torch.device, torch.Tensor] = {}

@@ -8,6 +8,7 @@ import argparse
 import json
 import sys
 
+from nap_newton.cli.args import positive_float, positive_int
 from nap_newton.config import ConfigError
 from nap_newton.envs.registry import TASKS
 
@@ -20,12 +21,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     who.add_argument("--policy", choices=["zero", "random", "reference-pd"], help="a scripted agent instead")
     p.add_argument("--config", default=None, help="training YAML (default rsl_configs/<task>.yaml)")
     p.add_argument("--device", default="cpu")
-    p.add_argument("--num-envs", type=int, default=None, help="parallel worlds (default: min(episodes, config))")
-    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument(
+        "--num-envs", type=positive_int, default=None, help="parallel worlds (default: min(episodes, config))"
+    )
+    p.add_argument("--episodes", type=positive_int, default=100)
     p.add_argument("--seed", type=int, default=123)
     p.add_argument("--out", default=None, help="write the statistics to this JSON file")
     p.add_argument("--record", default=None, help="save world 0's body transforms to this trajectory file (.npz)")
-    p.add_argument("--record-seconds", type=float, default=None, help="how much to record (default: one episode)")
+    p.add_argument(
+        "--record-seconds", type=positive_float, default=None, help="how much to record (default: one episode)"
+    )
     return p.parse_args(argv)
 
 

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import nap_newton.render  # noqa: F401  (chooses the GL backend before mujoco is imported)
+from nap_newton.cli.args import positive_float, positive_int
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -18,10 +19,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     src.add_argument("--checkpoint", help="policy checkpoint (or run folder) to roll out; needs --task")
     p.add_argument("--clip", default="0", help="clip index or a substring of its source file name (with --motion)")
     p.add_argument("--task", default=None, help="task of the checkpoint")
-    p.add_argument("--seconds", type=float, default=None, help="length to render (default: clip / one episode)")
+    p.add_argument(
+        "--seconds", type=positive_float, default=None, help="length to render (default: clip / one episode)"
+    )
     p.add_argument("--out", nargs="+", required=True, help="output file(s): .mp4 and/or .gif")
-    p.add_argument("--width", type=int, default=320)
-    p.add_argument("--height", type=int, default=240)
+    p.add_argument("--width", type=positive_int, default=320)
+    p.add_argument("--height", type=positive_int, default=240)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--terrain", default=None, help="terrain spec to draw (and, for a rollout, to run on)")
     p.add_argument("--terrain-seed", type=int, default=0)

@@ -10,6 +10,7 @@ import argparse
 import sys
 import time
 
+from nap_newton.cli.args import positive_float, positive_int
 from nap_newton.config import ConfigError
 from nap_newton.envs.registry import TASKS
 
@@ -19,10 +20,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--task", required=True, help=f"one of: {', '.join(sorted(TASKS))}")
     p.add_argument("--config", default=None, help="training YAML (default rsl_configs/<task>.yaml)")
     p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (under torchrun: cuda -> cuda:LOCAL_RANK)")
-    p.add_argument("--num-envs", type=int, default=None, help="parallel worlds (default from the config)")
-    p.add_argument("--max-iterations", type=int, default=None, help="PPO iterations to run (default from the config)")
+    p.add_argument("--num-envs", type=positive_int, default=None, help="parallel worlds (default from the config)")
+    p.add_argument(
+        "--max-iterations", type=positive_int, default=None, help="PPO iterations to run (default from the config)"
+    )
     p.add_argument("--resume", default=None, help="run directory or checkpoint to continue from")
-    p.add_argument("--max-minutes", type=float, default=None, help="stop (after a checkpoint) before this wall time")
+    p.add_argument(
+        "--max-minutes", type=positive_float, default=None, help="stop (after a checkpoint) before this wall time"
+    )
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--run-dir", default=None, help="where to write (default runs/<task>/<timestamp>)")
     return p.parse_args(argv)

@@ -14,6 +14,7 @@ from typing import Any
 import newton
 import torch
 
+from nap_newton.config import ranged
 from nap_newton.geometry.rotations import heading_angle
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import lowest_points, proprioception
@@ -29,20 +30,21 @@ HEAD_ID = spec.BODY_NAMES.index("Head")
 class TerminationCfg:
     """Reference early termination: pelvis below ``fall_height`` or a non-foot body touching the ground."""
 
-    fall_height: float = 0.15
+    fall_height: float = ranged(0.15, ge=0.0)
     contact: bool = True
-    contact_margin: float = 0.01  # a geom whose lowest point is within this of the ground is touching it
+    # a geom whose lowest point is within this of the ground is touching it
+    contact_margin: float = ranged(0.01, ge=0.0)
     # Divergence guard: a world whose state is non-finite, whose bodies move faster than these, whose root is
     # this far from the origin, or whose contacts overflowed is a failure that frame (and is reset).
-    max_lin_speed: float = 50.0  # m/s (a sprinter's hand peaks near 20)
-    max_ang_speed: float = 200.0  # rad/s
-    max_extent: float = 1.0e4  # m
+    max_lin_speed: float = ranged(50.0, gt=0.0)  # m/s (a sprinter's hand peaks near 20)
+    max_ang_speed: float = ranged(200.0, gt=0.0)  # rad/s
+    max_extent: float = ranged(1.0e4, gt=0.0)  # m
 
 
 @dataclass
 class EnvCfg:
     scene: SceneCfg = field(default_factory=SceneCfg)
-    episode_length_s: float = 10.0
+    episode_length_s: float = ranged(10.0, gt=0.0)
     termination: TerminationCfg = field(default_factory=TerminationCfg)
     terrain: str | None = None  # a terrains/*.yaml curriculum; None: flat ground plane
     terrain_seed: int = 0

@@ -8,6 +8,8 @@ Rz Ry Rx for axis order XYZ.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,6 +51,8 @@ def _floats(tok: list[str], path: Path, lineno: int, n: int, what: str) -> np.nd
         raise MotionFormatError(path, f"line {lineno}", f"{what}: expected {n} numbers, got {' '.join(tok)}") from None
     if len(vals) != n:
         raise MotionFormatError(path, f"line {lineno}", f"{what}: expected {n} numbers, got {len(vals)}")
+    if not all(math.isfinite(v) for v in vals):  # float() reads 'nan' and 'inf' without complaint
+        raise MotionFormatError(path, f"line {lineno}", f"{what}: not a finite number in {' '.join(tok[:n])}")
     return np.array(vals)
 
 

@@ -69,9 +69,11 @@ def _parse_hierarchy(lines: list[str], path: Path) -> tuple[list[_Joint], int]:
                 raise MotionFormatError(path, f"line {lineno}", "OFFSET needs three numbers inside a joint")
             try:
                 joints[stack[-1]].offset = np.array([float(v) for v in tok[1:]])
+                if not np.isfinite(joints[stack[-1]].offset).all():
+                    raise ValueError
             except ValueError:
                 raise MotionFormatError(
-                    path, f"line {lineno}", f"OFFSET values are not numbers: {raw.strip()}"
+                    path, f"line {lineno}", f"OFFSET values are not finite numbers: {raw.strip()}"
                 ) from None
         elif key == "CHANNELS":
             if not stack:
@@ -140,6 +142,9 @@ def load_bvh(
             data[f] = [float(v) for v in vals]
         except ValueError:
             raise MotionFormatError(path, f"line {i + f + 1}", "frame values are not all numbers") from None
+        if not np.isfinite(data[f]).all():  # float() reads 'nan' and 'inf' without complaint
+            bad = vals[int(np.flatnonzero(~np.isfinite(data[f]))[0])]
+            raise MotionFormatError(path, f"line {i + f + 1}", f"frame {f} has a non-finite value ({bad})")
 
     T = n_frames
     rot = np.empty((T, len(joints), 3, 3))

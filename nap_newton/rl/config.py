@@ -9,13 +9,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from nap_newton.config import ranged
 from nap_newton.envs.base import EnvCfg
 
 
 @dataclass
 class DistributionCfg:
     class_name: str = "GaussianDistribution"
-    init_std: float = 1.0
+    init_std: float = ranged(1.0, gt=0.0)
     std_type: str = "scalar"
     learn_std: bool = True
 
@@ -23,7 +24,7 @@ class DistributionCfg:
 @dataclass
 class ModelCfg:
     class_name: str = "MLPModel"
-    hidden_dims: list[int] = field(default_factory=lambda: [512, 256, 128])
+    hidden_dims: list[int] = ranged(ge=1, default_factory=lambda: [512, 256, 128])
     activation: str = "elu"
     obs_normalization: bool = True
     distribution_cfg: DistributionCfg | None = None
@@ -34,27 +35,27 @@ class AlgorithmCfg:
     """rsl-rl PPO arguments, passed through unchanged."""
 
     class_name: str = "PPO"
-    num_learning_epochs: int = 5
-    num_mini_batches: int = 4
-    clip_param: float = 0.2
+    num_learning_epochs: int = ranged(5, ge=1)
+    num_mini_batches: int = ranged(4, ge=1)
+    clip_param: float = ranged(0.2, gt=0.0)
     # The discount per MDP step (one chunk of k frames); frame i of a chunk is weighted gamma ** (i / k) in the
     # chunk's reward, i.e. gamma ** (1 / k) per frame throughout (envs/chunked.py).
-    gamma: float = 0.99
-    lam: float = 0.95
-    value_loss_coef: float = 1.0
-    entropy_coef: float = 0.0
-    learning_rate: float = 3e-4
-    max_grad_norm: float = 1.0
+    gamma: float = ranged(0.99, gt=0.0, le=1.0)
+    lam: float = ranged(0.95, ge=0.0, le=1.0)
+    value_loss_coef: float = ranged(1.0, ge=0.0)
+    entropy_coef: float = ranged(0.0, ge=0.0)
+    learning_rate: float = ranged(3e-4, gt=0.0)
+    max_grad_norm: float = ranged(1.0, gt=0.0)
     use_clipped_value_loss: bool = True
     schedule: str = "adaptive"
-    desired_kl: float = 0.01
+    desired_kl: float = ranged(0.01, gt=0.0)
     normalize_advantage_per_mini_batch: bool = False
 
 
 @dataclass
 class RunnerCfg:
-    num_steps_per_env: int = 32
-    save_interval: int = 50
+    num_steps_per_env: int = ranged(32, ge=1)
+    save_interval: int = ranged(50, ge=1)  # iterations per chunk (each ends with a checkpoint)
     experiment_name: str = "default"
     obs_groups: dict[str, list[str]] = field(default_factory=lambda: {"actor": ["policy"], "critic": ["critic"]})
     logger: str = "tensorboard"
@@ -64,11 +65,11 @@ class RunnerCfg:
 @dataclass
 class TrainCfg:
     seed: int = 1
-    num_envs: int = 16
-    max_iterations: int = 100
+    num_envs: int = ranged(16, ge=1)
+    max_iterations: int = ranged(100, ge=1)
     # Scale of the actor's output layer at initialisation (None: rsl-rl's default). Small values start the
     # policy near action 0, which for PD targets is the standing pose rather than a random offset from it.
-    actor_output_init_scale: float | None = None
+    actor_output_init_scale: float | None = ranged(None, gt=0.0)
     env: EnvCfg = field(default_factory=EnvCfg)
     task: dict[str, Any] = field(default_factory=dict)  # validated against the task's own dataclass
     # the action layer: ``name`` (actions/registry.py), ``chunk`` (frames per MDP step) and the layer's own keys,

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 import warp as wp
 
+from nap_newton.config import ranged
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.builder import HumanoidBuildCfg, add_humanoid
 
@@ -27,23 +28,24 @@ ROOT_QD = 6  # free joint velocities: linear (COM, world) + angular (world)
 class SceneCfg:
     """Physics settings. Contact capacities are per world (mujoco-warp)."""
 
-    num_envs: int = 16
+    num_envs: int = ranged(16, ge=1)
     device: str = "cpu"
-    control_hz: float = 30.0
-    substeps: int = 4
+    control_hz: float = ranged(30.0, gt=0.0)
+    substeps: int = ranged(4, ge=1)
     humanoid: HumanoidBuildCfg = field(default_factory=HumanoidBuildCfg)
-    nconmax: int = 96
-    njmax: int = 480
-    iterations: int = 20
-    ls_iterations: int = 10
+    nconmax: int = ranged(96, ge=1)
+    njmax: int = ranged(480, ge=1)
+    iterations: int = ranged(20, ge=1)
+    ls_iterations: int = ranged(10, ge=1)
     cone: str = "pyramidal"
-    tolerance: float | None = None  # solver convergence tolerance (None: MuJoCo's 1e-8); worlds stop iterating early
+    # solver convergence tolerance (None: MuJoCo's 1e-8); worlds stop iterating early
+    tolerance: float | None = ranged(None, gt=0.0)
     jacobian: str | None = None  # "dense" | "sparse" (None: MuJoCo's auto, sparse above 60 DoF)
     # Contacts are detected this far (m) before geoms touch (Newton's default 0.1); they cost collision work and
     # contact capacity while inactive, so a few centimetres suffice at 120 Hz substeps.
-    contact_gap: float = 0.1
+    contact_gap: float = ranged(0.1, ge=0.0)
     use_graph: bool = True
-    spawn_height: float = spec.PELVIS_HEIGHT + 0.01
+    spawn_height: float = ranged(spec.PELVIS_HEIGHT + 0.01, gt=0.0)
     ground_plane: bool = True  # off when a terrain provides the ground
 
 

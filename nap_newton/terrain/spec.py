@@ -19,6 +19,9 @@ TYPES: dict[str, tuple[str, ...]] = {
 }
 NON_NEGATIVE = {"noise_amplitude", "step_height", "block_height"}
 POSITIVE = {"step_width", "block_size"}
+WITHIN_TILE = {"step_width", "block_size"}  # horizontal features: at most a tile wide
+MAX_SLOPE_DEG = 60.0  # steeper slopes are walls the humanoid cannot climb and heights blow up toward 90
+MAX_CELLS = 50_000_000  # heightfield samples (200 MB as float32), far above the paper's 5 x 20 tiles at 0.1 m
 
 
 @dataclass
@@ -60,6 +63,21 @@ class TerrainCfg:
                 f"need num_levels >= 1 and at least one column per sub-terrain "
                 f"({len(self.sub_terrains)}), got {self.num_levels} x {self.num_columns}",
             )
+        if self.platform > self.tile_size:
+            raise err("platform", f"must fit in a tile ({self.tile_size:g} m), got {self.platform}")
+        if self.border < 0:
+            raise err("border", f"must be >= 0, got {self.border}")
+        cells = (
+            (self.num_levels * self.tile_size + 2 * self.border)
+            * (self.num_columns * self.tile_size + 2 * self.border)
+            / self.horizontal_scale**2
+        )
+        if cells > MAX_CELLS:
+            raise err(
+                "horizontal_scale",
+                f"{self.horizontal_scale:g} m gives a {cells:.3g}-sample heightfield; at most {MAX_CELLS:.0e} "
+                "(use a coarser scale or fewer tiles)",
+            )
         total = sum(s.proportion for s in self.sub_terrains.values())
         if abs(total - 1.0) > 1e-6:
             raise err("sub_terrains", f"proportions must sum to 1, they sum to {total:g}")
@@ -85,6 +103,10 @@ class TerrainCfg:
                     raise err(f"{p}.params.{k}", f"must not be negative, got {rng}")
                 if k in POSITIVE and min(rng) <= 0:
                     raise err(f"{p}.params.{k}", f"must be positive, got {rng}")
+                if k == "slope_deg" and max(abs(v) for v in rng) > MAX_SLOPE_DEG:
+                    raise err(f"{p}.params.{k}", f"slopes must lie within +-{MAX_SLOPE_DEG:g} degrees, got {rng}")
+                if k in WITHIN_TILE and max(rng) > self.tile_size:
+                    raise err(f"{p}.params.{k}", f"must fit in a tile ({self.tile_size:g} m), got {rng}")
         if len(self.unlock_rewards) != 2 or self.unlock_rewards[0] > self.unlock_rewards[1]:
             raise err("unlock_rewards", f"needs [first level, all levels] ascending, got {self.unlock_rewards}")
         return self

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import torch
 
+from nap_newton.config import ranged
 from nap_newton.envs.base import Task
 from nap_newton.geometry.rotations import euler_xyz_to_quat, quat_mul, quat_rotate, yaw_quat
 from nap_newton.humanoid import spec
@@ -23,16 +24,16 @@ CHEST = spec.BODY_NAMES.index("Chest")
 
 @dataclass
 class StandCfg:
-    pose_noise: float = 0.05  # std of the initial hinge angles (rad), clipped at 2 std
-    tilt_noise: float = 0.02  # std of the initial root roll/pitch (rad)
-    push_interval_s: tuple[float, float] = (2.0, 4.0)
-    push_velocity: float = 0.5  # max horizontal root velocity change per push (m/s)
-    target_height: float = 0.92
-    w_upright: float = 0.3
-    w_height: float = 0.3
-    w_still: float = 0.2
-    w_calm: float = 0.1
-    w_alive: float = 0.1
+    pose_noise: float = ranged(0.05, ge=0.0)  # std of the initial hinge angles (rad), clipped at 2 std
+    tilt_noise: float = ranged(0.02, ge=0.0)  # std of the initial root roll/pitch (rad)
+    push_interval_s: tuple[float, float] = ranged((2.0, 4.0), gt=0.0)
+    push_velocity: float = ranged(0.5, ge=0.0)  # max horizontal root velocity change per push (m/s)
+    target_height: float = ranged(0.92, gt=0.0)
+    w_upright: float = ranged(0.3, ge=0.0)
+    w_height: float = ranged(0.3, ge=0.0)
+    w_still: float = ranged(0.2, ge=0.0)
+    w_calm: float = ranged(0.1, ge=0.0)
+    w_alive: float = ranged(0.1, ge=0.0)
     height_map: bool = False  # add the terrain height map (1024) as observation group "height_map"
 
 

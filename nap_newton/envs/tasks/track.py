@@ -23,6 +23,7 @@ from pathlib import Path
 
 import torch
 
+from nap_newton.config import ranged
 from nap_newton.envs.base import Task
 from nap_newton.geometry.rotations import (
     heading_angle,
@@ -44,23 +45,25 @@ TASK_OBS_PER_FRAME = 72 + 144 + 72 + 72 + 72 + 144  # 576
 class TrackCfg:
     motion_library: str = "runs/motion/cmu.npz"  # build it with scripts/build_motion_library.py
     exclude_flags: list[str] = field(default_factory=lambda: ["off the ground plane"])  # report flags to skip
-    future_frames: list[int] = field(default_factory=lambda: [1])
-    max_error: float = 0.25  # mean body position error (m) that ends an episode
+    future_frames: list[int] = ranged(ge=1, default_factory=lambda: [1])
+    max_error: float = ranged(0.25, gt=0.0)  # mean body position error (m) that ends an episode
     # Actions as residuals on the reference's next-frame joint angles (action 0 = open-loop reference PD),
     # instead of absolute PD targets.
     residual_actions: bool = False
-    w_pos: float = 0.5
-    w_rot: float = 0.3
-    w_vel: float = 0.1
-    w_ang: float = 0.1
-    k_pos: float = 100.0
-    k_rot: float = 10.0
-    k_vel: float = 0.1
-    k_ang: float = 0.1
-    fail_weight_momentum: float = 0.9  # per-clip failure rate EMA; sampling weight = failure rate + floor
-    fail_weight_floor: float = 0.05
+    w_pos: float = ranged(0.5, ge=0.0)
+    w_rot: float = ranged(0.3, ge=0.0)
+    w_vel: float = ranged(0.1, ge=0.0)
+    w_ang: float = ranged(0.1, ge=0.0)
+    k_pos: float = ranged(100.0, gt=0.0)
+    k_rot: float = ranged(10.0, gt=0.0)
+    k_vel: float = ranged(0.1, gt=0.0)
+    k_ang: float = ranged(0.1, gt=0.0)
+    # per-clip failure rate EMA; sampling weight = failure rate + floor
+    fail_weight_momentum: float = ranged(0.9, ge=0.0, lt=1.0)
+    fail_weight_floor: float = ranged(0.05, gt=0.0)
     start_at_clip_begin: bool = False  # evaluation: start every episode at t = 0
-    clips: list[int] | None = None  # sample only these clips (evaluation); None: all but the flagged ones
+    # sample only these clips (evaluation); None: all but the flagged ones
+    clips: list[int] | None = ranged(None, ge=0)
 
 
 def _rel(state_pos, state_rot, root_pos, heading_inv):

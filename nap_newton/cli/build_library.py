@@ -1,0 +1,119 @@
+"""Build a motion library from motion files or folders (AMASS .npz, CMU .amc with its .asf, .bvh).
+
+Every clip is retargeted onto the humanoid, resampled to 30 fps and grounded. A file that fails stops the build
+with a message naming it, unless --skip-bad is given; skipped files are then listed in the summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from nap_newton.cli.args import positive_float
+from nap_newton.motion.loaders import SUFFIXES, cmu_descriptions, load_motion
+
+
+def find_files(sources: list[str]) -> list[Path]:
+    files: list[Path] = []
+    for s in sources:
+        p = Path(s)
+        if p.is_dir():
+            files += sorted(f for f in p.rglob("*") if f.suffix.lower() in SUFFIXES)
+        elif p.is_file():
+            files.append(p)
+        else:
+            raise SystemExit(f"error: no such file or folder: {s}")
+    if not files:
+        raise SystemExit(f"error: no motion files ({', '.join(SUFFIXES)}) under {', '.join(sources)}")
+    return files
+
+
+def progress(i: int, n: int, name: str, t0: float) -> None:
+    width = 30
+    done = int(width * i / n)
+    eta = (time.monotonic() - t0) / max(i, 1) * (n - i)
+    sys.stderr.write(f"\r[{'#' * done}{'.' * (width - done)}] {i}/{n} {name[:40]:<40} eta {eta:4.0f}s")
+    sys.stderr.flush()
+
+
+def speed_histogram(lib, bins=(0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, float("inf"))) -> str:
+    import numpy as np
+
+    v = np.linalg.norm(lib.frames["body_lin_vel"][:, 0, :2].cpu().numpy(), axis=-1)
+    counts, _ = np.histogram(v, bins=bins)
+    lines = []
+    for lo, hi, c in zip(bins[:-1], bins[1:], counts, strict=True):
+        bar = "#" * int(40 * c / max(counts.max(), 1))
+        lines.append(f"  {lo:4.2f}-{hi:<4.2f} m/s {100 * c / len(v):5.1f}% {bar}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("sources", nargs="+", help="motion files or folders (searched recursively)")
+    p.add_argument("--out", required=True, help="library file to write (.npz)")
+    p.add_argument("--bone-map", default=None, help="BVH/ASF bone map: a shipped name or a YAML path")
+    p.add_argument("--mirror", action="store_true", help="also add the left-right mirror of every clip")
+    p.add_argument("--fps", type=positive_float, default=30.0)
+    p.add_argument(
+        "--index",
+        default=None,
+        help="CMU index CSV for descriptions (default: cmu_index.csv found next to or above the sources)",
+    )
+    p.add_argument("--skip-bad", action="store_true", help="skip files that fail to load (listed at the end)")
+    args = p.parse_args(argv)
+
+    from nap_newton.motion.library import MotionLibrary, save_library
+    from nap_newton.motion.retarget import mirror
+    from nap_newton.motion.skeleton import MotionFormatError
+
+    files = find_files(args.sources)
+    index = (
+        Path(args.index)
+        if args.index
+        else next(
+            (q / "cmu_index.csv" for f in files[:1] for q in [f.parent, *f.parents] if (q / "cmu_index.csv").is_file()),
+            None,
+        )
+    )
+    desc = cmu_descriptions(index) if index else {}
+    clips, skipped = [], []
+    t0 = time.monotonic()
+    for i, f in enumerate(files):
+        progress(i, len(files), f.name, t0)
+        try:
+            clip = load_motion(f, bone_map=args.bone_map, fps=args.fps, description=desc.get(f.stem, ""))
+        except (MotionFormatError, ValueError, FileNotFoundError) as e:
+            if not args.skip_bad:
+                sys.stderr.write("\n")
+                print(f"error: {e}", file=sys.stderr)
+                return 2
+            skipped.append((f, str(e)))
+            continue
+        clips.append(clip)
+        if args.mirror:
+            clips.append(mirror(clip))
+    progress(len(files), len(files), "done", t0)
+    sys.stderr.write("\n")
+    if not clips:
+        print("error: no clip loaded", file=sys.stderr)
+        return 2
+    save_library(clips, args.out)
+    lib = MotionLibrary(args.out)
+    print(
+        f"wrote {args.out}: {lib.num_clips} clips from {len(files) - len(skipped)} files, "
+        f"{lib.total_duration / 60:.1f} min at {args.fps:g} fps ({time.monotonic() - t0:.0f} s)"
+    )
+    print("root horizontal speed over all frames:")
+    print(speed_histogram(lib))
+    if skipped:
+        print(f"skipped {len(skipped)} files:")
+        for f, e in skipped:
+            print(f"  {f}: {e}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
