@@ -58,21 +58,23 @@ def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: b
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from nap_newton.config import ConfigError
+    from nap_newton.rl import checkpoints as C
+    from nap_newton.rl import ledger as L
     from nap_newton.rl import runner as R
 
     try:
         cfg, task_cfg = R.load_train_cfg("track", args.config)
         if (args.checkpoint is None) == (args.baseline is None):
             raise ValueError("give either --checkpoint or --baseline")
-        ckpt = R.latest_checkpoint(args.checkpoint) if args.checkpoint else None
-    except (ConfigError, FileNotFoundError, ValueError) as e:
+        ckpt = C.latest_checkpoint(args.checkpoint) if args.checkpoint else None
+    except (ConfigError, FileNotFoundError, ValueError, C.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     result: dict = {
         "checkpoint": str(ckpt) if ckpt else None,
         "baseline": args.baseline,
-        "device": R.device_label(args.device),
-        "training": R.load_ledger(ckpt.parent) if ckpt else None,  # samples, wall-clock and devices behind it
+        "device": L.device_label(args.device),
+        "training": L.load_ledger(ckpt.parent) if ckpt else None,  # samples, wall-clock and devices behind it
     }
     try:
         result["library"] = _evaluate(
@@ -101,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
                     args.include_flagged,
                     Path(args.record) / "held_out" if args.record else None,
                 )
-    except (FileNotFoundError, ValueError) as e:
+    except (FileNotFoundError, ValueError, C.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     for key in ("library", "held_out"):

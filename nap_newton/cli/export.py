@@ -17,14 +17,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from nap_newton.rl import runner as R
+    from nap_newton.rl import checkpoints as C
 
     try:
-        src = R.latest_checkpoint(args.checkpoint)
-    except FileNotFoundError as e:
+        src = C.latest_checkpoint(args.checkpoint)
+        dst = C.export_compact(src, args.out)
+    except (FileNotFoundError, C.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    dst = R.export_compact(src, args.out)
     print(f"wrote {dst} ({dst.stat().st_size / 1e6:.1f} MB) from {src} ({Path(src).stat().st_size / 1e6:.1f} MB)")
     return 0
 

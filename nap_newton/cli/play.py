@@ -39,12 +39,14 @@ def main(argv: list[str] | None = None) -> int:
     from nap_newton.eval.episodes import run_episodes
     from nap_newton.eval.policies import SCRIPTED
     from nap_newton.eval.results import json_safe, write_json
+    from nap_newton.rl import checkpoints as C
+    from nap_newton.rl import ledger as L
     from nap_newton.rl import runner as R
 
     try:
         cfg, task_cfg = R.load_train_cfg(args.task, args.config)
-        ckpt = R.latest_checkpoint(args.checkpoint) if args.checkpoint else None
-    except (ConfigError, FileNotFoundError) as e:
+        ckpt = C.latest_checkpoint(args.checkpoint) if args.checkpoint else None
+    except (ConfigError, FileNotFoundError, C.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     cfg.num_envs = args.num_envs or min(args.episodes, max(cfg.num_envs, 1))
@@ -53,7 +55,11 @@ def main(argv: list[str] | None = None) -> int:
     env = vec.unwrapped
     if ckpt is not None:
         runner = R.make_runner(vec, cfg, None, args.device)
-        R.load_checkpoint(runner, ckpt)
+        try:
+            R.load_checkpoint(runner, ckpt)
+        except C.CheckpointError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
         policy = R.inference_policy(runner, args.device)
     else:
         policy = SCRIPTED[args.policy](env)
@@ -72,9 +78,9 @@ def main(argv: list[str] | None = None) -> int:
         "task": args.task,
         "checkpoint": str(ckpt) if ckpt is not None else None,
         "policy": args.policy,
-        "device": R.device_label(args.device),
+        "device": L.device_label(args.device),
         "num_envs": cfg.num_envs,
-        "training": R.load_ledger(ckpt.parent) if ckpt is not None else None,
+        "training": L.load_ledger(ckpt.parent) if ckpt is not None else None,
         **stats,
     }
     print(json.dumps(json_safe(stats), indent=2))

@@ -58,6 +58,7 @@ def _rollout_trajectory(
     import torch
 
     from nap_newton.render.record import TrajectoryRecorder
+    from nap_newton.rl import checkpoints as C
     from nap_newton.rl import runner as R
 
     cfg, task_cfg = R.load_train_cfg(task)
@@ -67,7 +68,7 @@ def _rollout_trajectory(
     R.seed_everything(seed)
     vec = R.build_env(task, cfg, task_cfg, "cpu")
     runner = R.make_runner(vec, cfg, None, "cpu")
-    ckpt = R.latest_checkpoint(checkpoint)
+    ckpt = C.latest_checkpoint(checkpoint)
     R.load_checkpoint(runner, ckpt)
     policy = R.inference_policy(runner, "cpu")
     env = vec.unwrapped
@@ -84,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from nap_newton.render.renderer import RenderBackendError, TrajectoryRenderer, label, write_video
     from nap_newton.render.trajectory import Trajectory
+    from nap_newton.rl.checkpoints import CheckpointError
 
     for out in args.out:
         if Path(out).suffix.lower() not in (".mp4", ".gif"):
@@ -110,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
 
             terrain = generate(load_terrain_cfg(args.terrain), args.terrain_seed)
         renderer = TrajectoryRenderer(trajs, width=args.width, height=args.height, terrain=terrain)
-    except (FileNotFoundError, ValueError, RenderBackendError) as e:  # ConfigError is a ValueError
+    except (FileNotFoundError, ValueError, RenderBackendError, CheckpointError) as e:  # ConfigError: a ValueError
         print(f"error: {e}", file=sys.stderr)
         return 2
     frames = [label(f, [t.label for t in trajs]) for f in renderer.frames()]

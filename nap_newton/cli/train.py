@@ -37,6 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from pathlib import Path
 
+    from nap_newton.rl import checkpoints as C
+    from nap_newton.rl import ledger as L
     from nap_newton.rl import runner as R
 
     try:
@@ -49,14 +51,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.seed is not None:
         cfg.seed = args.seed
     iterations = args.max_iterations if args.max_iterations is not None else cfg.max_iterations
-    ckpt = None
     if args.resume:
         try:
-            ckpt = R.latest_checkpoint(args.resume)
+            newest = C.latest_checkpoint(args.resume)
         except FileNotFoundError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
-        run_dir = Path(args.run_dir) if args.run_dir else ckpt.parent
+        run_dir = Path(args.run_dir) if args.run_dir else newest.parent
     else:
         run_dir = Path(args.run_dir) if args.run_dir else R.RUNS_DIR / args.task / time.strftime("%Y-%m-%d_%H-%M-%S")
     rank, local_rank, world = R.distributed_rank()
@@ -66,17 +67,24 @@ def main(argv: list[str] | None = None) -> int:
     cfg.seed += rank  # different experience per rank, the same initial parameters (rank 0's, broadcast)
     R.seed_everything(cfg.seed)
     print(
-        f"[train] task={args.task} device={device} envs={cfg.num_envs} iterations={iterations} dir={run_dir}"
+        f"[train] task={args.task} device={device} envs={cfg.num_envs} iterations={iterations} "
+        f"(chunks of {cfg.runner.save_interval}, a checkpoint after each"
+        + (f", at most {args.max_minutes:g} min" if args.max_minutes else "")
+        + f") dir={run_dir}"
         + (f" rank={rank}/{world}" if world > 1 else "")
     )
     vec = R.build_env(args.task, cfg, task_cfg, device)
     runner = R.make_runner(vec, cfg, run_dir, device)
-    if ckpt is not None:
-        R.load_checkpoint(runner, ckpt)
+    if args.resume:
+        try:
+            ckpt = R.resume(runner, args.resume)
+        except C.CheckpointError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
         print(f"[train] resumed from {ckpt} at iteration {runner.current_learning_iteration}")
     ledger = None
     if rank == 0:
-        ledger = R.TrainingLedger(
+        ledger = L.TrainingLedger(
             run_dir,
             device=device,
             num_envs=cfg.num_envs,
@@ -95,9 +103,9 @@ def main(argv: list[str] | None = None) -> int:
     if rank == 0:
         print(
             f"[train] {done} iterations in {time.monotonic() - t0:.1f} s; "
-            f"last checkpoint: {R.latest_checkpoint(run_dir)}"
+            f"last checkpoint: {C.latest_checkpoint(run_dir)}"
         )
-        total = R.load_ledger(run_dir)
+        total = L.load_ledger(run_dir)
         print(
             f"[train] run so far: {total['iterations']} iterations, {total['env_frames']:,} env frames, "
             f"{total['wall_s']:.0f} s on {', '.join(total['devices'])}"

@@ -9,7 +9,6 @@ Rz Ry Rx for axis order XYZ.
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass, field
 from pathlib import Path
 

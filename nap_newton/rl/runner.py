@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import json
 import os
 import random
-import re
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -19,8 +19,10 @@ from nap_newton.actions.registry import layer_config
 from nap_newton.compose import make_env
 from nap_newton.config import ConfigError, load, load_yaml, to_dict
 from nap_newton.envs.registry import get_task, task_config
-from nap_newton.paths import CONFIG_DIR, RUNS_DIR
+from nap_newton.paths import CONFIG_DIR
+from nap_newton.rl import checkpoints as C
 from nap_newton.rl.config import TrainCfg
+from nap_newton.rl.ledger import TrainingLedger
 from nap_newton.rl.vecenv import RslRlVecEnv
 
 # Set once, elsewhere: the world count at the top level (and --num-envs), the device by --device.
@@ -75,9 +77,70 @@ def rsl_dict(cfg: TrainCfg) -> dict[str, Any]:
     return d
 
 
+class StopTraining(Exception):
+    """Raised at an iteration boundary after SIGINT, so that the iteration just logged is saved cleanly."""
+
+
 class Runner(OnPolicyRunner):
-    """rsl-rl's OnPolicyRunner; under torchrun on the CPU it uses gloo where rsl-rl hard-codes NCCL (which
-    needs CUDA), so the multi-process mode can be exercised and tested without GPUs. On CUDA it is unchanged."""
+    """rsl-rl's OnPolicyRunner with what long runs need:
+
+    - checkpoints written atomically and stamped with what they were made for (``infos["nap"]``);
+    - one tensorboard writer per session (rsl-rl makes one per ``learn`` call), opened with ``purge_step`` when
+      resuming, so iterations logged after the last checkpoint of a killed run are not shown twice;
+    - the printed ETA over the whole session, not the current chunk;
+    - SIGINT (Ctrl-C) stops after the iteration in progress (``StopTraining``); a second one interrupts at once;
+    - under torchrun on the CPU, gloo where rsl-rl hard-codes NCCL (which needs CUDA), so the multi-process mode
+      can be exercised and tested without GPUs. On CUDA that part is unchanged.
+    """
+
+    def __init__(self, env, train_cfg: dict, log_dir: str | None = None, device: str = "cpu") -> None:
+        super().__init__(env, train_cfg, log_dir=log_dir, device=device)
+        self.purge_step: int | None = None  # set when resuming: tensorboard drops logged steps >= it
+        self.session: tuple[int, int] | None = None  # (first iteration, end iteration) for the ETA
+        self.stop_requested = False
+        logger = self.logger
+        init_writer, log = logger.init_logging_writer, logger.log
+
+        def init_writer_once() -> None:
+            if logger.writer is not None:
+                return
+            init_writer()
+            if self.purge_step is not None and type(logger.writer).__name__ == "SummaryWriter":
+                from torch.utils.tensorboard import SummaryWriter
+
+                logger.writer.close()
+                logger.writer = SummaryWriter(log_dir=logger.log_dir, flush_secs=10, purge_step=self.purge_step)
+
+        def log_session(**kw: Any) -> None:
+            if self.session is not None:
+                kw["start_it"], kw["total_it"] = self.session
+            log(**kw)
+            if self.stop_requested:
+                raise StopTraining
+
+        logger.init_logging_writer = init_writer_once
+        logger.log = log_session
+
+    def meta(self) -> dict[str, Any]:
+        """What this run's checkpoints are made for; a checkpoint that says otherwise is refused on load."""
+        env_cfg = getattr(self.env, "cfg", {}) or {}
+        train = env_cfg.get("train", {})
+        obs = self.env.get_observations()
+        return {
+            "task": env_cfg.get("task"),
+            "action": (train.get("action") or {}).get("name", "identity"),
+            "obs": {k: int(v.shape[-1]) for k, v in obs.items()},
+            "actions": int(self.env.num_actions),
+            "actor": list(self.cfg["actor"].get("hidden_dims", [])),
+            "critic": list(self.cfg["critic"].get("hidden_dims", [])),
+        }
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        data = self.alg.save()
+        data["iter"] = self.current_learning_iteration
+        data["infos"] = {**(infos or {}), "nap": self.meta()}
+        C.save(data, path)
+        self.logger.save_model(path, self.current_learning_iteration)
 
     def _configure_multi_gpu(self) -> None:
         world = int(os.getenv("WORLD_SIZE", "1"))
@@ -147,86 +210,35 @@ def make_runner(env: RslRlVecEnv, cfg: TrainCfg, log_dir: str | Path | None, dev
     return runner
 
 
-_CKPT = re.compile(r"model_(\d+)\.pt$")
+def load_checkpoint(runner: Runner, path: str | Path) -> None:
+    """Load a checkpoint for evaluation or to continue training (the iteration count goes on after it). A compact
+    checkpoint (no optimizer state) restarts Adam's moments and keeps everything else. Errors name the file and,
+    for a checkpoint of another task, layer or network, what it was made for against what this run expects."""
+    path = Path(path)
+    data = C.read(path, map_location=runner.device)
+    C.load_state(runner.alg, path, data, runner.meta())
+    runner.current_learning_iteration = data["iter"] + 1
 
 
-def latest_checkpoint(run: str | Path) -> Path:
-    """``run`` may be a checkpoint file or a run directory (the highest ``model_N.pt`` inside is taken)."""
-    p = Path(run)
-    if not p.exists() and not p.is_absolute():
-        p = RUNS_DIR / run if (RUNS_DIR / run).exists() else p
-    if p.is_file():
-        return p
-    if not p.is_dir():
-        raise FileNotFoundError(f"no checkpoint or run directory at '{run}'")
-    ckpts = sorted((int(m.group(1)), f) for f in p.glob("model_*.pt") if (m := _CKPT.search(f.name)))
-    if not ckpts:
-        raise FileNotFoundError(f"run directory '{p}' holds no model_N.pt checkpoint")
-    return ckpts[-1][1]
-
-
-class TrainingLedger:
-    """``training.json`` in a run folder: one entry per training session (start iteration, iterations, env frames,
-    wall-clock, device, worlds), rewritten atomically after every chunk, so that a run resumed across several
-    machines still says how many samples and how much time its checkpoints cost (evaluations copy it)."""
-
-    FILE = "training.json"
-
-    def __init__(self, run_dir: Path, *, device: str, num_envs: int, steps_per_env: int, chunk: int, world: int):
-        self.path = Path(run_dir) / self.FILE
-        self.sessions = load_ledger(run_dir)["sessions"]
-        self.frames_per_iteration = num_envs * steps_per_env * chunk * world
-        self.entry: dict[str, Any] = {
-            "device": device_label(device),
-            "num_envs": num_envs,
-            "world_size": world,
-            "start_iteration": None,
-            "iterations": 0,
-            "env_frames": 0,
-            "wall_s": 0.0,
-        }
-
-    def record(self, start_iteration: int, iterations: int, wall_s: float) -> None:
-        self.entry.update(
-            start_iteration=start_iteration,
-            iterations=iterations,
-            env_frames=iterations * self.frames_per_iteration,
-            wall_s=round(wall_s, 1),
-        )
-        sessions = [*self.sessions, self.entry]
-        data = {"sessions": sessions, **ledger_totals(sessions)}
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(data, indent=2) + "\n")
-        tmp.replace(self.path)
-
-
-def ledger_totals(sessions: list[dict[str, Any]]) -> dict[str, Any]:
-    return {
-        "iterations": sum(s["iterations"] for s in sessions),
-        "env_frames": sum(s["env_frames"] for s in sessions),
-        "wall_s": round(sum(s["wall_s"] for s in sessions), 1),
-        "devices": sorted({s["device"] for s in sessions}),
-    }
-
-
-def load_ledger(run_dir: str | Path) -> dict[str, Any]:
-    """A run folder's training ledger (empty when the run predates it or has none)."""
-    path = Path(run_dir) / TrainingLedger.FILE
-    if not path.is_file():
-        return {"sessions": [], **ledger_totals([])}
-    return json.loads(path.read_text())
-
-
-def device_label(device: str) -> str:
-    """'cpu', or the GPU's name (e.g. 'NVIDIA H100 80GB HBM3'): every figure names the device it came from."""
-    if str(device).startswith("cuda"):
-        return torch.cuda.get_device_name(torch.device(device))
-    return str(device)
+def resume(runner: Runner, run: str | Path) -> Path:
+    """Load the newest readable checkpoint of ``run`` (a folder or a file); an unreadable newest one (what a kill
+    during a non-atomic save leaves) is named and skipped, the next older one is taken. Returns the one loaded;
+    tensorboard will drop the steps logged after it."""
+    candidates = C.checkpoints(run)
+    for i, path in enumerate(candidates):
+        try:
+            load_checkpoint(runner, path)
+        except C.UnreadableCheckpoint as e:
+            nxt = candidates[i + 1].name if i + 1 < len(candidates) else None
+            print(f"[train] {e}; " + (f"falling back to {nxt}" if nxt else "no older checkpoint left"), flush=True)
+            continue
+        runner.purge_step = runner.current_learning_iteration
+        return path
+    raise C.UnreadableCheckpoint(f"no readable checkpoint in {run}")
 
 
 def train(
-    runner: OnPolicyRunner,
+    runner: Runner,
     iterations: int,
     save_interval: int,
     max_minutes: float | None = None,
@@ -234,62 +246,71 @@ def train(
     ledger: TrainingLedger | None = None,
 ) -> int:
     """Run ``iterations`` PPO iterations in chunks of ``save_interval`` (each chunk ends with a checkpoint and an
-    update of ``ledger``), stopping early, after a checkpoint, once ``max_minutes`` of wall-clock time have passed.
-    Returns the number of iterations run."""
+    update of ``ledger``), stopping early, after a checkpoint, once ``max_minutes`` of wall-clock time have passed,
+    or after the iteration in progress on SIGINT (saved, with the command to resume). Returns the iterations run."""
+    if iterations < 1 or save_interval < 1:
+        raise ValueError(f"iterations and save_interval must be >= 1, got {iterations} and {save_interval}")
     # Every learn() call ends by saving its last iteration: that is the chunk's checkpoint. rsl-rl's periodic save
     # (it % save_interval == 0) would also fire on each chunk's first iteration and double the disk use (two
     # 8.5 MB `stand` checkpoints per chunk); it is left to fire at iteration 0 only.
     runner.cfg["save_interval"] = sys.maxsize
     start = time.monotonic()
     start_iteration = runner.current_learning_iteration
+    runner.session = (start_iteration, start_iteration + iterations)
     done = 0
     first = True
-    while done < iterations:
-        n = min(save_interval, iterations - done)
-        runner.learn(n, init_at_random_ep_len=first and runner.current_learning_iteration == 0)
-        first = False
-        # rsl-rl leaves current_learning_iteration at the last iteration run; the next one is +1.
-        runner.current_learning_iteration += 1
-        done += n
-        if ledger is not None:
-            ledger.record(start_iteration, done, time.monotonic() - start)
-        elapsed = (time.monotonic() - start) / 60.0
-        if max_minutes is not None and done < iterations:
+    previous = signal.getsignal(signal.SIGINT)
+
+    def request_stop(signum, frame) -> None:
+        runner.stop_requested = True
+        signal.signal(signal.SIGINT, previous)  # a second Ctrl-C interrupts at once
+        print("\n[train] SIGINT: stopping after the iteration in progress (Ctrl-C again to abort)", flush=True)
+
+    in_main = threading.current_thread() is threading.main_thread()
+    if in_main:
+        signal.signal(signal.SIGINT, request_stop)
+    try:
+        while done < iterations:
+            n = min(save_interval, iterations - done)
+            try:
+                runner.learn(n, init_at_random_ep_len=first and runner.current_learning_iteration == 0)
+            except StopTraining:
+                it = runner.current_learning_iteration
+                if runner.logger.writer is not None and log_dir is not None:
+                    runner.save(str(Path(log_dir) / f"model_{it}.pt"))
+                done = it + 1 - start_iteration
+                if ledger is not None:
+                    ledger.record(start_iteration, done, time.monotonic() - start)
+                print(
+                    f"[train] stopped by SIGINT after iteration {it} (saved model_{it}.pt). "
+                    f"Resume with --resume {log_dir}",
+                    flush=True,
+                )
+                runner.current_learning_iteration += 1
+                return done
+            first = False
+            # rsl-rl leaves current_learning_iteration at the last iteration run; the next one is +1.
+            runner.current_learning_iteration += 1
+            done += n
+            if ledger is not None:
+                ledger.record(start_iteration, done, time.monotonic() - start)
+            elapsed = (time.monotonic() - start) / 60.0
             per_chunk = elapsed / max(done / n, 1)
-            if elapsed + per_chunk > max_minutes:
+            left = (iterations - done) / n * per_chunk
+            cap = f" (capped at {max_minutes:g} min)" if max_minutes is not None else ""
+            print(
+                f"[train] iteration {start_iteration + done}/{start_iteration + iterations}: {elapsed:.1f} min "
+                f"elapsed, ETA {left:.1f} min for the whole run{cap}",
+                flush=True,
+            )
+            if max_minutes is not None and done < iterations and elapsed + per_chunk > max_minutes:
                 print(
                     f"[train] stopping after {done} iterations: {elapsed:.1f} of {max_minutes} minutes used "
-                    f"(next chunk would take ~{per_chunk:.1f}). Resume with --resume {log_dir}"
+                    f"(next chunk would take ~{per_chunk:.1f}). Resume with --resume {log_dir}",
+                    flush=True,
                 )
                 break
+    finally:
+        if in_main:
+            signal.signal(signal.SIGINT, previous)
     return done
-
-
-def load_checkpoint(runner: OnPolicyRunner, path: str | Path) -> None:
-    """Load a checkpoint for evaluation or to continue training (the iteration count goes on after it). A compact
-    checkpoint (``export_compact``: no optimizer state) restarts Adam's moments and keeps everything else."""
-    data = torch.load(str(path), weights_only=False, map_location=runner.device)
-    has_optimizer = "optimizer_state_dict" in data
-    runner.alg.load(data, {"actor": True, "critic": True, "optimizer": has_optimizer, "iteration": True}, True)
-    runner.current_learning_iteration = data["iter"] + 1
-
-
-def export_compact(src: str | Path, dst: str | Path) -> Path:
-    """A checkpoint small enough to commit and to carry between machines: actor and critic only (no optimizer
-    state, about a third of the size), weight matrices in fp16 (half again); biases and observation-normaliser
-    statistics stay fp32 (a normaliser's sample count passes fp16's 65 504 within one iteration)."""
-    data = torch.load(str(src), weights_only=False, map_location="cpu")
-
-    def shrink(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        return {k: v.half() if v.is_floating_point() and v.dim() >= 2 else v for k, v in state.items()}
-
-    out = {
-        "actor_state_dict": shrink(data["actor_state_dict"]),
-        "critic_state_dict": shrink(data["critic_state_dict"]),
-        "iter": data["iter"],
-        "infos": {**(data.get("infos") or {}), "compact_from": Path(src).name},
-    }
-    dst = Path(dst)
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(out, dst)
-    return dst
