@@ -1,0 +1,149 @@
+"""Long runs survive bad input and interruptions: unreadable or foreign checkpoints are named (and skipped when
+resuming), SIGINT stops at an iteration boundary with a checkpoint, tensorboard steps never repeat after a kill,
+and random actions never put NaN into observations."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from conftest import stand_cfg
+from nap_newton.cli.train import main as train_main
+from nap_newton.eval.policies import random_policy
+from nap_newton.rl.checkpoints import CheckpointError, UnreadableCheckpoint, latest_checkpoint
+from nap_newton.rl.runner import build_env, load_checkpoint, make_runner
+
+ROOT = Path(__file__).resolve().parents[1]
+ARGS = ["--task", "stand", "--num-envs", "2"]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory) -> Path:
+    """A stand run of 4 iterations in chunks of 2: checkpoints model_0, model_1, model_3."""
+    cfg = tmp_path_factory.mktemp("cfg") / "stand.yaml"
+    cfg.write_text(f"base: {ROOT / 'rsl_configs/stand.yaml'}\nrunner:\n  num_steps_per_env: 4\n  save_interval: 2\n")
+    out = tmp_path_factory.mktemp("run") / "run"
+    assert train_main([*ARGS, "--config", str(cfg), "--max-iterations", "4", "--run-dir", str(out)]) == 0
+    (out / "config.yaml").write_text(cfg.read_text())
+    return out
+
+
+def _runner(num_envs=2, **cfg_changes):
+    cfg, tcfg = stand_cfg(num_envs=num_envs)
+    cfg.runner.num_steps_per_env = 4
+    for k, v in cfg_changes.items():
+        setattr(cfg, k, v)
+    return make_runner(build_env("stand", cfg, tcfg, "cpu"), cfg, None, "cpu")
+
+
+def test_saves_are_atomic_and_leave_no_partial_files(run):
+    assert sorted(p.name for p in run.glob("model_*")) == ["model_0.pt", "model_1.pt", "model_3.pt"]
+    assert not list(run.glob("*.tmp"))
+
+
+def test_truncated_newest_checkpoint_is_named_and_resume_falls_back(run, tmp_path, capsys):
+    copy = tmp_path / "run"
+    copy.mkdir()
+    for p in run.glob("model_*.pt"):
+        (copy / p.name).write_bytes(p.read_bytes())
+    newest = copy / "model_3.pt"
+    newest.write_bytes(newest.read_bytes()[:1000])  # what a kill during a non-atomic save leaves
+    with pytest.raises(UnreadableCheckpoint, match="cannot read checkpoint .*model_3.pt"):
+        load_checkpoint(_runner(), newest)
+    cfg = run / "config.yaml"
+    rc = train_main([*ARGS, "--config", str(cfg), "--max-iterations", "1", "--resume", str(copy)])
+    out = capsys.readouterr().out
+    assert rc == 0 and "model_3.pt" in out and "falling back to model_1.pt" in out
+    assert "resumed from" in out and "at iteration 2" in out
+    assert latest_checkpoint(copy).name == "model_3.pt"  # iteration 2 was redone, then saved as model_2 ...
+    assert (copy / "model_2.pt").is_file()
+
+
+def test_yaml_passed_as_checkpoint_is_named(tmp_path):
+    bad = tmp_path / "model_5.pt"
+    bad.write_text("seed: 1\nnum_envs: 4\n")
+    with pytest.raises(UnreadableCheckpoint) as e:
+        load_checkpoint(_runner(), bad)
+    assert str(bad) in str(e.value) and "Traceback" not in str(e.value)
+
+
+def test_checkpoint_of_another_network_says_what_it_was_made_for(run):
+    runner = _runner()
+    runner.cfg["actor"]["hidden_dims"] = [64, 64]  # what the run expects now differs from the checkpoint
+    with pytest.raises(CheckpointError) as e:
+        load_checkpoint(runner, latest_checkpoint(run))
+    msg = str(e.value)
+    assert "was made for task stand" in msg and "actor [512, 256, 128]" in msg and "actor [64, 64]" in msg
+    assert "differs in: actor" in msg and msg.count("\n") == 0  # one line, not a wall of size mismatches
+
+
+def _scalars(run_dir: Path, tag: str) -> list[int]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run_dir))
+    acc.Reload()
+    return [e.step for e in acc.Scalars(tag)]
+
+
+def test_tensorboard_steps_do_not_repeat_after_a_kill_and_resume(run, tmp_path):
+    """Iterations 2 and 3 were logged, but the run was 'killed' before model_3.pt was written: resuming from
+    model_1 logs 2 and 3 again, and tensorboard keeps each step once."""
+    copy = tmp_path / "run"
+    shutil.copytree(run, copy)
+    (copy / "model_3.pt").unlink()
+    tag = "Loss/value"
+    assert _scalars(copy, tag) == [0, 1, 2, 3]
+    rc = train_main([*ARGS, "--config", str(copy / "config.yaml"), "--max-iterations", "2", "--resume", str(copy)])
+    assert rc == 0
+    assert _scalars(copy, tag) == [0, 1, 2, 3]
+
+
+def test_sigint_stops_after_an_iteration_with_a_checkpoint(tmp_path):
+    run = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "scripts/train.py", *ARGS, "--max-iterations", "100000", "--run-dir", str(run)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    deadline = time.monotonic() + 240
+    while not (run / "model_0.pt").exists() and time.monotonic() < deadline:
+        time.sleep(0.5)
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=240)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err and "stopped by SIGINT after iteration" in out
+    stopped = int(out.split("stopped by SIGINT after iteration ")[1].split()[0])
+    assert latest_checkpoint(run).name == f"model_{stopped}.pt" and stopped >= 1
+    ledger = __import__("json").loads((run / "training.json").read_text())
+    assert ledger["iterations"] == stopped + 1
+
+
+def test_random_actions_soak_keeps_every_observation_finite():
+    """Uniform random PD targets over the whole nominal range (the load that made one of four worlds NaN after
+    about 1 100 steps before the divergence guard): every observation handed on stays finite."""
+    cfg, tcfg = stand_cfg(num_envs=4, push_velocity=0.0)
+    env = build_env("stand", cfg, tcfg, "cpu").unwrapped
+    policy = random_policy(env, scale=1.0, seed=3)
+    obs = env.observations()
+    diverged = 0
+    with torch.inference_mode():
+        for _ in range(1500):
+            out = env.step(policy(obs))
+            obs = out.observations
+            assert all(torch.isfinite(v).all() for v in obs.values())
+            assert torch.isfinite(out.reward).all()
+            if out.episodes is not None:
+                diverged += int(out.episodes.diverged.sum())
+    print(f"diverged worlds in the soak: {diverged}")
