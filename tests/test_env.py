@@ -191,3 +191,13 @@ def test_diverged_world_fails_is_reset_and_never_reaches_the_policy(vec, plant):
     assert torch.isfinite(fe.scene.body_qd).all() and int(fe.frame_count[2]) == 0  # reset to a fresh episode
     _, rew, done, _ = vec.step(torch.zeros(4, 69))
     assert not done.any() and torch.isfinite(rew).all()  # the reset world steps normally again
+
+
+def test_episode_length_buf_is_in_chunks_and_the_frame_counter_in_frames():
+    """rsl-rl reads and writes episode lengths in MDP steps; with k = 4 a length of 3 steps is 12 frames."""
+    cfg, tcfg = stand_cfg(num_envs=2)
+    cfg.action = {"name": "identity", "chunk": 4}
+    vec4 = build_env("stand", cfg, tcfg, "cpu")
+    vec4.episode_length_buf = torch.tensor([3, 5])
+    assert vec4.unwrapped.frame_env.frame_count.tolist() == [12, 20]
+    assert vec4.episode_length_buf.tolist() == [3, 5]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -33,7 +34,8 @@ from nap_newton.motion.retarget import (
 from nap_newton.motion.skeleton import MotionFormatError, SkeletonMotion
 
 ROOT = Path(__file__).resolve().parents[1]
-CMU = ROOT.parent / "shared" / "motions" / "cmu"
+SHARED = Path(os.environ.get("NAP_SHARED", ROOT.parent / "shared"))  # ../shared, or where NAP_SHARED says
+CMU = SHARED / "motions" / "cmu"
 needs_cmu = pytest.mark.skipif(not CMU.is_dir(), reason=f"CMU motions not present at {CMU} (shared data)")
 
 
@@ -251,9 +253,20 @@ def test_resample_and_mirror(tmp_path):
 
 
 def _walk(tmp_path: Path):
-    if CMU.is_dir():
-        return load_motion(CMU / "asfamc" / "02" / "02_01.amc")
+    """A synthetic AMASS clip: the same data on every machine (the CMU walk has tests of its own)."""
     return ground(resample(load_amass(_amass(tmp_path))))
+
+
+@needs_cmu
+def test_cmu_walk_duration_and_speed():
+    """02_01.amc holds 343 frames at 120 fps (2.85 s: 86 frames at 30 fps). Its first and last root lines read
+    x, z = (10.4194, -30.1003) and (11.0237, 29.4538) ASF units of 1/0.45 inch (Y up): 59.557 units = 3.362 m,
+    1.18 m/s. The humanoid's shorter legs walk it a little shorter (retargeting scales the root path to the
+    humanoid's leg length): within 10 percent."""
+    clip = load_motion(CMU / "asfamc" / "02" / "02_01.amc")
+    assert clip.num_frames == 86 and clip.fps == 30.0
+    speed = np.linalg.norm(clip.root_pos[-1, :2] - clip.root_pos[0, :2]) / clip.duration
+    assert speed == pytest.approx(1.18, rel=0.10), speed
 
 
 def test_library_file_and_sampler(tmp_path):

@@ -56,7 +56,7 @@ def test_truncated_newest_checkpoint_is_named_and_resume_falls_back(run, tmp_pat
         (copy / p.name).write_bytes(p.read_bytes())
     newest = copy / "model_3.pt"
     newest.write_bytes(newest.read_bytes()[:1000])  # what a kill during a non-atomic save leaves
-    with pytest.raises(UnreadableCheckpoint, match="cannot read checkpoint .*model_3.pt"):
+    with pytest.raises(UnreadableCheckpoint, match=r"cannot read checkpoint .*model_3\.pt"):
         load_checkpoint(_runner(), newest)
     cfg = run / "config.yaml"
     rc = train_main([*ARGS, "--config", str(cfg), "--max-iterations", "1", "--resume", str(copy)])

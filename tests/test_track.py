@@ -99,6 +99,42 @@ def test_reward_terms_match_phc_computed_by_hand(env):
     task._ref = None
 
 
+def test_tracking_observation_sign_and_frame(env):
+    """The character faces +y (yaw 90 deg); the reference is the same pose 5 cm further along world +x, moving
+    0.3 m/s faster along +x and turning 1 rad/s faster about z. In the heading frame (world +x -> -y) every body's
+    reference-minus-current position is (0, -0.05, 0), velocity (0, -0.3, 0), angular velocity (0, 0, 1), the
+    rotation difference is the identity (tan-norm 1 0 0 0 0 1), and the reference root sits at (0, -0.05, 0)."""
+    from nap_newton.motion.library import MotionState
+
+    fe = env.unwrapped.frame_env
+    task, s = fe.task, fe.scene
+    n = fe.num_envs
+    yaw90 = torch.tensor([[0.0, 0.0, np.sin(np.pi / 4), np.cos(np.pi / 4)]], dtype=torch.float32).repeat(n, 1)
+    s.reset(torch.arange(n), torch.tensor([[0.5, -1.0, 0.95]]).repeat(n, 1), yaw90, torch.zeros(n, 69))
+    shifted = MotionState(
+        root_pos=s.root_pos + torch.tensor([0.05, 0.0, 0.0]),
+        root_rot=s.root_rot.clone(),
+        dof_pos=s.dof_pos.clone(),
+        dof_vel=s.dof_vel.clone(),
+        body_pos=s.body_pos + torch.tensor([0.05, 0.0, 0.0]),
+        body_rot=s.body_rot.clone(),
+        body_lin_vel=s.body_lin_vel + torch.tensor([0.3, 0.0, 0.0]),
+        body_ang_vel=s.body_ang_vel + torch.tensor([0.0, 0.0, 1.0]),
+    )
+    task.reference = lambda offset_frames=0: shifted
+    try:
+        feats = task.observations()["policy"][:, 358:]
+    finally:
+        del task.reference
+    per_body = lambda a, b, d: feats[:, a:b].reshape(n, 24, d)  # noqa: E731
+    close = lambda x, v: torch.testing.assert_close(x, torch.tensor(v).expand_as(x), atol=1e-5, rtol=0)  # noqa: E731
+    close(per_body(0, 72, 3), [0.0, -0.05, 0.0])
+    close(per_body(72, 216, 6), [1.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    close(per_body(216, 288, 3), [0.0, -0.3, 0.0])
+    close(per_body(288, 360, 3), [0.0, 0.0, 1.0])
+    close(per_body(360, 432, 3)[:, 0], [0.0, -0.05, 0.0])
+
+
 def test_first_step_of_a_fresh_run_fails_no_world(library):
     """rsl-rl's ``init_at_random_ep_len`` writes random lengths into the env's episode counter before the first
     rollout; the reference clock is the task's own, so every world still follows the state it was reset to."""
@@ -115,6 +151,7 @@ def test_first_step_of_a_fresh_run_fails_no_world(library):
     assert not bool(done.any()), (task.error, extras["time_outs"])
     assert float(task.error.max()) < 0.05, task.error  # one frame of reference PD from the reference state
     torch.testing.assert_close(task.fail_rate, rates)  # no episode ended, so no clip's weight moved
+    torch.testing.assert_close(task.ref_time(), task.t0 + 1 / 30)  # the reference advanced one frame
 
 
 def test_termination_past_error_threshold(env):

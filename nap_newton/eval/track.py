@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,15 @@ def evaluate_clips(
     rots = [[] for _ in range(n)]
     refs = [[] for _ in range(n)]
     obs = env.observations()
-    for _ in range(max(lengths)):
+    t0 = last = time.monotonic()
+    for frame in range(max(lengths)):
+        if time.monotonic() - last > 10.0:
+            last = time.monotonic()
+            print(
+                f"[eval] frame {frame}/{max(lengths)}, {int(active.sum())} of {n} clips still tracking, "
+                f"{last - t0:.0f} s",
+                flush=True,
+            )
         out = env.step(policy(obs))
         obs, done = out.observations, out.done
         # the state the frame was judged on is gone after an auto-reset: use the task's last error for the

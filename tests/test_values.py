@@ -1,0 +1,215 @@
+"""Values worked out by hand (or copied from ../shared/specs/smpl_humanoid.md), never from the code under test:
+the order maps, the action scale per hinge, proprioception and the compact state of hand-built poses with a
+yawed, pitched pelvis, a free-fall step, jerk of a cubic trajectory."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from nap_newton.actions.base import scale_actions
+from nap_newton.eval.episodes import jerk
+from nap_newton.humanoid import spec
+from nap_newton.humanoid.features import compact_state, proprioception
+
+C3, S3 = math.cos(0.3), math.sin(0.3)
+C5, S5 = math.cos(0.5), math.sin(0.5)
+
+# SMPL's joint order (smplx's JOINT_NAMES, PHC's names), and for each body of the spec's depth-first table its
+# index in that order, read off the two tables by hand.
+SMPL_ORDER = (
+    "Pelvis", "L_Hip", "R_Hip", "Torso", "L_Knee", "R_Knee", "Spine", "L_Ankle", "R_Ankle", "Chest", "L_Toe",
+    "R_Toe", "Neck", "L_Thorax", "R_Thorax", "Head", "L_Shoulder", "R_Shoulder", "L_Elbow", "R_Elbow", "L_Wrist",
+    "R_Wrist", "L_Hand", "R_Hand",
+)  # fmt: skip
+SMPL_INDEX_OF_DFS_BODY = (0, 1, 4, 7, 10, 2, 5, 8, 11, 3, 6, 9, 12, 15, 13, 16, 18, 20, 22, 14, 17, 19, 21, 23)
+
+
+def test_smpl_order_and_maps_are_the_literal_tables():
+    assert spec.SMPL_NAMES == SMPL_ORDER
+    assert spec.SMPL_TO_DFS == SMPL_INDEX_OF_DFS_BODY
+    x_smpl = torch.arange(24) * 10
+    assert (x_smpl[list(spec.SMPL_TO_DFS)][list(spec.DFS_TO_SMPL)] == x_smpl).all()
+    assert spec.BODY_NAMES[2] == "L_Knee" and spec.BODY_NAMES[6] == "R_Knee"  # table rows 2 and 6
+
+
+def test_action_scale_is_pi_except_knee_flexion():
+    """Hinge k of joint j (body j + 1 in the depth-first table) is DoF 3 j + k with k = 0, 1, 2 for X, Y, Z: the
+    knees are bodies 2 and 6, so their Y hinges are DoFs 4 and 16 and take 5 rad per unit action."""
+    targets = scale_actions(torch.ones(69))
+    assert (targets != torch.tensor(math.pi)).nonzero().flatten().tolist() == [4, 16]
+    assert targets[4] == 5.0 and targets[16] == 5.0 and targets[3] == targets[5] == torch.tensor(math.pi)
+
+
+def _posed_bodies():
+    """Two bodies: the root at (1, 2, 0.9), rotated yaw 90 deg then pitch 0.3 rad (R = Rz(90) Ry(0.3)); body 1
+    at 1 m straight up (world) from the root; root velocity (1, 0, 0), angular velocity (0, 0, 2); body 1 at rest.
+    The other 22 bodies sit on the root, unrotated, at rest (their rows are not checked)."""
+    half = math.pi / 4
+    qz = torch.tensor([0.0, 0.0, math.sin(half), math.cos(half)])
+    qy = torch.tensor([0.0, math.sin(0.15), 0.0, math.cos(0.15)])
+    from nap_newton.geometry.rotations import quat_mul
+
+    root_rot = quat_mul(qz, qy)
+    pos = torch.tensor([1.0, 2.0, 0.9]).repeat(1, 24, 1)
+    pos[0, 1] += torch.tensor([0.0, 0.0, 1.0])
+    rot = torch.tensor([0.0, 0.0, 0.0, 1.0]).repeat(1, 24, 1)
+    rot[0, 0] = root_rot
+    lin = torch.zeros(1, 24, 3)
+    ang = torch.zeros(1, 24, 3)
+    lin[0, 0] = torch.tensor([1.0, 0.0, 0.0])
+    ang[0, 0] = torch.tensor([0.0, 0.0, 2.0])
+    return pos, rot, lin, ang, root_rot
+
+
+def test_proprioception_of_a_yawed_and_pitched_pelvis():
+    """Heading frame = yaw-only inverse (Rz(-90)): world up stays up, world +x becomes -y. Worked by hand:
+    root height 0.9; body 1 relative (0, 0, 1); root rotation in the heading frame Ry(0.3), tan-norm = rotated x
+    (cos .3, 0, -sin .3) and rotated z (sin .3, 0, cos .3); body 1 (world-aligned) tan-norm: x -> (0, -1, 0),
+    z -> (0, 0, 1); root linear velocity (0, -1, 0), angular (0, 0, 2)."""
+    pos, rot, lin, ang, _ = _posed_bodies()
+    p = proprioception(pos, rot, lin, ang)[0]
+    assert p[0] == pytest.approx(0.9)
+    torch.testing.assert_close(p[1:4], torch.tensor([0.0, 0.0, 1.0]), atol=1e-6, rtol=0)
+    rots = p[70:214].reshape(24, 6)
+    torch.testing.assert_close(rots[0], torch.tensor([C3, 0.0, -S3, S3, 0.0, C3]), atol=1e-6, rtol=0)
+    torch.testing.assert_close(rots[1], torch.tensor([0.0, -1.0, 0.0, 0.0, 0.0, 1.0]), atol=1e-6, rtol=0)
+    vel = p[214:286].reshape(24, 3)
+    angv = p[286:358].reshape(24, 3)
+    torch.testing.assert_close(vel[0], torch.tensor([0.0, -1.0, 0.0]), atol=1e-6, rtol=0)
+    torch.testing.assert_close(angv[0], torch.tensor([0.0, 0.0, 2.0]), atol=1e-6, rtol=0)
+
+
+def test_compact_state_of_a_known_pose():
+    """The canonical frame of the root itself (origin at its ground projection (1, 2, 0), heading along +y):
+    yaw 90 deg is already +y, so positions and velocities keep their world values with z kept: root position
+    (0, 0, 0.9); 6-D root rotation = the first two matrix columns of Rz(90) Ry(0.3): col x = (0, cos .3, -sin .3),
+    col y = (-1, 0, 0); linear (1, 0, 0); angular (0, 0, 2). Joint 0 (L_Hip) at X = 0.5 rad: Rx(0.5) columns
+    (1, 0, 0), (0, cos .5, sin .5); the other 22 joints identity; DoF velocities copied."""
+    from nap_newton.humanoid.features import canonical_frame
+
+    _, _, _, _, root_rot = _posed_bodies()
+    root_pos = torch.tensor([[1.0, 2.0, 0.9]])
+    dof = torch.zeros(1, 69)
+    dof[0, 0] = 0.5
+    dof_vel = torch.arange(69.0)[None]
+    origin, to_canon = canonical_frame(root_pos, root_rot[None])
+    s = compact_state(
+        root_pos, root_rot[None], torch.tensor([[1.0, 0.0, 0.0]]), torch.tensor([[0.0, 0.0, 2.0]]), dof, dof_vel,
+        origin, to_canon,
+    )[0]  # fmt: skip
+    assert s.shape == (222,)
+    torch.testing.assert_close(s[0:3], torch.tensor([0.0, 0.0, 0.9]), atol=1e-6, rtol=0)
+    torch.testing.assert_close(s[3:9], torch.tensor([0.0, C3, -S3, -1.0, 0.0, 0.0]), atol=1e-6, rtol=0)
+    torch.testing.assert_close(s[9:12], torch.tensor([1.0, 0.0, 0.0]), atol=1e-6, rtol=0)
+    torch.testing.assert_close(s[12:15], torch.tensor([0.0, 0.0, 2.0]), atol=1e-6, rtol=0)
+    joints = s[15:153].reshape(23, 6)
+    torch.testing.assert_close(joints[0], torch.tensor([1.0, 0.0, 0.0, 0.0, C5, S5]), atol=1e-6, rtol=0)
+    torch.testing.assert_close(joints[1:], torch.tensor([1.0, 0, 0, 0, 1, 0]).expand(22, 6), atol=1e-6, rtol=0)
+    torch.testing.assert_close(s[153:222], dof_vel[0])
+
+
+def test_jerk_of_a_cubic_is_six_times_its_coefficient():
+    """x(t) = t^3 m has jerk 6 m/s^3 everywhere; the third forward difference of samples at 30 fps times 30^3
+    gives exactly that. A body at rest adds 0, so two bodies average to 3."""
+    t = np.arange(10) / 30.0
+    pos = np.zeros((10, 2, 3))
+    pos[:, 0, 0] = t**3
+    assert jerk(pos, 30.0) == pytest.approx(3.0, rel=1e-9)
+
+
+def test_resampling_at_a_non_integer_ratio():
+    """50 fps -> 30 fps: 1.0 s of motion (51 frames) becomes 31 frames; the root moves x = t (linear, so linear
+    interpolation is exact: frame k at x = k / 30) and one hinge turns at 1 rad/s (slerp of a constant-rate
+    rotation about a fixed axis is exact: frame 7 at 7 / 30 rad)."""
+    from nap_newton.motion.retarget import HumanoidClip, resample
+
+    t = np.arange(51) / 50.0
+    local = np.zeros((51, 23, 4))
+    local[..., 3] = 1.0
+    local[:, 2, 0], local[:, 2, 3] = np.sin(t / 2), np.cos(t / 2)  # joint 2 about x at 1 rad/s
+    clip = HumanoidClip(
+        root_pos=np.stack((t, np.zeros(51), np.full(51, 0.9)), -1),
+        root_rot=np.tile([0.0, 0.0, 0.0, 1.0], (51, 1)),
+        local_rot=local,
+        fps=50.0,
+        source="synthetic",
+    )
+    out = resample(clip, 30.0)
+    assert out.num_frames == 31 and out.fps == 30.0
+    np.testing.assert_allclose(out.root_pos[:, 0], np.arange(31) / 30.0, atol=1e-9)
+    angle = 2 * np.arctan2(out.local_rot[7, 2, 0], out.local_rot[7, 2, 3])
+    assert angle == pytest.approx(7 / 30.0, abs=1e-9)
+
+
+def test_height_map_offsets_are_the_cell_centres():
+    """A 4 x 4 m window at 0.125 m: 32 x 32 cell centres from -1.9375 to 1.9375 m, forward index outermost."""
+    from nap_newton.terrain.heightmap import window_offsets
+
+    off = window_offsets()
+    assert off.shape == (1024, 2)
+    np.testing.assert_allclose(off[0], [-1.9375, -1.9375])
+    np.testing.assert_allclose(off[1], [-1.9375, -1.8125])
+    np.testing.assert_allclose(off[32], [-1.8125, -1.9375])
+    np.testing.assert_allclose(off[-1], [1.9375, 1.9375])
+
+
+def test_free_fall_step_pins_the_time_step_and_gravity(scene4):
+    """From rest at 2 m, one 1/30 s control step of 4 semi-implicit substeps (dt = 1/120 s) drops the pelvis by
+    g dt^2 (1 + 2 + 3 + 4) = 9.81 * 10 / 14400 = 6.8125 mm and leaves it falling at 4 g dt = 0.327 m/s."""
+    ids = torch.arange(4)
+    pose = scene4.default_joint_q.clone()
+    root = pose[:, 0:3].clone()
+    root[:, 2] = 2.0
+    scene4.reset(ids, root, pose[:, 3:7], pose[:, 7:])
+    z0 = scene4.root_pos[:, 2].clone()
+    scene4.step()
+    torch.testing.assert_close(z0 - scene4.root_pos[:, 2], torch.full((4,), 0.0068125), atol=2e-5, rtol=0)
+    torch.testing.assert_close(scene4.root_lin_vel[:, 2], torch.full((4,), -0.327), atol=1e-3, rtol=0)
+    scene4.set_default_pose()
+
+
+def test_stand_reward_terms_computed_by_hand():
+    """Pelvis 0.1 m below the 0.92 m target, pitched 0.3 rad (chest with it: zero joint angles), moving at
+    (0.3, 0.4) m/s, every hinge at 0.5 rad/s. By hand: upright 0.3 exp(-3 * 2 (1 - cos 0.3)) = 0.2294767,
+    height 0.3 exp(-1) = 0.1103638, still 0.2 exp(-2 * 0.25) = 0.1213061, calm 0.1 exp(-0.002 * 69 * 0.25)
+    = 0.0966088, alive 0.1."""
+    from conftest import stand_cfg
+    from nap_newton.rl.runner import build_env
+
+    cfg, tcfg = stand_cfg(num_envs=2, push_velocity=0.0)
+    fe = build_env("stand", cfg, tcfg, "cpu").unwrapped.frame_env
+    ids = torch.arange(2)
+    pitch = torch.tensor([[0.0, math.sin(0.15), 0.0, math.cos(0.15)]]).repeat(2, 1)
+    fe.scene.reset(
+        ids, torch.tensor([[0.0, 0.0, 0.82]]).repeat(2, 1), pitch, torch.zeros(2, 69),
+        root_lin_vel=torch.tensor([[0.3, 0.4, 0.0]]).repeat(2, 1), dof_vel=torch.full((2, 69), 0.5),
+    )  # fmt: skip
+    terms = fe.task.reward()
+    expected = {"upright": 0.2294767, "height": 0.1103638, "still": 0.1213061, "calm": 0.0966088, "alive": 0.1}
+    assert set(terms) == set(expected)
+    for key, value in expected.items():
+        torch.testing.assert_close(terms[key], torch.full((2,), value), atol=2e-6, rtol=0, msg=key)
+
+
+def test_push_changes_the_root_velocity_at_the_scheduled_frame():
+    """Two identical worlds, only world 0 due for a push this frame: after the frame their horizontal root
+    velocities differ by the push (each axis within +-0.5 m/s, not zero), and world 0's next push is 2-4 s
+    (60-120 frames) ahead."""
+    from conftest import stand_cfg
+    from nap_newton.rl.runner import build_env
+
+    cfg, tcfg = stand_cfg(num_envs=2, pose_noise=0.0, tilt_noise=0.0)
+    fe = build_env("stand", cfg, tcfg, "cpu").unwrapped.frame_env
+    ids = torch.arange(2)
+    pose = fe.scene.default_joint_q[:1].repeat(2, 1)
+    fe.scene.reset(ids, pose[:, 0:3], pose[:, 3:7], pose[:, 7:])
+    fe.frame_count.zero_()
+    fe.task._next_push[:] = torch.tensor([0, 1000])
+    fe.step_frame(torch.zeros(2, 69))
+    dv = fe.scene.root_lin_vel[0, :2] - fe.scene.root_lin_vel[1, :2]
+    assert float(dv.norm()) > 0.01 and float(dv.abs().max()) < 0.5 + 0.02, dv
+    assert 60 <= int(fe.task._next_push[0]) <= 121 and int(fe.task._next_push[1]) == 1000
