@@ -220,7 +220,16 @@ def test_stand_on_terrain_env_spawns_on_tiles():
     hm = fe.height_map()
     assert hm.shape == (2, 1024) and (hm < 0).all()  # the ground is below the root everywhere around
     obs = env.get_observations()
-    torch.testing.assert_close(obs["height_map"], hm)  # the opt-in observation group, cloned at the boundary
+    torch.testing.assert_close(obs["height_map"], hm)  # the opt-in observation group
+    # the sensor overwrites its buffer on every call: what rsl-rl holds must be a copy, or the previous step's
+    # observation would change under it (here: after the pelvis is lifted 0.5 m, every height drops by 0.5)
+    kept = obs["height_map"].clone()
+    lifted = fe.scene.root_pos.clone()
+    lifted[:, 2] += 0.5
+    fe.scene.reset(torch.arange(2), lifted, fe.scene.root_rot.clone(), fe.scene.dof_pos.clone())
+    later = env.get_observations()["height_map"]
+    torch.testing.assert_close(obs["height_map"], kept)
+    assert (later < kept - 0.4).all()
     from nap_newton.rl.runner import make_runner
 
     runner = make_runner(env, cfg, None, "cpu")  # rsl-rl builds its networks over both groups

@@ -106,7 +106,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     # rsl-rl bridge
     M("observations handed to rsl-rl without a copy", "rl", "nap_newton/rl/vecenv.py",
       "{k: v.clone() for k, v in obs.items()}", "{k: v for k, v in obs.items()}",
-      ("tests/test_env.py", "-k", "clones")),
+      ("tests/test_env.py", "tests/test_terrain.py", "-k", "clones or spawns_on_tiles")),
     M("random initial lengths written in chunks, not frames", "rl", "nap_newton/rl/vecenv.py",
       "fe.frame_count.copy_(value.to(fe.frame_count) * self.unwrapped.chunk)",
       "fe.frame_count.copy_(value.to(fe.frame_count))",
