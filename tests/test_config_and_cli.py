@@ -75,7 +75,7 @@ def test_base_config_merges_and_names_errors(tmp_path):
 
 
 def test_unknown_task_lists_valid():
-    with pytest.raises(ConfigError, match=r"unknown task .sit.; valid tasks: stand, track"):
+    with pytest.raises(ConfigError, match=r"unknown task .sit.; valid tasks: distill, stand, track"):
         get_task("sit")
 
 
@@ -96,6 +96,8 @@ def _run(*args: str) -> subprocess.CompletedProcess:
         "motion_report.py",
         "eval_track.py",
         "export_checkpoint.py",
+        "eval_latent.py",
+        "mutation_check.py",
     ],
 )
 def test_scripts_have_help(script):
@@ -105,7 +107,7 @@ def test_scripts_have_help(script):
 
 def test_train_script_rejects_unknown_task_and_resume():
     r = _run("scripts/train.py", "--task", "fly")
-    assert r.returncode == 2 and "valid tasks: stand, track" in r.stderr
+    assert r.returncode == 2 and "valid tasks: distill, stand, track" in r.stderr
     r = _run("scripts/train.py", "--task", "stand", "--resume", "/no/such/run")
     assert r.returncode == 2 and "no checkpoint or run directory" in r.stderr
 

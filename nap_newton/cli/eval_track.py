@@ -30,7 +30,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: bool, record=None) -> dict:
+def _evaluate(
+    library: str,
+    cfg,
+    task_cfg,
+    ckpt,
+    device: str,
+    include_flagged: bool,
+    record=None,
+    teacher: bool = False,
+    task: str = "track",
+) -> dict:
+    """Every usable clip of ``library`` from its start, one world each. ``ckpt`` None: the reference-PD baseline;
+    a distillation checkpoint: its student (z = encoder mean), or with ``teacher`` the teacher it holds."""
     from nap_newton.eval.policies import reference_pd_policy
     from nap_newton.eval.track import eval_config, evaluate_clips, summarise
     from nap_newton.motion.library import MotionLibrary
@@ -44,13 +56,13 @@ def _evaluate(library: str, cfg, task_cfg, ckpt, device: str, include_flagged: b
     if not clips:
         raise ValueError(f"{library}: every clip is flagged {task_cfg.exclude_flags}")
     cfg, tcfg = eval_config(cfg, task_cfg, library, clips)
-    vec = R.build_env("track", cfg, tcfg, device)
+    vec = R.build_env(task, cfg, tcfg, device)
     if ckpt is None:
         policy = reference_pd_policy(vec.unwrapped)
     else:
         runner = R.make_runner(vec, cfg, None, device)
         R.load_checkpoint(runner, ckpt)
-        policy = R.inference_policy(runner, device)
+        policy = R.inference_policy(runner, device, teacher=teacher)
     rows = evaluate_clips(vec.unwrapped, policy, clips, record)
     return {"library": str(library), **summarise(rows), "left_out": left_out, "per_clip": rows}
 

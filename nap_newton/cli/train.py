@@ -30,6 +30,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--run-dir", default=None, help="where to write (default runs/<task>/<timestamp>)")
+    p.add_argument(
+        "--teacher", default=None, help="distillation (configs with a distill: section): the tracker checkpoint"
+    )
     return p.parse_args(argv)
 
 
@@ -82,6 +85,18 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {e}", file=sys.stderr)
             return 2
         print(f"[train] resumed from {ckpt} at iteration {runner.current_learning_iteration}")
+    elif cfg.distill is not None:
+        from nap_newton.rl.distill import load_teacher
+
+        teacher = args.teacher or cfg.distill.teacher
+        try:
+            if teacher is None:
+                raise C.CheckpointError("distillation needs a teacher: pass --teacher CHECKPOINT (a tracker run)")
+            load_teacher(runner, C.latest_checkpoint(teacher))
+        except (C.CheckpointError, FileNotFoundError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(f"[train] teacher: {C.latest_checkpoint(teacher)}")
     ledger = None
     if rank == 0:
         ledger = L.TrainingLedger(

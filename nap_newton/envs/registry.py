@@ -20,6 +20,7 @@ class TaskEntry:
 TASKS: dict[str, TaskEntry] = {
     "stand": TaskEntry(StandTask, StandCfg),
     "track": TaskEntry(TrackTask, TrackCfg),
+    "distill": TaskEntry(TrackTask, TrackCfg),  # tracking, trained by distillation (rsl_configs/distill.yaml)
 }
 
 

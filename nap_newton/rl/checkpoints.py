@@ -57,8 +57,9 @@ def read(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str
     except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError, OSError) as e:
         reason = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise UnreadableCheckpoint(f"cannot read checkpoint {path}: {reason} (truncated or not a checkpoint?)") from e
-    if not isinstance(data, dict) or "actor_state_dict" not in data or "iter" not in data:
-        raise UnreadableCheckpoint(f"{path} is not an rsl-rl checkpoint (no actor_state_dict / iter)")
+    nets = ("actor_state_dict", "student_state_dict")
+    if not isinstance(data, dict) or "iter" not in data or not any(k in data for k in nets):
+        raise UnreadableCheckpoint(f"{path} is not an rsl-rl checkpoint (no actor or student network, or no iter)")
     return data
 
 
@@ -91,8 +92,12 @@ def load_state(alg, path: Path, data: dict[str, Any], expected: dict[str, Any]) 
     """Load actor, critic and (when present) optimizer state into rsl-rl's algorithm ``alg``."""
     check_meta(path, data, expected)
     has_optimizer = "optimizer_state_dict" in data
+    nets = ("student", "teacher") if "student_state_dict" in data or "teacher" in expected else ("actor", "critic")
+    missing = [n for n in nets if f"{n}_state_dict" not in data]
+    if missing:
+        raise CheckpointError(f"{path} has no {' or '.join(missing)} network: it was not made by this kind of run")
     try:
-        alg.load(data, {"actor": True, "critic": True, "optimizer": has_optimizer, "iteration": True}, True)
+        alg.load(data, {**dict.fromkeys(nets, True), "optimizer": has_optimizer, "iteration": True}, True)
     except RuntimeError as e:  # size mismatches of a checkpoint without a record: the first line says enough
         lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
         shown = "; ".join(lines[1:3]) if len(lines) > 1 else lines[0]
@@ -100,7 +105,7 @@ def load_state(alg, path: Path, data: dict[str, Any], expected: dict[str, Any]) 
 
 
 def export_compact(src: str | Path, dst: str | Path) -> Path:
-    """A checkpoint small enough to commit and to carry between machines: actor and critic only (no optimizer
+    """A checkpoint small enough to commit and to carry between machines: the networks only (no optimizer
     state, about a third of the size), weight matrices in fp16 (half again); biases and observation-normaliser
     statistics stay fp32 (a normaliser's sample count passes fp16's 65 504 within one iteration). Training
     resumes from it with fresh Adam moments."""
@@ -109,9 +114,9 @@ def export_compact(src: str | Path, dst: str | Path) -> Path:
     def shrink(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return {k: v.half() if v.is_floating_point() and v.dim() >= 2 else v for k, v in state.items()}
 
+    nets = [k for k in data if k.endswith("_state_dict") and k != "optimizer_state_dict"]
     out = {
-        "actor_state_dict": shrink(data["actor_state_dict"]),
-        "critic_state_dict": shrink(data["critic_state_dict"]),
+        **{k: shrink(data[k]) for k in nets},
         "iter": data["iter"],
         "infos": {**(data.get("infos") or {}), "compact_from": Path(src).name},
     }

@@ -11,6 +11,7 @@ from typing import Any
 
 from nap_newton.config import ranged
 from nap_newton.envs.base import EnvCfg
+from nap_newton.rl.distill import DistillCfg
 
 
 @dataclass
@@ -79,3 +80,6 @@ class TrainCfg:
     algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)
     actor: ModelCfg = field(default_factory=lambda: ModelCfg(distribution_cfg=DistributionCfg()))
     critic: ModelCfg = field(default_factory=ModelCfg)
+    # Present: the run distils the tracker (its ``actor`` section is the teacher's network) into the latent action
+    # model instead of running PPO (rl/distill.py).
+    distill: DistillCfg | None = None

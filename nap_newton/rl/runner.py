@@ -66,13 +66,27 @@ def build_env(task: str, cfg: TrainCfg, task_cfg: Any, device: str) -> RslRlVecE
 
 
 def rsl_dict(cfg: TrainCfg) -> dict[str, Any]:
-    """The dict OnPolicyRunner expects (rsl-rl 5.5 layout)."""
+    """The dict OnPolicyRunner expects (rsl-rl 5.5 layout): PPO with actor and critic, or, with a ``distill``
+    section, LatentDistillation with the latent student and the tracker's actor as the teacher."""
     d = to_dict(cfg.runner)
-    d["algorithm"] = to_dict(cfg.algorithm)
-    d["actor"] = to_dict(cfg.actor)
-    d["critic"] = to_dict(cfg.critic)
-    if d["critic"].get("distribution_cfg") is None:
-        d["critic"].pop("distribution_cfg", None)
+    if cfg.distill is not None:
+        dc = cfg.distill
+        d["algorithm"] = {
+            "class_name": "nap_newton.rl.distill:LatentDistillation",
+            "num_learning_epochs": dc.num_learning_epochs,
+            "num_mini_batches": dc.num_mini_batches,
+            "learning_rate": dc.learning_rate,
+            "max_grad_norm": dc.max_grad_norm,
+            "loss": to_dict(dc.loss),
+        }
+        d["student"] = {"class_name": "nap_newton.rl.distill:LatentStudent", "model": to_dict(dc.model_cfg())}
+        d["teacher"] = {**to_dict(cfg.actor), "class_name": "nap_newton.rl.distill:OffsetTeacher"}
+    else:
+        d["algorithm"] = to_dict(cfg.algorithm)
+        d["actor"] = to_dict(cfg.actor)
+        d["critic"] = to_dict(cfg.critic)
+        if d["critic"].get("distribution_cfg") is None:
+            d["critic"].pop("distribution_cfg", None)
     d["seed"] = cfg.seed
     return d
 
@@ -126,14 +140,18 @@ class Runner(OnPolicyRunner):
         env_cfg = getattr(self.env, "cfg", {}) or {}
         train = env_cfg.get("train", {})
         obs = self.env.get_observations()
-        return {
+        meta = {
             "task": env_cfg.get("task"),
             "action": (train.get("action") or {}).get("name", "identity"),
             "obs": {k: int(v.shape[-1]) for k, v in obs.items()},
             "actions": int(self.env.num_actions),
-            "actor": list(self.cfg["actor"].get("hidden_dims", [])),
-            "critic": list(self.cfg["critic"].get("hidden_dims", [])),
         }
+        for net in ("actor", "critic", "teacher"):
+            if net in self.cfg:
+                meta[net] = list(self.cfg[net].get("hidden_dims", []))
+        if "student" in self.cfg:
+            meta["latent_model"] = dict(self.cfg["student"]["model"])  # all a loader needs to rebuild it
+        return meta
 
     def save(self, path: str, infos: dict | None = None) -> None:
         data = self.alg.save()
@@ -162,10 +180,8 @@ class Runner(OnPolicyRunner):
         """True when every rank holds the same actor and critic parameters (a cheap all-reduce check)."""
         if not self.is_distributed:
             return True
-        flat = torch.cat(
-            [p.detach().flatten() for p in self.alg.get_policy().parameters()]
-            + [p.detach().flatten() for p in self.alg.critic.parameters()]
-        )
+        nets = [self.alg.get_policy()] + ([self.alg.critic] if hasattr(self.alg, "critic") else [])
+        flat = torch.cat([p.detach().flatten() for net in nets for p in net.parameters()])
         lo, hi = flat.clone(), flat.clone()
         torch.distributed.all_reduce(lo, op=torch.distributed.ReduceOp.MIN)
         torch.distributed.all_reduce(hi, op=torch.distributed.ReduceOp.MAX)
@@ -186,12 +202,15 @@ def shutdown_distributed() -> None:
         torch.distributed.destroy_process_group()
 
 
-def inference_policy(runner: OnPolicyRunner, device: str):
+def inference_policy(runner: OnPolicyRunner, device: str, teacher: bool = False):
     """The runner's deterministic policy as ``policy(obs dict) -> actions`` (what evaluation takes): rsl-rl's
-    models read a TensorDict of observation groups."""
+    models read a TensorDict of observation groups. ``teacher``: a distillation run's teacher instead."""
     from tensordict import TensorDict
 
     model = runner.get_inference_policy(device)
+    if teacher:
+        runner.alg.teacher.eval()
+        model = runner.alg.teacher
 
     def policy(obs: dict[str, torch.Tensor]) -> torch.Tensor:
         n = next(iter(obs.values())).shape[0]
@@ -202,7 +221,7 @@ def inference_policy(runner: OnPolicyRunner, device: str):
 
 def make_runner(env: RslRlVecEnv, cfg: TrainCfg, log_dir: str | Path | None, device: str) -> Runner:
     runner = Runner(env, rsl_dict(cfg), log_dir=None if log_dir is None else str(log_dir), device=device)
-    if cfg.actor_output_init_scale is not None:
+    if cfg.actor_output_init_scale is not None and cfg.distill is None:
         last = [m for m in runner.alg.get_policy().modules() if isinstance(m, torch.nn.Linear)][-1]
         with torch.no_grad():
             last.weight.mul_(cfg.actor_output_init_scale)
@@ -253,6 +272,8 @@ def train(
     # Every learn() call ends by saving its last iteration: that is the chunk's checkpoint. rsl-rl's periodic save
     # (it % save_interval == 0) would also fire on each chunk's first iteration and double the disk use (two
     # 8.5 MB `stand` checkpoints per chunk); it is left to fire at iteration 0 only.
+    if getattr(runner.alg, "teacher_loaded", True) is False:
+        raise ValueError("distillation needs a teacher: pass --teacher CHECKPOINT (or set distill.teacher)")
     runner.cfg["save_interval"] = sys.maxsize
     start = time.monotonic()
     start_iteration = runner.current_learning_iteration

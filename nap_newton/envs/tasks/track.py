@@ -61,6 +61,14 @@ class TrackCfg:
     # per-clip failure rate EMA; sampling weight = failure rate + floor
     fail_weight_momentum: float = ranged(0.9, ge=0.0, lt=1.0)
     fail_weight_floor: float = ranged(0.05, gt=0.0)
+    # An observation group "pd_offset": the reference's next-frame joint angles in action units (/ action scale),
+    # what a teacher with residual actions adds to label absolute actions (distillation).
+    offset_observation: bool = False
+    # A fraction of episode starts perturbed (hinge-angle noise, a root velocity kick) so that recoveries are
+    # visited and labelled too (distillation).
+    perturb_fraction: float = ranged(0.0, ge=0.0, le=1.0)
+    perturb_dof_noise: float = ranged(0.1, ge=0.0)  # rad, std
+    perturb_root_velocity: float = ranged(0.5, ge=0.0)  # m/s, max per horizontal axis
     start_at_clip_begin: bool = False  # evaluation: start every episode at t = 0
     # sample only these clips (evaluation); None: all but the flagged ones
     clips: list[int] | None = ranged(None, ge=0)
@@ -92,6 +100,7 @@ class TrackTask(Task):
         self.frame = torch.zeros(n, dtype=torch.long, device=dev)  # frames since reset_to: the task's own clock
         self.fail_rate = torch.full((self.lib.num_clips,), 0.5, device=dev)
         self.error = torch.zeros(n, device=dev)
+        self._scale = torch.as_tensor(spec.action_scale(), dtype=torch.float32, device=dev)
         self._ref: MotionState | None = None
 
     def _usable_clips(self) -> torch.Tensor:
@@ -139,12 +148,20 @@ class TrackTask(Task):
         self.t0[env_ids] = times
         self.frame[env_ids] = 0
         ref = self.lib.state(clips, times)
+        dof, lin = ref.dof_pos, ref.root_lin_vel
+        c = self.cfg
+        if c.perturb_fraction > 0 and not c.start_at_clip_begin:
+            hit = (torch.rand(len(env_ids), device=dof.device) < c.perturb_fraction)[:, None].float()
+            dof = dof + hit * torch.randn_like(dof) * c.perturb_dof_noise
+            kick = (torch.rand_like(lin) * 2 - 1) * c.perturb_root_velocity
+            kick[:, 2] = 0.0
+            lin = lin + hit * kick
         self.scene.reset(
             env_ids,
             ref.root_pos,
             ref.root_rot,
-            ref.dof_pos,
-            root_lin_vel=ref.root_lin_vel,
+            dof,
+            root_lin_vel=lin,
             root_ang_vel=ref.root_ang_vel,
             dof_vel=ref.dof_vel,
         )
@@ -194,7 +211,10 @@ class TrackTask(Task):
                 quat_to_tan_norm(ref_rot).reshape(n, -1),
             ]
         obs = torch.cat(feats, dim=-1)
-        return {"policy": obs, "critic": obs}
+        out = {"policy": obs, "critic": obs}
+        if self.cfg.offset_observation:
+            out["pd_offset"] = self.lib.dof_pos(self.clip, self.ref_time(1)) / self._scale
+        return out
 
     def reward(self) -> dict[str, torch.Tensor]:
         s, c = self.scene, self.cfg

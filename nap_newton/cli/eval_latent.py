@@ -1,0 +1,159 @@
+"""Evaluate a distilled latent action model (a `--task distill` run):
+
+(a) tracking through encoder mean -> decoder on the motion library (and held-out files), next to the teacher it
+    was distilled from (the teacher's weights travel in the checkpoint);
+(b) rollouts that sample z from the learned prior every frame from a standing start (the `stand` task, no
+    policy): the fraction of worlds that stay up for the whole episode, mean fall-free time and jerk;
+(c) KL(q || p) per latent dimension over the states visited in tracking; dimensions below --collapsed-kl are
+    listed as collapsed.
+JSON with device, checkpoint, training ledger and wall-clock."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from nap_newton.cli.args import nonneg_float, positive_float, positive_int
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("checkpoint", help="distillation run folder or model_N.pt")
+    p.add_argument("--config", default=None, help="the distillation YAML (default rsl_configs/distill.yaml)")
+    p.add_argument("--library", default=None, help="motion library (default: the config's)")
+    p.add_argument("--files", nargs="*", default=[], help="held-out motion files, evaluated as their own set")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--episodes", type=positive_int, default=100, help="prior rollouts (b)")
+    p.add_argument("--num-envs", type=positive_int, default=None, help="worlds for (b) (default min(episodes, 1024))")
+    p.add_argument("--seconds", type=positive_float, default=10.0, help="length of a prior rollout episode (b)")
+    p.add_argument("--collapsed-kl", type=nonneg_float, default=0.01, help="KL per dimension below this: collapsed")
+    p.add_argument("--skip-teacher", action="store_true", help="do not evaluate the teacher next to the student")
+    p.add_argument("--out", default=None, help="JSON file to write")
+    return p.parse_args(argv)
+
+
+def prior_rollouts(ckpt: Path, device: str, episodes: int, num_envs: int, seconds: float, seed: int = 0) -> dict:
+    """(b): z ~ p(z | s) every frame, decoded from the live state, from `stand`'s initial poses (no pushes)."""
+    import dataclasses
+
+    from nap_newton.compose import make_env
+    from nap_newton.eval.episodes import run_episodes
+    from nap_newton.eval.policies import zero_policy
+    from nap_newton.rl.runner import load_train_cfg, seed_everything
+
+    cfg, tcfg = load_train_cfg("stand")
+    cfg.num_envs = num_envs
+    cfg.env = dataclasses.replace(cfg.env, episode_length_s=seconds)
+    tcfg = dataclasses.replace(tcfg, push_velocity=0.0)
+    cfg.action = {"name": "latent", "checkpoint": str(ckpt), "residual_on_prior": False, "sample_prior": True}
+    seed_everything(seed)
+    env = make_env("stand", cfg, tcfg, device)
+    stats = run_episodes(env, zero_policy(env), episodes)
+    return {
+        "episodes": stats["episodes"],
+        "stay_up_fraction": stats["success_rate"],  # stand's rule: the episode ran to its end without a fall
+        "mean_fall_free_s": stats["mean_length_s"],
+        "episode_s": seconds,
+        "jerk": stats["jerk"],
+        "diverged": stats["diverged"],
+    }
+
+
+def kl_per_dimension(ckpt: Path, cfg, task_cfg, device: str, steps: int = 60) -> list[float]:
+    """(c): the student tracks (z = mu) from random clip times in cfg.num_envs worlds; KL(q || p) per dimension,
+    averaged over every visited state."""
+    import torch
+
+    from nap_newton.rl import runner as R
+    from nap_newton.rl.distill import kl_per_dimension as kl_dims
+
+    vec = R.build_env("distill", cfg, task_cfg, device)
+    runner = R.make_runner(vec, cfg, None, device)
+    R.load_checkpoint(runner, ckpt)
+    student = runner.alg.student
+    student.eval()
+    obs = vec.get_observations()
+    total = None
+    with torch.no_grad():
+        for _ in range(steps):
+            kl = kl_dims(student, obs)
+            total = kl if total is None else total + kl
+            obs, *_ = vec.step(student(obs))
+    return (total / steps).tolist()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from nap_newton.cli.eval_track import _evaluate
+    from nap_newton.config import ConfigError
+    from nap_newton.eval.results import json_safe, write_json
+    from nap_newton.rl import checkpoints as C
+    from nap_newton.rl import ledger as L
+    from nap_newton.rl import runner as R
+
+    t0 = time.monotonic()
+    try:
+        cfg, task_cfg = R.load_train_cfg("distill", args.config)
+        if cfg.distill is None:
+            raise ValueError(f"{args.config}: not a distillation config (no distill: section)")
+        ckpt = C.latest_checkpoint(args.checkpoint)
+        if "student_state_dict" not in C.read(ckpt):
+            raise C.CheckpointError(f"{ckpt} is not a distillation checkpoint (no student network)")
+    except (ConfigError, FileNotFoundError, ValueError, C.CheckpointError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    library = args.library or task_cfg.motion_library
+    result: dict = {
+        "checkpoint": str(ckpt),
+        "device": L.device_label(args.device),
+        "training": L.load_ledger(ckpt.parent),
+    }
+    try:
+        track = {"student": _evaluate(library, cfg, task_cfg, ckpt, args.device, False, task="distill")}
+        if not args.skip_teacher:
+            cfg, task_cfg = R.load_train_cfg("distill", args.config)
+            track["teacher"] = _evaluate(library, cfg, task_cfg, ckpt, args.device, False, teacher=True, task="distill")
+        result["tracking"] = track
+        if args.files:
+            import tempfile
+
+            from nap_newton.motion.library import save_library
+            from nap_newton.motion.loaders import load_motion
+
+            with tempfile.TemporaryDirectory() as tmp:
+                held = Path(tmp) / "held_out.npz"
+                save_library([load_motion(f) for f in args.files], held)
+                cfg, task_cfg = R.load_train_cfg("distill", args.config)
+                result["held_out"] = {
+                    "student": _evaluate(str(held), cfg, task_cfg, ckpt, args.device, True, task="distill")
+                }
+        n = args.num_envs or min(args.episodes, 1024)
+        result["prior_rollouts"] = prior_rollouts(ckpt, args.device, args.episodes, n, args.seconds)
+        cfg, task_cfg = R.load_train_cfg("distill", args.config)
+        cfg.num_envs = min(cfg.num_envs, 64)
+        kl = kl_per_dimension(ckpt, cfg, task_cfg, args.device)
+        result["kl_per_dim"] = kl
+        result["collapsed_dims"] = [i for i, v in enumerate(kl) if v < args.collapsed_kl]
+    except (FileNotFoundError, ValueError, C.CheckpointError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    result["wall_s"] = round(time.monotonic() - t0, 1)
+    s, p = result["tracking"]["student"], result["prior_rollouts"]
+    line = f"student: success {s['success_rate']:.3f}, MPJPE {s['mpjpe_mm']:.1f} mm"
+    if "teacher" in result["tracking"]:
+        t = result["tracking"]["teacher"]
+        line += f"; teacher: success {t['success_rate']:.3f}, MPJPE {t['mpjpe_mm']:.1f} mm"
+    print(line)
+    print(
+        f"prior rollouts: {p['stay_up_fraction']:.3f} stay up for {p['episode_s']:g} s, mean fall-free "
+        f"{p['mean_fall_free_s']:.2f} s, jerk {json_safe(p['jerk'])}; collapsed dims: {result['collapsed_dims']}"
+    )
+    if args.out:
+        write_json(args.out, result)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
