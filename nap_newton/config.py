@@ -35,6 +35,11 @@ def ranged(
     return dataclasses.field(default=default, metadata=meta)
 
 
+def one_of(default: Any, choices: tuple) -> Any:
+    """A dataclass field that must be one of ``choices`` (checked by ``from_dict``, which names the valid ones)."""
+    return dataclasses.field(default=default, metadata={"choices": tuple(choices)})
+
+
 def _range_text(ge, gt, le, lt) -> str:
     lo = f">= {ge:g}" if ge is not None else f"> {gt:g}" if gt is not None else ""
     hi = f"<= {le:g}" if le is not None else f"< {lt:g}" if lt is not None else ""
@@ -130,6 +135,10 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
         bounds = fields[key].metadata.get("range")
         if bounds is not None:
             check_range(kwargs[key], bounds, path)
+        choices = fields[key].metadata.get("choices")
+        if choices is not None and kwargs[key] not in choices:
+            valid = ", ".join("null" if c is None else str(c) for c in choices)
+            raise ConfigError(f"{path}: {kwargs[key]!r} is not one of: {valid}")
     try:
         return cls(**kwargs)
     except TypeError as e:

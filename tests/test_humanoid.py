@@ -56,13 +56,72 @@ def test_counts_and_mass():
     np.testing.assert_allclose(b.body_mass, table, atol=2e-3)
 
 
+# The spec's body table (../shared/specs/smpl_humanoid.md), typed in: name, parent, kp / kd of its three hinges.
+BODY_TABLE = (
+    ("Pelvis", None, None), ("L_Hip", "Pelvis", 800), ("L_Knee", "L_Hip", 800), ("L_Ankle", "L_Knee", 800),
+    ("L_Toe", "L_Ankle", 500), ("R_Hip", "Pelvis", 800), ("R_Knee", "R_Hip", 800), ("R_Ankle", "R_Knee", 800),
+    ("R_Toe", "R_Ankle", 500), ("Torso", "Pelvis", 1000), ("Spine", "Torso", 1000), ("Chest", "Spine", 1000),
+    ("Neck", "Chest", 500), ("Head", "Neck", 500), ("L_Thorax", "Chest", 500), ("L_Shoulder", "L_Thorax", 500),
+    ("L_Elbow", "L_Shoulder", 500), ("L_Wrist", "L_Elbow", 300), ("L_Hand", "L_Wrist", 300),
+    ("R_Thorax", "Chest", 500), ("R_Shoulder", "R_Thorax", 500), ("R_Elbow", "R_Shoulder", 500),
+    ("R_Wrist", "R_Elbow", 300), ("R_Hand", "R_Wrist", 300),
+)  # fmt: skip
+# The spec's ten extra self-collision exclusions, typed in.
+EXTRA_EXCLUDED = {
+    ("Torso", "Chest"), ("Head", "Chest"), ("R_Knee", "R_Toe"), ("R_Knee", "L_Ankle"), ("R_Knee", "L_Toe"),
+    ("L_Knee", "L_Toe"), ("L_Knee", "R_Ankle"), ("L_Knee", "R_Toe"), ("L_Shoulder", "Chest"), ("R_Shoulder", "Chest"),
+}  # fmt: skip
+# The spec's anatomical limits in degrees (x, y, z); joints it does not name stay at +-180.
+ANATOMICAL_DEG = {
+    "L_Hip": ((-90, 90),) * 3, "R_Hip": ((-90, 90),) * 3,
+    "L_Knee": ((-5.6, 5.6), (0, 180), (-5.6, 5.6)), "R_Knee": ((-5.6, 5.6), (0, 180), (-5.6, 5.6)),
+    "L_Ankle": ((-45, 45), (-90, 90), (-45, 45)), "R_Ankle": ((-45, 45), (-90, 90), (-45, 45)),
+    "Torso": ((-60, 60),) * 3, "Spine": ((-60, 60),) * 3, "Chest": ((-60, 60),) * 3,
+    "L_Thorax": ((-5.6, 5.6),) * 3, "R_Thorax": ((-5.6, 5.6),) * 3,
+    "Neck": ((-5.6, 5.6), (-90, 90), (-90, 90)), "Head": ((-5.6, 5.6), (-90, 90), (-90, 90)),
+    "R_Elbow": ((-5.6, 5.6), (-5.6, 5.6), (0, 180)), "L_Elbow": ((-180, 180), (-180, 180), (-180, 0)),
+}  # fmt: skip
+
+
+def test_body_table_names_parents_and_gains_are_the_spec_table():
+    assert tuple(name for name, _, _ in BODY_TABLE) == spec.BODY_NAMES
+    parents = tuple(-1 if p is None else [n for n, _, _ in BODY_TABLE].index(p) for _, p, _ in BODY_TABLE)
+    assert parents == spec.PARENTS
+    b = _build()
+    kp = np.repeat([k for _, _, k in BODY_TABLE[1:]], 3)
+    np.testing.assert_allclose(b.joint_target_ke[6:], kp)
+    np.testing.assert_allclose(b.joint_target_kd[6:], kp / 10)  # kd is a tenth of kp in every row of the table
+
+
+def test_full_anatomical_limit_table():
+    b = _build(HumanoidBuildCfg(anatomical_limits=True))
+    lower, upper = np.degrees(b.joint_limit_lower[6:]), np.degrees(b.joint_limit_upper[6:])
+    for j, (name, _, _) in enumerate(BODY_TABLE[1:]):
+        want = ANATOMICAL_DEG.get(name, ((-180, 180),) * 3)
+        for axis in range(3):
+            got = (lower[3 * j + axis], upper[3 * j + axis])
+            np.testing.assert_allclose(got, want[axis], atol=1e-4, err_msg=f"{name} axis {'xyz'[axis]}")
+
+
+def test_compiled_model_excludes_parent_child_and_the_ten_pairs_only(scene4):
+    """In the MuJoCo model the solver compiled: the 23 parent-child pairs and the spec's ten pairs are excluded,
+    nothing else; the two knees (not on the list) may still collide by their contact bits."""
+    import mujoco
+
+    m = scene4.solver.mj_model
+    name = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(m.nbody)]
+    got = {frozenset((name[s >> 16], name[s & 0xFFFF])) for s in m.exclude_signature}
+    parent_child = {frozenset((n, p)) for n, p, _ in BODY_TABLE if p is not None}
+    assert got == parent_child | {frozenset(p) for p in EXTRA_EXCLUDED}
+    assert len(got) == 33
+    geom = {name[m.geom_bodyid[g]]: g for g in range(m.ngeom)}
+    a, c = geom["L_Knee"], geom["R_Knee"]
+    assert (m.geom_contype[a] & m.geom_conaffinity[c]) or (m.geom_contype[c] & m.geom_conaffinity[a])
+    assert frozenset(("L_Knee", "R_Knee")) not in got
+
+
 def test_gains_armature_limits():
     b = _build()
-    ke = np.array(b.joint_target_ke[6:])
-    kd = np.array(b.joint_target_kd[6:])
-    kp_ref, kd_ref = spec.pd_gains()
-    np.testing.assert_allclose(ke, kp_ref)
-    np.testing.assert_allclose(kd, kd_ref)
     np.testing.assert_allclose(b.joint_armature[6:], 0.02)
     np.testing.assert_allclose(b.joint_effort_limit[6:], 500.0)
     np.testing.assert_allclose(b.joint_limit_upper[6:], math.pi)

@@ -213,3 +213,20 @@ def test_push_changes_the_root_velocity_at_the_scheduled_frame():
     dv = fe.scene.root_lin_vel[0, :2] - fe.scene.root_lin_vel[1, :2]
     assert float(dv.norm()) > 0.01 and float(dv.abs().max()) < 0.5 + 0.02, dv
     assert 60 <= int(fe.task._next_push[0]) <= 121 and int(fe.task._next_push[1]) == 1000
+
+
+def test_pd_holding_error_under_gravity():
+    """Fixed base, zero pose and zero targets: the left arm, stretched sideways along +y, hangs on the shoulder's
+    X hinge (kp 500). Its bodies beyond the joint weigh 1.896, 1.050, 0.298 and 0.398 kg with centres of mass
+    0.130, 0.384, 0.551 and 0.642 m out along y (the geoms' midpoints, from the spec's table), so gravity pulls
+    with 9.81 * 1.069 = 10.49 N m and the hinge settles 10.49 / 500 = 0.0210 rad below its target (the arm
+    droops: negative about +x)."""
+    from nap_newton.humanoid.builder import HumanoidBuildCfg
+    from nap_newton.sim.scene import Scene, SceneCfg
+
+    scene = Scene(SceneCfg(num_envs=1, device="cpu", humanoid=HumanoidBuildCfg(fixed_base=True)))
+    for _ in range(60):  # 2 s
+        scene.step()
+    shoulder_x = 3 * (spec.BODY_NAMES.index("L_Shoulder") - 1)
+    assert scene.dof_pos[0, shoulder_x].item() == pytest.approx(-0.0210, rel=0.1)
+    assert abs(scene.dof_vel[0, shoulder_x].item()) < 1e-3  # settled

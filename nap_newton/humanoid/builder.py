@@ -8,6 +8,7 @@ import newton
 import numpy as np
 import warp as wp
 
+from nap_newton.config import ranged
 from nap_newton.humanoid import spec
 
 
@@ -16,12 +17,12 @@ class HumanoidBuildCfg:
     """Options for the humanoid model; defaults are the reference model of the spec."""
 
     anatomical_limits: bool = False
-    armature: float = spec.ARMATURE
-    torque_limit: float = spec.TORQUE_LIMIT
-    friction: float = 1.0
+    armature: float = ranged(spec.ARMATURE, ge=0.0)
+    torque_limit: float = ranged(spec.TORQUE_LIMIT, gt=0.0)
+    friction: float = ranged(1.0, ge=0.0)
     self_collision: bool = True
-    kp_scale: float = 1.0
-    kd_scale: float = 1.0
+    kp_scale: float = ranged(1.0, gt=0.0)
+    kd_scale: float = ranged(1.0, ge=0.0)
     fixed_base: bool = False  # weld the pelvis to the world at ``base_height`` (joint tests, debugging)
     base_height: float = 1.5
 

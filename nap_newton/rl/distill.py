@@ -23,7 +23,7 @@ from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 from torch import nn
 
-from nap_newton.config import from_dict, ranged
+from nap_newton.config import from_dict, one_of, ranged
 from nap_newton.prior.latent import (
     PRESETS,
     PROPRIO_DIM,
@@ -42,7 +42,7 @@ class DistillCfg:
     """The YAML ``distill:`` section: present, it turns a training run into distillation from ``teacher``."""
 
     teacher: str | None = None  # tracker checkpoint (or run folder); --teacher overrides
-    preset: str = "small"  # LatentModelCfg preset: reference (PULSE's sizes) | small (CPU)
+    preset: str = one_of("small", tuple(PRESETS))  # LatentModelCfg preset: reference (PULSE's sizes) | small (CPU)
     model: dict[str, Any] = field(default_factory=dict)  # overrides of the preset's LatentModelCfg fields
     loss: LatentLossCfg = field(default_factory=LatentLossCfg)
     learning_rate: float = ranged(5e-4, gt=0.0)

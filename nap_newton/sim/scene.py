@@ -16,7 +16,7 @@ import numpy as np
 import torch
 import warp as wp
 
-from nap_newton.config import ranged
+from nap_newton.config import one_of, ranged
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.builder import HumanoidBuildCfg, add_humanoid
 
@@ -37,10 +37,11 @@ class SceneCfg:
     njmax: int = ranged(480, ge=1)
     iterations: int = ranged(20, ge=1)
     ls_iterations: int = ranged(10, ge=1)
-    cone: str = "pyramidal"
+    cone: str = one_of("pyramidal", ("pyramidal", "elliptic"))
     # solver convergence tolerance (None: MuJoCo's 1e-8); worlds stop iterating early
     tolerance: float | None = ranged(None, gt=0.0)
-    jacobian: str | None = None  # "dense" | "sparse" (None: MuJoCo's auto, sparse above 60 DoF)
+    # "dense" | "sparse" (None: MuJoCo's auto, sparse above 60 DoF)
+    jacobian: str | None = one_of(None, (None, "dense", "sparse"))
     # Contacts are detected this far (m) before geoms touch (Newton's default 0.1); they cost collision work and
     # contact capacity while inactive, so a few centimetres suffice at 120 Hz substeps.
     contact_gap: float = ranged(0.1, ge=0.0)
@@ -103,8 +104,12 @@ class Scene:
         self._reset_mask = wp.zeros(n, dtype=bool, device=self.device)
         self._reset_mask_t = wp.to_torch(self._reset_mask)
 
+        # a fixed-base humanoid (cfg.humanoid.fixed_base, for joint tests) has no root coordinates at all
+        self.fixed_base = cfg.humanoid.fixed_base
+        self._rq, self._rqd = (0, 0) if self.fixed_base else (ROOT_Q, ROOT_QD)
         q0 = self.joint_q.clone()
-        q0[:, 2] = cfg.spawn_height
+        if not self.fixed_base:
+            q0[:, 2] = cfg.spawn_height
         self.default_joint_q = q0
         self.set_default_pose()
         self.graph = None
@@ -151,28 +156,28 @@ class Scene:
     # ----- views -----
     @property
     def root_pos(self) -> torch.Tensor:
-        return self.joint_q[:, 0:3]
+        return self.body_q[:, 0, 0:3] if self.fixed_base else self.joint_q[:, 0:3]
 
     @property
     def root_rot(self) -> torch.Tensor:
-        return self.joint_q[:, 3:7]
+        return self.body_q[:, 0, 3:7] if self.fixed_base else self.joint_q[:, 3:7]
 
     @property
     def root_lin_vel(self) -> torch.Tensor:
-        return self.joint_qd[:, 0:3]
+        return self.body_qd[:, 0, 0:3] if self.fixed_base else self.joint_qd[:, 0:3]
 
     @property
     def root_ang_vel(self) -> torch.Tensor:
-        return self.joint_qd[:, 3:6]
+        return self.body_qd[:, 0, 3:6] if self.fixed_base else self.joint_qd[:, 3:6]
 
     @property
     def dof_pos(self) -> torch.Tensor:
         """The 69 hinge angles, depth-first joint order, X/Y/Z per joint."""
-        return self.joint_q[:, ROOT_Q:]
+        return self.joint_q[:, self._rq :]
 
     @property
     def dof_vel(self) -> torch.Tensor:
-        return self.joint_qd[:, ROOT_QD:]
+        return self.joint_qd[:, self._rqd :]
 
     @property
     def body_pos(self) -> torch.Tensor:
@@ -194,7 +199,7 @@ class Scene:
     @property
     def pd_targets(self) -> torch.Tensor:
         """Writable (num_envs, 69) view of the PD position targets."""
-        return self.joint_target[:, ROOT_Q:]
+        return self.joint_target[:, self._rq :]
 
     def overflowed(self) -> torch.Tensor:
         """(num_envs,) bool: worlds whose last substep overflowed a contact or constraint buffer, so that their
@@ -229,10 +234,17 @@ class Scene:
         root_ang_vel: torch.Tensor | None = None,
         dof_vel: torch.Tensor | None = None,
     ) -> None:
-        """Set the chosen worlds to a pose and velocity; all other worlds are left bit-for-bit untouched."""
+        """Set the chosen worlds to a pose and velocity; all other worlds are left bit-for-bit untouched. A
+        fixed-base humanoid takes the hinge state only (its root pose and velocity are ignored)."""
         if env_ids.numel() == 0:
             return
         env_ids = env_ids.to(self.torch_device, torch.long)
+        if self.fixed_base:
+            self.joint_q[env_ids] = dof_pos.to(self.joint_q)
+            self.joint_qd[env_ids] = 0.0 if dof_vel is None else dof_vel.to(self.joint_qd)
+            self.pd_targets[env_ids] = dof_pos.to(self.joint_q)
+            self._apply_reset(env_ids)
+            return
         q = torch.cat((root_pos, root_rot, dof_pos), dim=-1).to(self.joint_q)
         zeros3 = torch.zeros(len(env_ids), 3, device=self.torch_device)
         qd = torch.cat(
@@ -248,6 +260,10 @@ class Scene:
         self.joint_q[env_ids] = q
         self.joint_qd[env_ids] = qd
         self.pd_targets[env_ids] = dof_pos.to(self.joint_q)
+        self._apply_reset(env_ids)
+
+    def _apply_reset(self, env_ids: torch.Tensor) -> None:
+        """Body transforms of the reset worlds from their new joint coordinates (masked forward kinematics)."""
         self._reset_mask_t.zero_()
         self._reset_mask_t[env_ids] = True
         self._torch_to_warp()
