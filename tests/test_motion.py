@@ -352,3 +352,51 @@ def test_bvh_missing_bones_for_the_map_names_file_and_joint(tmp_path):
         load_motion(tmp_path / "short.bvh", bone_map="cmu_bvh")
     msg = str(e.value)
     assert "short.bvh" in msg and "is not in the skeleton" in msg and "Hips, Knee" in msg
+
+
+def _velocity_gap(clip, scene) -> tuple[float, float]:
+    """Set 4 worlds to 4 frames of ``clip`` (pose and velocities, as reference-state initialisation does; exact
+    frame times, no interpolation between frames) and
+    return the largest difference between the simulator's body velocities and the library's (m/s, rad/s)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        save_library([clip], Path(tmp) / "lib.npz")
+        lib = MotionLibrary(Path(tmp) / "lib.npz")
+    t = torch.tensor([0.2, 0.4, 0.6, 0.8]) * clip.num_frames // 1 / clip.fps  # four library frames
+    r = lib.state(torch.zeros(4, dtype=torch.long), t)
+    scene.reset(torch.arange(4), r.root_pos, r.root_rot, r.dof_pos, root_lin_vel=r.root_lin_vel,
+                root_ang_vel=r.root_ang_vel, dof_vel=r.dof_vel)  # fmt: skip
+    lin = (scene.body_lin_vel - r.body_lin_vel).norm(dim=-1).max().item()
+    ang = (scene.body_ang_vel - r.body_ang_vel).norm(dim=-1).max().item()
+    scene.set_default_pose()
+    return lin, ang
+
+
+def test_library_velocities_are_the_simulators_for_a_spinning_body(tmp_path, scene4):
+    """The whole body turns about the vertical at 3 rad/s: every body's centre of mass, 2-20 cm from its frame's
+    origin, moves up to 0.6 m/s faster or slower than the origin. The library stores what the simulator reports
+    for the root and hinge velocities it holds: every body within 1 mm/s and 1 mrad/s."""
+    frames = 61
+    poses = np.zeros((frames, 156))
+    yaw = 3.0 * np.arange(frames) / 30.0
+    # SMPL root: Z-up turn (AMASS Y-up body turned by +90 deg about x), then the yaw about world z
+    from nap_newton.geometry.rotations import quat_mul, quat_to_axis_angle, yaw_quat
+
+    up = torch.tensor([math.sin(math.pi / 4), 0.0, 0.0, math.cos(math.pi / 4)], dtype=torch.float64)
+    q = quat_mul(yaw_quat(torch.from_numpy(yaw)), up.expand(frames, 4))
+    poses[:, 0:3] = quat_to_axis_angle(q).numpy()
+    trans = np.zeros((frames, 3))
+    trans[:, 2] = 0.9
+    path = tmp_path / "spin.npz"
+    np.savez(path, poses=poses, trans=trans, mocap_framerate=np.array(30.0))
+    lin, ang = _velocity_gap(load_amass(path), scene4)
+    assert lin < 1e-3 and ang < 1e-3, (lin, ang)
+
+
+@needs_cmu
+def test_library_velocities_are_the_simulators_on_the_cmu_walk(scene4):
+    """02_01 at four times: all 24 bodies' velocities within 1 mm/s and 1 mrad/s of the simulator's (finite
+    differences of the body origins were off by up to 1.22 m/s on the shins, 0.34 rad/s in rotation)."""
+    lin, ang = _velocity_gap(load_motion(CMU / "asfamc" / "02" / "02_01.amc"), scene4)
+    assert lin < 1e-3 and ang < 1e-3, (lin, ang)

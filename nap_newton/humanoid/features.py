@@ -56,6 +56,46 @@ def humanoid_fk(
     return forward_kinematics(spec.PARENTS, offsets, root_pos, root_rot, local_rotations(dof_pos))
 
 
+def humanoid_velocities(
+    root_rot: torch.Tensor,
+    dof_pos: torch.Tensor,
+    root_com_vel: torch.Tensor,
+    root_ang_vel: torch.Tensor,
+    dof_vel: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Body centre-of-mass linear velocities (..., 24, 3) and angular velocities (..., 24, 3), world frame, from
+    the free root's velocity (its centre of mass, as the simulator's root joint holds it) and the hinge rates:
+    the velocities the simulator reports for that state. Each D6 joint turns by Rx(a) Ry(b) Rz(c), so its
+    relative angular velocity is a' x + b' Rx(a) y + c' Rx(a) Ry(b) z in the parent's frame."""
+    lead = root_rot.shape[:-1]
+    pos, rot = humanoid_fk(torch.zeros(*lead, 3, dtype=root_rot.dtype, device=root_rot.device), root_rot, dof_pos)
+    com = torch.as_tensor(spec.body_com_offsets(), dtype=root_rot.dtype, device=root_rot.device)
+    angles = dof_pos.reshape(*lead, spec.NUM_JOINTS, 3)
+    rates = dof_vel.reshape(*lead, spec.NUM_JOINTS, 3)
+    a, b = angles[..., 0], angles[..., 1]
+    zero = torch.zeros_like(a)
+    qx = torch.stack((torch.sin(a / 2), zero, zero, torch.cos(a / 2)), -1)
+    qxy = quat_mul(qx, torch.stack((zero, torch.sin(b / 2), zero, torch.cos(b / 2)), -1))
+    ex, ey, ez = (torch.eye(3, dtype=root_rot.dtype, device=root_rot.device)[i].expand_as(rates[..., 0, :])
+                  for i in range(3))  # fmt: skip
+    ang = [root_ang_vel]
+    lin_origin = [
+        root_com_vel - torch.cross(root_ang_vel, quat_rotate(rot[..., 0, :], com[0].expand_as(root_com_vel)), dim=-1)
+    ]
+    for i in range(1, spec.NUM_BODIES):
+        p, j = spec.PARENTS[i], i - 1
+        rel = (
+            rates[..., j, 0:1] * ex
+            + rates[..., j, 1:2] * quat_rotate(qx[..., j, :], ey)
+            + rates[..., j, 2:3] * quat_rotate(qxy[..., j, :], ez)
+        )
+        ang.append(ang[p] + quat_rotate(rot[..., p, :], rel))
+        lin_origin.append(lin_origin[p] + torch.cross(ang[p], pos[..., i, :] - pos[..., p, :], dim=-1))
+    w = torch.stack(ang, dim=-2)
+    v = torch.stack(lin_origin, dim=-2) + torch.cross(w, quat_rotate(rot, com.expand_as(pos)), dim=-1)
+    return v, w
+
+
 def proprioception(
     body_pos: torch.Tensor, body_rot: torch.Tensor, body_lin_vel: torch.Tensor, body_ang_vel: torch.Tensor
 ) -> torch.Tensor:

@@ -184,6 +184,17 @@ def joint_limits(anatomical: bool = False) -> np.ndarray:
     return lim
 
 
+def body_com_offsets() -> np.ndarray:
+    """(24, 3) centre of mass of each body in its own frame: every body is one geom of uniform density, so the
+    capsule's midpoint or the box's centre (what the simulator reports the linear velocity of)."""
+    return np.array(
+        [
+            (np.array(b.geom.p0) + np.array(b.geom.p1)) / 2 if isinstance(b.geom, Capsule) else np.array(b.geom.center)
+            for b in BODIES
+        ]
+    )
+
+
 def pd_gains() -> tuple[np.ndarray, np.ndarray]:
     """(kp, kd) per DoF, shape (69,) each."""
     kp = np.repeat([b.kp for b in BODIES[1:]], 3).astype(np.float64)

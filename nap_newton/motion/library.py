@@ -20,10 +20,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from nap_newton.geometry.rotations import quat_conj, quat_mul, quat_slerp, quat_to_axis_angle
+from nap_newton.geometry.rotations import quat_conj, quat_mul, quat_rotate, quat_slerp, quat_to_axis_angle
+from nap_newton.humanoid import spec
+from nap_newton.humanoid.features import humanoid_velocities
 from nap_newton.motion.retarget import HumanoidClip, clip_fk
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: body linear velocities of the centres of mass (1: of the body origins)
 FRAME_KEYS = ("root_pos", "root_rot", "dof_pos", "dof_vel", "body_pos", "body_rot", "body_lin_vel", "body_ang_vel")
 CLIP_KEYS = (
     "clip_start",
@@ -37,20 +39,31 @@ CLIP_KEYS = (
 
 
 def clip_arrays(clip: HumanoidClip) -> dict[str, np.ndarray]:
-    """Per-frame arrays of one clip, with finite-difference velocities (central inside, one-sided at the ends)."""
+    """Per-frame arrays of one clip. Velocities are what the simulator reports for the same motion: the free
+    root's (its centre of mass, and its world angular velocity) and the hinge rates by finite differences
+    (central inside, one-sided at the ends), and every body's centre-of-mass and angular velocity from those
+    by the joint chain (``humanoid_velocities``). A body frame origin's finite-difference velocity differs
+    from its centre of mass's by omega x (R c): up to 1.2 m/s on the shins of a walk."""
     dof = clip.dof_pos()
     pos, rot = clip_fk(clip)
     dt = 1.0 / clip.fps
-    lin = np.gradient(pos, dt, axis=0) if len(pos) > 1 else np.zeros_like(pos)
-    dof_vel = np.gradient(dof, dt, axis=0) if len(dof) > 1 else np.zeros_like(dof)
-    q = torch.from_numpy(rot)
-    if len(rot) > 1:
-        d = quat_to_axis_angle(quat_mul(q[1:], quat_conj(q[:-1]))).numpy() / dt  # world angular velocity
-        ang = np.empty_like(pos)
-        ang[1:-1] = 0.5 * (d[1:] + d[:-1])
-        ang[0], ang[-1] = d[0], d[-1]
+    t_rot = torch.from_numpy(rot)
+    com0 = (
+        pos[:, 0] + quat_rotate(t_rot[:, 0], torch.from_numpy(spec.body_com_offsets()[0]).expand(len(pos), 3)).numpy()
+    )
+    if len(pos) > 1:
+        root_vel = np.gradient(com0, dt, axis=0)
+        dof_vel = np.gradient(dof, dt, axis=0)
+        d = quat_to_axis_angle(quat_mul(t_rot[1:, 0], quat_conj(t_rot[:-1, 0]))).numpy() / dt  # world
+        root_ang = np.empty((len(pos), 3))
+        root_ang[1:-1] = 0.5 * (d[1:] + d[:-1])
+        root_ang[0], root_ang[-1] = d[0], d[-1]
     else:
-        ang = np.zeros_like(pos)
+        root_vel, dof_vel, root_ang = np.zeros((1, 3)), np.zeros_like(dof), np.zeros((1, 3))
+    lin, ang = humanoid_velocities(
+        t_rot[:, 0], torch.from_numpy(dof), torch.from_numpy(root_vel), torch.from_numpy(root_ang),
+        torch.from_numpy(dof_vel),
+    )  # fmt: skip
     return {
         "root_pos": pos[:, 0],
         "root_rot": rot[:, 0],
@@ -58,8 +71,8 @@ def clip_arrays(clip: HumanoidClip) -> dict[str, np.ndarray]:
         "dof_vel": dof_vel,
         "body_pos": pos,
         "body_rot": rot,
-        "body_lin_vel": lin,
-        "body_ang_vel": ang,
+        "body_lin_vel": lin.numpy(),
+        "body_ang_vel": ang.numpy(),
     }
 
 
@@ -118,7 +131,10 @@ class MotionLibrary:
             if missing:
                 raise ValueError(f"{path}: not a motion library (missing {', '.join(missing)})")
             if int(z["format_version"]) != FORMAT_VERSION:
-                raise ValueError(f"{path}: library format {int(z['format_version'])}, this code reads {FORMAT_VERSION}")
+                raise ValueError(
+                    f"{path}: library format {int(z['format_version'])}, this code reads {FORMAT_VERSION}; rebuild it "
+                    "with scripts/build_motion_library.py"
+                )
             arrays = {k: z[k] for k in (*FRAME_KEYS, *CLIP_KEYS)}
         self.path = path
         self.device = torch.device(device)
