@@ -1,0 +1,133 @@
+"""The diffusion prior: schedule, causal mask, determinism of DDIM, overfitting a tiny dataset, token
+canonicalisation and layout."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from nap_newton.prior.diffusion import (
+    DENOISER_PRESETS,
+    CausalDenoiser,
+    CosineSchedule,
+    diffusion_forcing_loss,
+    sample_chunk,
+)
+from nap_newton.prior.tokens import TOKEN_DIM, RawFrames, canonical_states, tokens
+
+
+def test_cosine_schedule_is_monotone_with_known_ends():
+    """alpha_bar strictly decreases from level -1 (clean: 1) through 0..49; the cosine schedule's first level is
+    cos^2(pi/2 * (1/50 + s)/(1 + s)) / cos^2(pi/2 * s/(1 + s)) = 0.99833 with s = 0.008; the 5 DDIM steps are
+    the paper's levels."""
+    s = CosineSchedule(50)
+    ab = s.alpha_bar(torch.arange(-1, 50))
+    assert ab[0] == 1.0 and bool((ab[1:] < ab[:-1]).all())
+    f = lambda t: math.cos((t + 0.008) / 1.008 * math.pi / 2) ** 2  # noqa: E731
+    assert ab[1].item() == pytest.approx(f(1 / 50) / f(0), rel=1e-6)
+    assert s.ddim_levels(5) == [49, 39, 29, 19, 9, -1]
+
+
+def _tiny() -> CausalDenoiser:
+    torch.manual_seed(0)
+    return CausalDenoiser(DENOISER_PRESETS["tiny"]).eval()
+
+
+def test_a_later_frame_never_changes_an_earlier_output():
+    m = _tiny()
+    x, k = torch.randn(2, 10, TOKEN_DIM), torch.randint(0, 50, (2, 10))
+    out = m(x, k)
+    x2, k2 = x.clone(), k.clone()
+    x2[:, 6:] = torch.randn(2, 4, TOKEN_DIM)
+    k2[:, 6:] = 3
+    out2 = m(x2, k2)
+    torch.testing.assert_close(out[:, :6], out2[:, :6], rtol=0, atol=1e-6)
+    assert not torch.allclose(out[:, 6:], out2[:, 6:])
+
+
+@pytest.mark.parametrize("schedule", ["full_sequence", "autoregressive"])
+def test_ddim_is_deterministic_in_the_noise(schedule):
+    m = _tiny()
+    hist, noise = torch.randn(3, 4, TOKEN_DIM), torch.randn(3, 8, TOKEN_DIM).clamp(-1, 1)
+    a = sample_chunk(m, hist, noise, 5, schedule)
+    b = sample_chunk(m, hist, noise, 5, schedule)
+    assert a.shape == (3, 8, TOKEN_DIM) and torch.equal(a, b)
+    c = sample_chunk(m, hist, noise + 0.1, 5, schedule)
+    assert not torch.allclose(a, c)
+    sample_chunk(m, hist[:, :0], noise, 5, schedule)  # no history at all (the first frames of an episode)
+
+
+def test_tiny_denoiser_overfits_a_tiny_dataset():
+    """Four fixed 12-frame windows: the SNR-weighted x0 error falls at least tenfold in 800 AdamW steps."""
+    torch.manual_seed(0)
+    m = CausalDenoiser(DENOISER_PRESETS["tiny"])
+    data = torch.randn(4, 12, TOKEN_DIM) * 0.5
+    opt = torch.optim.AdamW(m.parameters(), lr=3e-3)
+    g = torch.Generator().manual_seed(1)
+
+    def held_error() -> float:
+        m.eval()
+        with torch.no_grad():
+            return float(sum(diffusion_forcing_loss(m, data, torch.Generator().manual_seed(9))[0] for _ in range(4)))
+
+    before = held_error()
+    m.train()
+    for _ in range(800):
+        loss, _, _ = diffusion_forcing_loss(m, data, g)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    after = held_error()
+    assert after < before / 10, (before, after)
+
+
+def _frames(t: int = 6, seed: int = 0) -> RawFrames:
+    g = torch.Generator().manual_seed(seed)
+    rot = torch.randn(t, 4, generator=g)
+    return RawFrames(
+        root_pos=torch.randn(t, 3, generator=g),
+        root_rot=rot / rot.norm(dim=-1, keepdim=True),
+        root_lin_vel=torch.randn(t, 3, generator=g),
+        root_ang_vel=torch.randn(t, 3, generator=g),
+        dof_pos=torch.randn(t, 69, generator=g),
+        dof_vel=torch.randn(t, 69, generator=g),
+    )
+
+
+def test_canonical_states_ignore_a_world_translation_and_yaw():
+    """Moving the whole window by (3, -2, 0) m and turning it 0.7 rad about the vertical changes no number."""
+    from nap_newton.geometry.rotations import quat_mul, quat_rotate, yaw_quat
+
+    f = _frames()
+    q = yaw_quat(torch.tensor(0.7)).expand(6, 4)
+    moved = RawFrames(
+        root_pos=quat_rotate(q, f.root_pos) + torch.tensor([3.0, -2.0, 0.0]),
+        root_rot=quat_mul(q, f.root_rot),
+        root_lin_vel=quat_rotate(q, f.root_lin_vel),
+        root_ang_vel=quat_rotate(q, f.root_ang_vel),
+        dof_pos=f.dof_pos,
+        dof_vel=f.dof_vel,
+    )
+    torch.testing.assert_close(canonical_states(moved), canonical_states(f), atol=1e-5, rtol=0)
+    s = canonical_states(f)
+    assert s[0, 0:2].abs().max() < 1e-6 and s[0, 2] == pytest.approx(f.root_pos[0, 2].item())  # origin below root
+
+
+def test_token_layout_round_trips_to_the_state():
+    """The token's state part is the compact state: root height, 6-D root rotation, velocities, 6-D joint
+    rotations and hinge rates read back to the frame's own numbers (first frame: canonical yaw)."""
+    from nap_newton.geometry.rotations import quat_to_matrix
+
+    f = _frames(t=3, seed=2)
+    z = torch.randn(3, 32)
+    x = tokens(z, f)
+    assert x.shape == (3, TOKEN_DIM)
+    torch.testing.assert_close(x[:, :32], z)
+    torch.testing.assert_close(x[:, 185:], f.dof_vel)
+    m = quat_to_matrix(f.root_rot[1:2])[0]  # frames after the first: relative yaw, same tilt
+    r6 = x[1, 35:41]
+    assert r6[2].item() == pytest.approx(m[2, 0].item(), abs=1e-5) and r6[5].item() == pytest.approx(
+        m[2, 1].item(), abs=1e-5
+    )  # z components of the first two columns do not change under a yaw
