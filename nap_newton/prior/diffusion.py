@@ -9,6 +9,7 @@ the history and the policy's noise and decodes what it returns.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -163,7 +164,7 @@ def _denoise(model: CausalDenoiser, context: torch.Tensor, x: torch.Tensor, leve
     b, h = context.shape[:2]
     stab = model.cfg.stabilisation_level
     ctx_levels = torch.full((b, h), stab, dtype=torch.long, device=x.device)
-    for cur, nxt in zip(levels[:-1], levels[1:], strict=True):
+    for cur, nxt in itertools.pairwise(levels):
         k = torch.full(x.shape[:2], cur, dtype=torch.long, device=x.device)
         x0 = model(torch.cat((context, x), 1), torch.cat((ctx_levels, k), 1))[:, h:]
         ab, ab_next = sch.alpha_bar(k)[..., None], sch.alpha_bar(torch.full_like(k, nxt))[..., None]
