@@ -30,3 +30,40 @@ def stand_cfg(num_envs: int = 4, **task_overrides):
     for k, v in task_overrides.items():
         setattr(task_cfg, k, v)
     return cfg, task_cfg
+
+
+@pytest.fixture(scope="session")
+def latent_setup(tmp_path_factory):
+    """A synthetic two-clip library, a randomly initialised tracker checkpoint as the fixed teacher, and the
+    distillation config over them (small model, 8 worlds)."""
+    import numpy as np
+
+    from nap_newton.cli.train import main as train_main
+    from nap_newton.motion.amass import load_amass
+    from nap_newton.motion.library import save_library
+    from nap_newton.motion.retarget import ground, mirror, resample
+    from nap_newton.rl.runner import load_train_cfg
+
+    tmp = tmp_path_factory.mktemp("latent")
+    frames = 90
+    poses = np.zeros((frames, 72))
+    poses[:, 0:3] = [np.pi / 2, 0.0, 0.0]
+    poses[:, 3 * 18 + 1] = np.linspace(0.0, 1.0, frames)
+    trans = np.zeros((frames, 3))
+    trans[:, 2] = 0.9
+    np.savez(tmp / "slow.npz", poses=poses, trans=trans, mocap_framerate=np.array(30.0))
+    clip = ground(resample(load_amass(tmp / "slow.npz")))
+    lib = tmp / "lib.npz"
+    save_library([clip, mirror(clip)], lib)
+    root = load_train_cfg.__globals__["CONFIG_DIR"]
+    track = tmp / "track.yaml"
+    track.write_text(f"base: {root / 'track.yaml'}\ntask:\n  motion_library: {lib}\n")
+    teacher = tmp / "teacher"
+    args = ["--task", "track", "--config", str(track), "--num-envs", "2", "--max-iterations", "1"]
+    assert train_main([*args, "--run-dir", str(teacher)]) == 0
+    distill = tmp / "distill.yaml"
+    distill.write_text(
+        f"base: {root / 'distill.yaml'}\nnum_envs: 8\ntask:\n  motion_library: {lib}\n  perturb_fraction: 0.0\n"
+        "runner:\n  num_steps_per_env: 16\n  save_interval: 10\ndistill:\n  learning_rate: 1.0e-3\n"
+    )
+    return {"tmp": tmp, "teacher": teacher, "distill": distill, "lib": lib}

@@ -97,6 +97,8 @@ def _run(*args: str) -> subprocess.CompletedProcess:
         "eval_track.py",
         "export_checkpoint.py",
         "eval_latent.py",
+        "collect_latent_dataset.py",
+        "train_prior.py",
         "mutation_check.py",
     ],
 )

@@ -6,13 +6,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import numpy as np
 import pytest
 import torch
 
-from nap_newton.motion.amass import load_amass
-from nap_newton.motion.library import save_library
-from nap_newton.motion.retarget import ground, mirror, resample
 from nap_newton.prior.latent import BetaSchedule, ar1_loss, kl_diag, reparameterize
 
 
@@ -48,54 +44,22 @@ def test_ar1_term_skips_pairs_across_resets():
     assert ar1_loss(mu, new, rho=0.5).item() == pytest.approx(2.5)
 
 
-@pytest.fixture(scope="module")
-def setup(tmp_path_factory):
-    """A synthetic two-clip library, a randomly initialised tracker checkpoint as the fixed teacher, and the
-    distillation config over them (small model, 8 worlds)."""
-    from nap_newton.cli.train import main as train_main
-    from nap_newton.rl.runner import load_train_cfg
-
-    tmp = tmp_path_factory.mktemp("latent")
-    frames = 90
-    poses = np.zeros((frames, 72))
-    poses[:, 0:3] = [np.pi / 2, 0.0, 0.0]
-    poses[:, 3 * 18 + 1] = np.linspace(0.0, 1.0, frames)
-    trans = np.zeros((frames, 3))
-    trans[:, 2] = 0.9
-    np.savez(tmp / "slow.npz", poses=poses, trans=trans, mocap_framerate=np.array(30.0))
-    clip = ground(resample(load_amass(tmp / "slow.npz")))
-    lib = tmp / "lib.npz"
-    save_library([clip, mirror(clip)], lib)
-    root = load_train_cfg.__globals__["CONFIG_DIR"]
-    track = tmp / "track.yaml"
-    track.write_text(f"base: {root / 'track.yaml'}\ntask:\n  motion_library: {lib}\n")
-    teacher = tmp / "teacher"
-    args = ["--task", "track", "--config", str(track), "--num-envs", "2", "--max-iterations", "1"]
-    assert train_main([*args, "--run-dir", str(teacher)]) == 0
-    distill = tmp / "distill.yaml"
-    distill.write_text(
-        f"base: {root / 'distill.yaml'}\nnum_envs: 8\ntask:\n  motion_library: {lib}\n  perturb_fraction: 0.0\n"
-        "runner:\n  num_steps_per_env: 16\n  save_interval: 10\ndistill:\n  learning_rate: 1.0e-3\n"
-    )
-    return {"tmp": tmp, "teacher": teacher, "distill": distill, "lib": lib}
-
-
-def _distill_runner(setup, num_envs=8):
+def _distill_runner(latent_setup, num_envs=8):
     from nap_newton.rl.distill import load_teacher
     from nap_newton.rl.runner import build_env, load_train_cfg, make_runner
 
-    cfg, tcfg = load_train_cfg("distill", setup["distill"])
+    cfg, tcfg = load_train_cfg("distill", latent_setup["distill"])
     cfg.num_envs = num_envs
     vec = build_env("distill", cfg, tcfg, "cpu")
     runner = make_runner(vec, cfg, None, "cpu")
-    load_teacher(runner, setup["teacher"] / "model_0.pt")
+    load_teacher(runner, latent_setup["teacher"] / "model_0.pt")
     return vec, runner, cfg
 
 
-def test_distillation_from_a_fixed_random_teacher_halves_the_action_error(setup):
+def test_distillation_from_a_fixed_random_teacher_halves_the_action_error(latent_setup):
     from nap_newton.rl.runner import train
 
-    vec, runner, cfg = _distill_runner(setup)
+    vec, runner, cfg = _distill_runner(latent_setup)
     obs = vec.get_observations()
     with torch.inference_mode():
         for _ in range(10):  # a fixed batch of visited states
@@ -112,7 +76,7 @@ def test_distillation_from_a_fixed_random_teacher_halves_the_action_error(setup)
     assert after < 0.5 * before, (before, after)
 
 
-def test_teacher_of_another_layout_is_named(setup, tmp_path):
+def test_teacher_of_another_layout_is_named(latent_setup, tmp_path):
     """A stand checkpoint (358 observations, another task) offered as the teacher: refused, saying why."""
     from nap_newton.cli.train import main as train_main
     from nap_newton.rl.checkpoints import CheckpointError
@@ -120,12 +84,12 @@ def test_teacher_of_another_layout_is_named(setup, tmp_path):
 
     stand = tmp_path / "stand"
     assert train_main(["--task", "stand", "--num-envs", "2", "--max-iterations", "1", "--run-dir", str(stand)]) == 0
-    _, runner, _ = _distill_runner(setup, num_envs=4)
+    _, runner, _ = _distill_runner(latent_setup, num_envs=4)
     with pytest.raises(CheckpointError, match="was made for task stand"):
         load_teacher(runner, stand / "model_0.pt")
 
 
-def test_latent_layer_targets_are_the_decoder_output_times_the_action_scale(setup):
+def test_latent_layer_targets_are_the_decoder_output_times_the_action_scale(latent_setup):
     """After a short distillation run: the layer decodes z = prior mean + action from the live proprioception;
     its PD targets are the decoder's output times the shared scale (pi, 5 rad on knee flexion)."""
     from nap_newton.actions.base import action_scale
@@ -133,9 +97,9 @@ def test_latent_layer_targets_are_the_decoder_output_times_the_action_scale(setu
     from nap_newton.compose import make_env
     from nap_newton.rl.runner import load_train_cfg
 
-    run = setup["tmp"] / "distilled"
-    args = ["--task", "distill", "--config", str(setup["distill"]), "--num-envs", "4", "--max-iterations", "2"]
-    assert train_main([*args, "--run-dir", str(run), "--teacher", str(setup["teacher"])]) == 0
+    run = latent_setup["tmp"] / "distilled"
+    args = ["--task", "distill", "--config", str(latent_setup["distill"]), "--num-envs", "4", "--max-iterations", "2"]
+    assert train_main([*args, "--run-dir", str(run), "--teacher", str(latent_setup["teacher"])]) == 0
     cfg, tcfg = load_train_cfg("stand")
     cfg.num_envs = 2
     cfg.action = {"name": "latent", "checkpoint": str(run), "chunk": 2}
@@ -155,16 +119,19 @@ def test_latent_layer_targets_are_the_decoder_output_times_the_action_scale(setu
     assert torch.isfinite(out.reward).all()
 
 
-def test_save_load_resume_give_identical_outputs(setup, tmp_path):
+def test_save_load_resume_give_identical_outputs(latent_setup, tmp_path):
     from nap_newton.cli.train import main as train_main
     from nap_newton.rl.checkpoints import latest_checkpoint
     from nap_newton.rl.runner import load_checkpoint
 
     run = tmp_path / "run"
-    args = ["--task", "distill", "--config", str(setup["distill"]), "--num-envs", "4"]
-    assert train_main([*args, "--max-iterations", "2", "--run-dir", str(run), "--teacher", str(setup["teacher"])]) == 0
-    vec, a, _ = _distill_runner(setup, num_envs=4)
-    _, b, _ = _distill_runner(setup, num_envs=4)
+    args = ["--task", "distill", "--config", str(latent_setup["distill"]), "--num-envs", "4"]
+    assert (
+        train_main([*args, "--max-iterations", "2", "--run-dir", str(run), "--teacher", str(latent_setup["teacher"])])
+        == 0
+    )
+    vec, a, _ = _distill_runner(latent_setup, num_envs=4)
+    _, b, _ = _distill_runner(latent_setup, num_envs=4)
     load_checkpoint(a, latest_checkpoint(run))
     load_checkpoint(b, latest_checkpoint(run))
     obs = vec.get_observations()
@@ -177,17 +144,17 @@ def test_save_load_resume_give_identical_outputs(setup, tmp_path):
     assert dataclasses.is_dataclass(a.alg.student.cfg)
 
 
-def test_eval_latent_writes_all_three_parts(setup, tmp_path):
+def test_eval_latent_writes_all_three_parts(latent_setup, tmp_path):
     import json
 
     from nap_newton.cli.eval_latent import main as eval_main
     from nap_newton.cli.train import main as train_main
 
     run = tmp_path / "run"
-    args = ["--task", "distill", "--config", str(setup["distill"]), "--num-envs", "4", "--max-iterations", "1"]
-    assert train_main([*args, "--run-dir", str(run), "--teacher", str(setup["teacher"])]) == 0
+    args = ["--task", "distill", "--config", str(latent_setup["distill"]), "--num-envs", "4", "--max-iterations", "1"]
+    assert train_main([*args, "--run-dir", str(run), "--teacher", str(latent_setup["teacher"])]) == 0
     out = tmp_path / "latent_eval.json"
-    rc = eval_main([str(run), "--config", str(setup["distill"]), "--episodes", "2", "--seconds", "0.5",
+    rc = eval_main([str(run), "--config", str(latent_setup["distill"]), "--episodes", "2", "--seconds", "0.5",
                     "--out", str(out)])  # fmt: skip
     assert rc == 0
     res = json.loads(out.read_text())

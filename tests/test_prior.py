@@ -131,3 +131,41 @@ def test_token_layout_round_trips_to_the_state():
     assert r6[2].item() == pytest.approx(m[2, 0].item(), abs=1e-5) and r6[5].item() == pytest.approx(
         m[2, 1].item(), abs=1e-5
     )  # z components of the first two columns do not change under a yaw
+
+
+def test_collect_then_train_and_resume(latent_setup, tmp_path):
+    """The whole CPU path: a distilled latent model (1 iteration) tracks both clips of the synthetic library
+    (termination relaxed so that its clumsy tracking keeps whole sequences), the dataset is written with its
+    summary, and a tiny prior trains 4 steps, then resumes for 2 more, its checkpoint carrying config and
+    token statistics."""
+    import json
+
+    from nap_newton.cli.collect_latent_dataset import main as collect_main
+    from nap_newton.cli.train import main as train_main
+    from nap_newton.cli.train_prior import main as prior_main
+    from nap_newton.prior.dataset import LatentDataset
+
+    run = tmp_path / "distill"
+    args = ["--task", "distill", "--config", str(latent_setup["distill"]), "--num-envs", "4", "--max-iterations", "1"]
+    assert train_main([*args, "--run-dir", str(run), "--teacher", str(latent_setup["teacher"])]) == 0
+    relaxed = tmp_path / "collect.yaml"
+    relaxed.write_text(
+        f"base: {latent_setup['distill']}\ntask:\n  max_error: 10.0\nenv:\n  termination:\n    fall_height: 0.0\n"
+    )
+    data = tmp_path / "data"
+    rc = collect_main(["--latent", str(run), "--out", str(data), "--config", str(relaxed), "--passes", "clean,noisy"])
+    assert rc == 0
+    summary = json.loads((data / "summary.json").read_text())
+    assert [p["kept"] for p in summary["passes"].values()] == [2, 2]
+    frames = summary["passes"]["clean"]["frames"]
+    assert frames == 2 * 88  # 90 frames a clip: 89 steps, the last one ends the clip (a time-out) and is left out
+    ds = LatentDataset(data, window=16, stride=8)
+    assert ds.num_frames == 4 * 88 and ds.sequences == 4
+    cfg = tmp_path / "prior.yaml"
+    cfg.write_text("preset: tiny\nwindow: 16\nstride: 8\nbatch_size: 8\nwarmup_steps: 2\nsave_every: 2\nlog_every: 1\n")
+    out = tmp_path / "prior"
+    assert prior_main(["--data", str(data), "--config", str(cfg), "--steps", "4", "--run-dir", str(out)]) == 0
+    assert prior_main(["--data", str(data), "--config", str(cfg), "--steps", "2", "--resume", str(out)]) == 0
+    saved = torch.load(out / "model_6.pt", weights_only=False)
+    assert saved["step"] == 6 and saved["model_cfg"]["width"] == 32 and saved["stats"]["mean"].shape == (TOKEN_DIM,)
+    assert saved["data"]["train_windows"] + saved["data"]["val_windows"] > 0

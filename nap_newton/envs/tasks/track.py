@@ -236,7 +236,9 @@ class TrackTask(Task):
         return self.error > self.cfg.max_error
 
     def truncated(self) -> torch.Tensor:
-        return self.ref_time(1) > self.lib.clip_duration[self.clip]
+        """The clip ends (a time-out) when the next frame's target would lie past its last frame; the margin keeps
+        float32 rounding (89 * float32(1/30) > 89 / 30) from cutting the last frame off."""
+        return self.ref_time(1) > self.lib.clip_duration[self.clip] + 1e-4
 
     def log(self) -> dict[str, torch.Tensor]:
         return {"/track/mean_error_m": self.error.mean(), "/track/clip_fail_rate": self.fail_rate[self.usable].mean()}
