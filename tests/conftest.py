@@ -67,3 +67,33 @@ def latent_setup(tmp_path_factory):
         "runner:\n  num_steps_per_env: 16\n  save_interval: 10\ndistill:\n  learning_rate: 1.0e-3\n"
     )
     return {"tmp": tmp, "teacher": teacher, "distill": distill, "lib": lib}
+
+
+@pytest.fixture(scope="session")
+def prior_setup(latent_setup, tmp_path_factory):
+    """A distilled latent model (1 iteration), a dataset it collected on the synthetic library (termination
+    relaxed), and a tiny prior trained 4 steps on it."""
+    from nap_newton.cli.collect_latent_dataset import main as collect_main
+    from nap_newton.cli.train import main as train_main
+    from nap_newton.cli.train_prior import main as prior_main
+
+    tmp = tmp_path_factory.mktemp("prior")
+    latent = tmp / "distill"
+    args = ["--task", "distill", "--config", str(latent_setup["distill"]), "--num-envs", "4", "--max-iterations", "1"]
+    assert train_main([*args, "--run-dir", str(latent), "--teacher", str(latent_setup["teacher"])]) == 0
+    relaxed = tmp / "collect.yaml"
+    relaxed.write_text(
+        f"base: {latent_setup['distill']}\ntask:\n  max_error: 10.0\nenv:\n  termination:\n    fall_height: 0.0\n"
+    )
+    data = tmp / "data"
+    rc = collect_main(
+        ["--latent", str(latent), "--out", str(data), "--config", str(relaxed), "--passes", "clean,noisy"]
+    )
+    assert rc == 0
+    prior_cfg = tmp / "prior.yaml"
+    prior_cfg.write_text(
+        "preset: tiny\nwindow: 16\nstride: 8\nbatch_size: 8\nwarmup_steps: 2\nsave_every: 2\nlog_every: 1\n"
+    )
+    prior = tmp / "prior"
+    assert prior_main(["--data", str(data), "--config", str(prior_cfg), "--steps", "4", "--run-dir", str(prior)]) == 0
+    return {"latent": latent, "data": data, "prior": prior, "prior_cfg": prior_cfg}

@@ -133,39 +133,78 @@ def test_token_layout_round_trips_to_the_state():
     )  # z components of the first two columns do not change under a yaw
 
 
-def test_collect_then_train_and_resume(latent_setup, tmp_path):
-    """The whole CPU path: a distilled latent model (1 iteration) tracks both clips of the synthetic library
-    (termination relaxed so that its clumsy tracking keeps whole sequences), the dataset is written with its
-    summary, and a tiny prior trains 4 steps, then resumes for 2 more, its checkpoint carrying config and
-    token statistics."""
+def test_collect_then_train_and_resume(prior_setup, tmp_path):
+    """The whole CPU path (conftest's prior_setup): a distilled latent model tracked both clips of the synthetic
+    library (termination relaxed so that its clumsy tracking keeps whole sequences), the dataset was written
+    with its summary, a tiny prior trained 4 steps; here it resumes for 2 more, its checkpoint carrying config
+    and token statistics."""
     import json
+    import shutil
 
-    from nap_newton.cli.collect_latent_dataset import main as collect_main
-    from nap_newton.cli.train import main as train_main
     from nap_newton.cli.train_prior import main as prior_main
     from nap_newton.prior.dataset import LatentDataset
 
-    run = tmp_path / "distill"
-    args = ["--task", "distill", "--config", str(latent_setup["distill"]), "--num-envs", "4", "--max-iterations", "1"]
-    assert train_main([*args, "--run-dir", str(run), "--teacher", str(latent_setup["teacher"])]) == 0
-    relaxed = tmp_path / "collect.yaml"
-    relaxed.write_text(
-        f"base: {latent_setup['distill']}\ntask:\n  max_error: 10.0\nenv:\n  termination:\n    fall_height: 0.0\n"
-    )
-    data = tmp_path / "data"
-    rc = collect_main(["--latent", str(run), "--out", str(data), "--config", str(relaxed), "--passes", "clean,noisy"])
-    assert rc == 0
+    data = prior_setup["data"]
     summary = json.loads((data / "summary.json").read_text())
     assert [p["kept"] for p in summary["passes"].values()] == [2, 2]
-    frames = summary["passes"]["clean"]["frames"]
-    assert frames == 2 * 88  # 90 frames a clip: 89 steps, the last one ends the clip (a time-out) and is left out
+    # 90 frames a clip: 89 steps, the last of which ends the clip (a time-out) and is left out
+    assert summary["passes"]["clean"]["frames"] == 2 * 88
     ds = LatentDataset(data, window=16, stride=8)
     assert ds.num_frames == 4 * 88 and ds.sequences == 4
-    cfg = tmp_path / "prior.yaml"
-    cfg.write_text("preset: tiny\nwindow: 16\nstride: 8\nbatch_size: 8\nwarmup_steps: 2\nsave_every: 2\nlog_every: 1\n")
     out = tmp_path / "prior"
-    assert prior_main(["--data", str(data), "--config", str(cfg), "--steps", "4", "--run-dir", str(out)]) == 0
-    assert prior_main(["--data", str(data), "--config", str(cfg), "--steps", "2", "--resume", str(out)]) == 0
+    shutil.copytree(prior_setup["prior"], out)
+    assert prior_main(["--data", str(data), "--config", str(prior_setup["prior_cfg"]), "--steps", "2",
+                       "--resume", str(out)]) == 0  # fmt: skip
     saved = torch.load(out / "model_6.pt", weights_only=False)
     assert saved["step"] == 6 and saved["model_cfg"]["width"] == 32 and saved["stats"]["mean"].shape == (TOKEN_DIM,)
     assert saved["data"]["train_windows"] + saved["data"]["val_windows"] > 0
+
+
+def _nap_env(prior_setup, **action):
+    from nap_newton.compose import make_env
+    from nap_newton.rl.runner import load_train_cfg
+
+    cfg, tcfg = load_train_cfg("stand")
+    cfg.num_envs = 3
+    cfg.action = {"name": "nap", "prior": str(prior_setup["prior"]), "latent": str(prior_setup["latent"]),
+                  "chunk": 4, **action}  # fmt: skip
+    tcfg.push_velocity = 0.0
+    return make_env("stand", cfg, tcfg, "cpu")
+
+
+def test_nap_layer_decodes_the_priors_latents_and_keeps_a_history(prior_setup):
+    """First chunk: no history, so every world executes the normalised-zero latent (the dataset's mean z); the
+    PD targets are the decoder's output for it times the action scale. Four frames later the history holds 4
+    real frames, the prior proposes the latents, and the same noise from the same state gives the same chunk."""
+    from nap_newton.actions.base import action_scale
+
+    env = _nap_env(prior_setup)
+    layer, fe = env.layer, env.frame_env
+    assert env.num_actions == TOKEN_DIM and env.chunk == 4
+    w = torch.rand(3, TOKEN_DIM) * 2 - 1
+    layer.begin_chunk(w, fe)
+    torch.testing.assert_close(layer.latents, layer.stats.mean[:32].expand(3, 4, 32))
+    targets = layer.frame_targets(0, fe)
+    torch.testing.assert_close(
+        targets, layer.decoder.decode(fe.proprioception(), layer.latents[:, 0]) * action_scale("cpu")
+    )
+    env.step(w)
+    assert layer.count.tolist() == [4, 4, 4]
+    layer.begin_chunk(w, fe)
+    first = layer.latents.clone()
+    layer.begin_chunk(w, fe)
+    torch.testing.assert_close(layer.latents, first, rtol=0, atol=0)
+    assert not torch.allclose(first, layer.stats.mean[:32].expand(3, 4, 32))  # the prior's, not the warm-up
+    layer.begin_chunk(w * 0.5, fe)
+    assert not torch.allclose(layer.latents, first)
+    env.frame_env.reset(torch.tensor([1]))
+    layer.reset(torch.tensor([1]), fe)
+    assert layer.count.tolist() == [4, 0, 4]
+
+
+def test_nap_latent_only_noise_has_32_numbers(prior_setup):
+    env = _nap_env(prior_setup, noise="latent_only", schedule="autoregressive")
+    assert env.num_actions == 32
+    out = env.step(torch.zeros(3, 32))
+    out = env.step(torch.ones(3, 32) * 3.0)  # clamped to +-1 like every action
+    assert torch.isfinite(out.reward).all()

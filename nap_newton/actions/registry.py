@@ -9,6 +9,7 @@ from typing import Any
 from nap_newton.actions.base import ActionCfg
 from nap_newton.actions.identity import IdentityCfg, IdentityLayer
 from nap_newton.actions.latent import LatentLayer, LatentLayerCfg
+from nap_newton.actions.nap import NapLayer, NapLayerCfg
 from nap_newton.config import ConfigError, from_dict
 
 
@@ -21,6 +22,7 @@ class LayerEntry:
 LAYERS: dict[str, LayerEntry] = {
     "identity": LayerEntry(IdentityLayer, IdentityCfg),
     "latent": LayerEntry(LatentLayer, LatentLayerCfg),
+    "nap": LayerEntry(NapLayer, NapLayerCfg),
 }
 
 

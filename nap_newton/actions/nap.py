@@ -1,0 +1,130 @@
+"""The NaP action layer: the policy's action is the initial noise of the frozen diffusion prior.
+
+Per chunk (../shared/specs/prior_design.md section 4): the action w (254 numbers, state and latent parts; or 32
+with ``noise: latent_only``) is clamped to +-1 and repeated k times as the chunk's initial noise; the prior
+denoises it (DDIM, ``ddim_steps``) given each world's last h real frames; the k latents are de-normalised and go
+through the frozen decoder one per frame, from the simulator's real proprioception; the k frames run open loop
+and enter the history. A world with fewer than 2 real frames behind it (an episode's first frames) executes the
+normalised-zero latent (the dataset's mean z) instead. Prior and decoder run without gradients, batched over
+all worlds on the simulation device.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from nap_newton.actions.base import ActionCfg, scale_actions
+from nap_newton.config import one_of, ranged
+from nap_newton.envs.base import FrameEnv
+from nap_newton.paths import project_path
+from nap_newton.prior.diffusion import sample_chunk
+from nap_newton.prior.latent import load_latent_model
+from nap_newton.prior.load import load_prior
+from nap_newton.prior.tokens import LATENT_DIM, STATE, TOKEN_DIM, RawFrames, Z, tokens
+
+
+@dataclass
+class NapLayerCfg(ActionCfg):
+    name: str = "nap"
+    chunk: int = ranged(8, ge=1)  # k: 8 on flat ground, 4 on terrain and for hand reaching (paper)
+    prior: str = ""  # scripts/train_prior.py run or checkpoint
+    latent: str = ""  # the distillation run whose decoder the prior's dataset came from
+    ddim_steps: int = ranged(5, ge=1)
+    schedule: str = one_of("full_sequence", ("full_sequence", "autoregressive"))
+    history: int = ranged(4, ge=1)  # h real frames of context
+    noise: str = one_of("state_latent", ("state_latent", "latent_only"))  # latent_only: the paper's ablation
+    min_history: int = ranged(2, ge=1)  # fewer real frames: execute the normalised-zero latent
+
+
+class NapLayer:
+    def __init__(self, cfg: NapLayerCfg, num_envs: int, device: torch.device | str) -> None:
+        from nap_newton.rl.checkpoints import latest_checkpoint  # a run folder or a file, like every checkpoint
+
+        for key in ("prior", "latent"):
+            if not getattr(cfg, key):
+                raise ValueError(f"action.{key}: the NaP layer needs a {key} checkpoint")
+        self.cfg, self.chunk = cfg, cfg.chunk
+        self.device = torch.device(device)
+        self.prior, self.stats = load_prior(latest_checkpoint(project_path(cfg.prior)), device)
+        self.decoder = load_latent_model(latest_checkpoint(project_path(cfg.latent)), device)
+        if cfg.history + cfg.chunk > self.prior.cfg.max_frames:
+            raise ValueError(
+                f"action: history {cfg.history} + chunk {cfg.chunk} exceed the prior's "
+                f"{self.prior.cfg.max_frames} frames"
+            )
+        self.action_dim = LATENT_DIM if cfg.noise == "latent_only" else TOKEN_DIM
+        n, h = num_envs, cfg.history
+        self.hist = {
+            "z": torch.zeros(n, h, LATENT_DIM, device=device),
+            "root_pos": torch.zeros(n, h, 3, device=device),
+            "root_rot": torch.zeros(n, h, 4, device=device),
+            "root_lin_vel": torch.zeros(n, h, 3, device=device),
+            "root_ang_vel": torch.zeros(n, h, 3, device=device),
+            "dof_pos": torch.zeros(n, h, 69, device=device),
+            "dof_vel": torch.zeros(n, h, 69, device=device),
+        }
+        self.hist["root_rot"][..., 3] = 1.0
+        self.count = torch.zeros(n, dtype=torch.long, device=device)  # real frames in the history (<= h)
+        self.latents = torch.zeros(n, cfg.chunk, LATENT_DIM, device=device)
+        self.zero_latent = self.stats.mean[Z]  # the normalised-zero latent, de-normalised
+        self._frame = 0
+        self.predicted: torch.Tensor | None = None  # the last chunk's de-normalised tokens (predicted states)
+
+    def noise_of(self, actions: torch.Tensor) -> torch.Tensor:
+        """(n, A) policy actions -> (n, k, 254) initial noise: clamped to +-1, repeated over the chunk."""
+        w = actions.clamp(-1.0, 1.0)
+        if self.cfg.noise == "latent_only":
+            w = torch.cat((w, torch.zeros(len(w), TOKEN_DIM - LATENT_DIM, device=w.device)), dim=-1)
+        return w[:, None, :].expand(-1, self.chunk, -1)
+
+    @torch.no_grad()
+    def begin_chunk(self, actions: torch.Tensor, env: FrameEnv) -> None:
+        noise = self.noise_of(actions.to(self.device))
+        n, k = noise.shape[:2]
+        lat = self.zero_latent.expand(n, k, LATENT_DIM).clone()
+        pred = torch.zeros(n, k, TOKEN_DIM, device=self.device)
+        h = self.cfg.history
+        have = self.count.clamp(max=h)
+        for length in range(self.cfg.min_history, h + 1):  # one batched call per history length present
+            ids = (have == length).nonzero(as_tuple=False).squeeze(-1)
+            if ids.numel() == 0:
+                continue
+            past = {key: v[ids, h - length :] for key, v in self.hist.items()}
+            raw = tokens(past["z"], RawFrames(*(past[f] for f in list(past)[1:])))
+            x = sample_chunk(self.prior, self.stats.normalise(raw), noise[ids], self.cfg.ddim_steps, self.cfg.schedule)
+            out = self.stats.denormalise(x)
+            lat[ids], pred[ids] = out[..., Z], out
+        self.latents, self.predicted, self._frame = lat, pred, 0
+
+    @torch.no_grad()
+    def frame_targets(self, frame: int, env: FrameEnv) -> torch.Tensor:
+        self._frame = frame
+        return scale_actions(self.decoder.decode(env.proprioception(), self.latents[:, frame]))
+
+    @torch.no_grad()
+    def observe_frame(self, env: FrameEnv, alive: torch.Tensor) -> None:
+        """The frame just simulated becomes the newest history token (z executed, state after it)."""
+        s = env.scene
+        new = {
+            "z": self.latents[:, self._frame],
+            "root_pos": s.root_pos,
+            "root_rot": s.root_rot,
+            "root_lin_vel": s.root_lin_vel,
+            "root_ang_vel": s.root_ang_vel,
+            "dof_pos": s.dof_pos,
+            "dof_vel": s.dof_vel,
+        }
+        live = alive[:, None, None]
+        for key, v in self.hist.items():
+            shifted = torch.cat((v[:, 1:], new[key][:, None].to(v)), dim=1)
+            self.hist[key] = torch.where(live, shifted, v)
+        self.count += alive.long()
+
+    def reset(self, env_ids: torch.Tensor, env: FrameEnv) -> None:
+        self.count[env_ids] = 0
+
+    def predicted_states(self) -> torch.Tensor | None:
+        """(n, k, 222) the states the prior predicted for the last chunk (its canonical frame), for evaluation."""
+        return None if self.predicted is None else self.predicted[..., STATE]
