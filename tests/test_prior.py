@@ -208,3 +208,22 @@ def test_nap_latent_only_noise_has_32_numbers(prior_setup):
     out = env.step(torch.zeros(3, 32))
     out = env.step(torch.ones(3, 32) * 3.0)  # clamped to +-1 like every action
     assert torch.isfinite(out.reward).all()
+
+
+@pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated")
+@pytest.mark.parametrize("schedule", ["full_sequence", "autoregressive"])
+def test_exported_sampler_matches_the_eager_one(tmp_path, schedule):
+    """TorchScript export of the chunk sampler, loaded back: the same history and noise give the eager model's
+    chunk, at the traced batch size and another."""
+    import warnings
+
+    from nap_newton.prior.export import export_sampler
+
+    m = _tiny()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the tracer's note on the frame-count check (fixed shapes are intended)
+        path = export_sampler(m, tmp_path / "sampler.pt", history=4, chunk=4, schedule=schedule)
+    loaded = torch.jit.load(str(path))
+    for b in (1, 5):
+        hist, noise = torch.randn(b, 4, TOKEN_DIM), torch.randn(b, 4, TOKEN_DIM).clamp(-1, 1)
+        torch.testing.assert_close(loaded(hist, noise), sample_chunk(m, hist, noise, 5, schedule), rtol=0, atol=1e-5)
