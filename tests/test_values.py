@@ -45,7 +45,8 @@ def test_action_scale_is_pi_except_knee_flexion():
 
 
 def _posed_bodies():
-    """Two bodies: the root at (1, 2, 0.9), rotated yaw 90 deg then pitch 0.3 rad (R = Rz(90) Ry(0.3)); body 1
+    """Two bodies: the root at (1, 2, 0.9), rotated yaw 90 deg, pitch 0.3 rad, roll 0.2 rad
+    (R = Rz(90) Ry(0.3) Rx(0.2)); body 1
     at 1 m straight up (world) from the root; root velocity (1, 0, 0), angular velocity (0, 0, 2); body 1 at rest.
     The other 22 bodies sit on the root, unrotated, at rest (their rows are not checked)."""
     half = math.pi / 4
@@ -53,7 +54,8 @@ def _posed_bodies():
     qy = torch.tensor([0.0, math.sin(0.15), 0.0, math.cos(0.15)])
     from nap_newton.geometry.rotations import quat_mul
 
-    root_rot = quat_mul(qz, qy)
+    qx = torch.tensor([math.sin(0.1), 0.0, 0.0, math.cos(0.1)])
+    root_rot = quat_mul(quat_mul(qz, qy), qx)
     pos = torch.tensor([1.0, 2.0, 0.9]).repeat(1, 24, 1)
     pos[0, 1] += torch.tensor([0.0, 0.0, 1.0])
     rot = torch.tensor([0.0, 0.0, 0.0, 1.0]).repeat(1, 24, 1)
@@ -66,16 +68,18 @@ def _posed_bodies():
 
 
 def test_proprioception_of_a_yawed_and_pitched_pelvis():
-    """Heading frame = yaw-only inverse (Rz(-90)): world up stays up, world +x becomes -y. Worked by hand:
-    root height 0.9; body 1 relative (0, 0, 1); root rotation in the heading frame Ry(0.3), tan-norm = rotated x
-    (cos .3, 0, -sin .3) and rotated z (sin .3, 0, cos .3); body 1 (world-aligned) tan-norm: x -> (0, -1, 0),
+    """The rotated x axis is Rz(90) (cos .3, 0, -sin .3): heading 90 deg, so the heading frame is the yaw-only
+    inverse Rz(-90): world up stays up, world +x becomes -y. Worked by hand: root height 0.9; body 1 relative
+    (0, 0, 1); root rotation in the heading frame Ry(0.3) Rx(0.2), tan-norm = rotated x (cos .3, 0, -sin .3)
+    and rotated z (cos .2 sin .3, -sin .2, cos .2 cos .3); body 1 (world-aligned) tan-norm: x -> (0, -1, 0),
     z -> (0, 0, 1); root linear velocity (0, -1, 0), angular (0, 0, 2)."""
     pos, rot, lin, ang, _ = _posed_bodies()
     p = proprioception(pos, rot, lin, ang)[0]
     assert p[0] == pytest.approx(0.9)
     torch.testing.assert_close(p[1:4], torch.tensor([0.0, 0.0, 1.0]), atol=1e-6, rtol=0)
     rots = p[70:214].reshape(24, 6)
-    torch.testing.assert_close(rots[0], torch.tensor([C3, 0.0, -S3, S3, 0.0, C3]), atol=1e-6, rtol=0)
+    c2, s2 = math.cos(0.2), math.sin(0.2)
+    torch.testing.assert_close(rots[0], torch.tensor([C3, 0.0, -S3, c2 * S3, -s2, c2 * C3]), atol=1e-6, rtol=0)
     torch.testing.assert_close(rots[1], torch.tensor([0.0, -1.0, 0.0, 0.0, 0.0, 1.0]), atol=1e-6, rtol=0)
     vel = p[214:286].reshape(24, 3)
     angv = p[286:358].reshape(24, 3)
@@ -86,8 +90,9 @@ def test_proprioception_of_a_yawed_and_pitched_pelvis():
 def test_compact_state_of_a_known_pose():
     """The canonical frame of the root itself (origin at its ground projection (1, 2, 0), heading along +y):
     yaw 90 deg is already +y, so positions and velocities keep their world values with z kept: root position
-    (0, 0, 0.9); 6-D root rotation = the first two matrix columns of Rz(90) Ry(0.3): col x = (0, cos .3, -sin .3),
-    col y = (-1, 0, 0); linear (1, 0, 0); angular (0, 0, 2). Joint 0 (L_Hip) at X = 0.5 rad: Rx(0.5) columns
+    (0, 0, 0.9); 6-D root rotation = the first two matrix columns of Rz(90) Ry(0.3) Rx(0.2): col x =
+    (0, cos .3, -sin .3), col y = Rz(90) (sin .2 sin .3, cos .2, sin .2 cos .3) = (-cos .2, sin .2 sin .3,
+    sin .2 cos .3); linear (1, 0, 0); angular (0, 0, 2). Joint 0 (L_Hip) at X = 0.5 rad: Rx(0.5) columns
     (1, 0, 0), (0, cos .5, sin .5); the other 22 joints identity; DoF velocities copied."""
     from nap_newton.humanoid.features import canonical_frame
 
@@ -103,7 +108,8 @@ def test_compact_state_of_a_known_pose():
     )[0]  # fmt: skip
     assert s.shape == (222,)
     torch.testing.assert_close(s[0:3], torch.tensor([0.0, 0.0, 0.9]), atol=1e-6, rtol=0)
-    torch.testing.assert_close(s[3:9], torch.tensor([0.0, C3, -S3, -1.0, 0.0, 0.0]), atol=1e-6, rtol=0)
+    c2, s2 = math.cos(0.2), math.sin(0.2)
+    torch.testing.assert_close(s[3:9], torch.tensor([0.0, C3, -S3, -c2, s2 * S3, s2 * C3]), atol=1e-6, rtol=0)
     torch.testing.assert_close(s[9:12], torch.tensor([1.0, 0.0, 0.0]), atol=1e-6, rtol=0)
     torch.testing.assert_close(s[12:15], torch.tensor([0.0, 0.0, 2.0]), atol=1e-6, rtol=0)
     joints = s[15:153].reshape(23, 6)
