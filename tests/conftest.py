@@ -32,29 +32,37 @@ def stand_cfg(num_envs: int = 4, **task_overrides):
     return cfg, task_cfg
 
 
-@pytest.fixture(scope="session")
-def latent_setup(tmp_path_factory):
-    """A synthetic two-clip library, a randomly initialised tracker checkpoint as the fixed teacher, and the
-    distillation config over them (small model, 8 worlds)."""
+def synthetic_library(folder):
+    """A two-clip library (one clip and its mirror) on every machine: 90 frames at 30 fps of a T-pose raising the
+    left forearm slowly (SMPL joint 18 about its y axis, 0 to 1 rad), 0.9 m up; returns its path."""
     import numpy as np
 
-    from nap_newton.cli.train import main as train_main
     from nap_newton.motion.amass import load_amass
     from nap_newton.motion.library import save_library
     from nap_newton.motion.retarget import ground, mirror, resample
-    from nap_newton.rl.runner import load_train_cfg
 
-    tmp = tmp_path_factory.mktemp("latent")
     frames = 90
     poses = np.zeros((frames, 72))
     poses[:, 0:3] = [np.pi / 2, 0.0, 0.0]
     poses[:, 3 * 18 + 1] = np.linspace(0.0, 1.0, frames)
     trans = np.zeros((frames, 3))
     trans[:, 2] = 0.9
-    np.savez(tmp / "slow.npz", poses=poses, trans=trans, mocap_framerate=np.array(30.0))
-    clip = ground(resample(load_amass(tmp / "slow.npz")))
-    lib = tmp / "lib.npz"
-    save_library([clip, mirror(clip)], lib)
+    np.savez(folder / "slow_poses.npz", poses=poses, trans=trans, mocap_framerate=np.array(30.0))
+    clip = ground(resample(load_amass(folder / "slow_poses.npz")))
+    path = folder / "lib.npz"
+    save_library([clip, mirror(clip)], path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def latent_setup(tmp_path_factory):
+    """A synthetic two-clip library, a randomly initialised tracker checkpoint as the fixed teacher, and the
+    distillation config over them (small model, 8 worlds)."""
+    from nap_newton.cli.train import main as train_main
+    from nap_newton.rl.runner import load_train_cfg
+
+    tmp = tmp_path_factory.mktemp("latent")
+    lib = synthetic_library(tmp)
     root = load_train_cfg.__globals__["CONFIG_DIR"]
     track = tmp / "track.yaml"
     track.write_text(f"base: {root / 'track.yaml'}\ntask:\n  motion_library: {lib}\n")

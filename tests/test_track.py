@@ -10,26 +10,13 @@ import numpy as np
 import pytest
 import torch
 
-from nap_newton.motion.amass import load_amass
-from nap_newton.motion.library import save_library
-from nap_newton.motion.retarget import ground, mirror, resample
+from conftest import synthetic_library
 from nap_newton.rl.runner import build_env, load_train_cfg
 
 
 @pytest.fixture(scope="module")
 def library(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("lib")
-    frames = 90
-    poses = np.zeros((frames, 72))
-    poses[:, 0:3] = [np.pi / 2, 0.0, 0.0]
-    poses[:, 3 * 18 + 1] = np.linspace(0.0, 1.0, frames)  # raise the left forearm slowly
-    trans = np.zeros((frames, 3))
-    trans[:, 2] = 0.9
-    np.savez(tmp / "slow_poses.npz", poses=poses, trans=trans, mocap_framerate=np.array(30.0))
-    clip = ground(resample(load_amass(tmp / "slow_poses.npz")))
-    path = tmp / "lib.npz"
-    save_library([clip, mirror(clip)], path)
-    return path
+    return synthetic_library(tmp_path_factory.mktemp("lib"))
 
 
 @pytest.fixture(scope="module")
