@@ -46,15 +46,12 @@ def _evaluate(
     from nap_newton.eval.policies import reference_pd_policy
     from nap_newton.eval.track import eval_config, evaluate_clips, summarise
     from nap_newton.motion.library import MotionLibrary
-    from nap_newton.motion.quality import flagged_clips
+    from nap_newton.motion.quality import usable_clips
     from nap_newton.rl import runner as R
 
     lib = MotionLibrary(library)
-    flagged = {} if include_flagged or not task_cfg.exclude_flags else flagged_clips(lib, task_cfg.exclude_flags)
+    clips, flagged = usable_clips(lib, [] if include_flagged else task_cfg.exclude_flags)
     left_out = [{"clip": Path(lib.sources[c]).stem, "why": why} for c, why in flagged.items()]
-    clips = [c for c in range(lib.num_clips) if c not in flagged]
-    if not clips:
-        raise ValueError(f"{library}: every clip is flagged {task_cfg.exclude_flags}")
     cfg, tcfg = eval_config(cfg, task_cfg, library, clips)
     vec = R.build_env(task, cfg, tcfg, device)
     if ckpt is None:

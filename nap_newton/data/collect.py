@@ -18,7 +18,7 @@ import torch
 from nap_newton.compose import make_env
 from nap_newton.config import ranged
 from nap_newton.motion.library import MotionLibrary
-from nap_newton.motion.quality import flagged_clips
+from nap_newton.motion.quality import usable_clips
 from nap_newton.prior.dataset import save_shard
 from nap_newton.prior.latent import PROPRIO_DIM, load_latent_model
 
@@ -61,10 +61,7 @@ def collect(
     """Run every pass of ``collect_cfg`` over the usable clips of ``library``; returns the summary it writes to
     ``out/summary.json``. ``cfg``/``task_cfg``: the distillation config (absolute actions, the tracking task)."""
     lib = MotionLibrary(library)
-    flagged = flagged_clips(lib, task_cfg.exclude_flags) if task_cfg.exclude_flags else {}
-    clips = [c for c in range(lib.num_clips) if c not in flagged]
-    if not clips:
-        raise ValueError(f"{library}: every clip is flagged {task_cfg.exclude_flags}")
+    clips, flagged = usable_clips(lib, task_cfg.exclude_flags)
     names = [Path(lib.sources[c]).stem + ("_mirror" if lib.mirrored[c] else "") for c in clips]
     model = load_latent_model(latent_ckpt, device)
     cfg.num_envs = len(clips)

@@ -110,6 +110,16 @@ def library_quality(lib: MotionLibrary, th: Thresholds | None = None) -> list[Cl
         return [clip_quality(lib, i, th) for i in range(lib.num_clips)]
 
 
+def usable_clips(lib: MotionLibrary, exclude_flags: list[str]) -> tuple[list[int], dict[int, list[str]]]:
+    """The clips a tracking evaluation or a dataset uses (none of their flags matches ``exclude_flags``) and the
+    ones left out with their matching flags; an error names the library when nothing is left."""
+    flagged = flagged_clips(lib, exclude_flags) if exclude_flags else {}
+    clips = [c for c in range(lib.num_clips) if c not in flagged]
+    if not clips:
+        raise ValueError(f"{lib.path}: every clip is flagged {exclude_flags}")
+    return clips, flagged
+
+
 def flagged_clips(lib: MotionLibrary, patterns: list[str], th: Thresholds | None = None) -> dict[int, list[str]]:
     """Clip index -> its flags that contain any of ``patterns`` (clips with no such flag are absent)."""
     out = {}

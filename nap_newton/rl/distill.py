@@ -31,7 +31,6 @@ from nap_newton.prior.latent import (
     LatentLossCfg,
     LatentModelCfg,
     ar1_loss,
-    kl_diag,
     kl_per_dim,
     reparameterize,
 )
@@ -262,4 +261,4 @@ def load_teacher(runner, path: str | Path) -> None:
         raise C.CheckpointError(f"teacher {path} does not fit this run's teacher network: {'; '.join(first)}") from e
 
 
-__all__ = ["DistillCfg", "LatentDistillation", "LatentStudent", "OffsetTeacher", "kl_diag", "load_teacher"]
+__all__ = ["DistillCfg", "LatentDistillation", "LatentStudent", "OffsetTeacher", "load_teacher"]

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import torch
 
+from nap_newton.actions.base import unscale_targets
 from nap_newton.config import ranged
 from nap_newton.envs.base import Task
 from nap_newton.geometry.rotations import (
@@ -100,7 +101,6 @@ class TrackTask(Task):
         self.frame = torch.zeros(n, dtype=torch.long, device=dev)  # frames since reset_to: the task's own clock
         self.fail_rate = torch.full((self.lib.num_clips,), 0.5, device=dev)
         self.error = torch.zeros(n, device=dev)
-        self._scale = torch.as_tensor(spec.action_scale(), dtype=torch.float32, device=dev)
         self._ref: MotionState | None = None
 
     def _usable_clips(self) -> torch.Tensor:
@@ -213,7 +213,7 @@ class TrackTask(Task):
         obs = torch.cat(feats, dim=-1)
         out = {"policy": obs, "critic": obs}
         if self.cfg.offset_observation:
-            out["pd_offset"] = self.lib.dof_pos(self.clip, self.ref_time(1)) / self._scale
+            out["pd_offset"] = unscale_targets(self.lib.dof_pos(self.clip, self.ref_time(1)))
         return out
 
     def reward(self) -> dict[str, torch.Tensor]:
