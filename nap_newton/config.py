@@ -141,8 +141,11 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
             raise ConfigError(f"{path}: {kwargs[key]!r} is not one of: {valid}")
     try:
         return cls(**kwargs)
-    except TypeError as e:
-        raise ConfigError(f"{where or cls.__name__}: {e}") from e
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as e:  # a missing argument, or a __post_init__ check across fields
+        msg = str(e)
+        raise ConfigError(msg if where and msg.startswith(where) else f"{where or cls.__name__}: {msg}") from e
 
 
 def to_dict(obj: Any) -> Any:

@@ -75,8 +75,9 @@ def test_base_config_merges_and_names_errors(tmp_path):
 
 
 def test_unknown_task_lists_valid():
-    with pytest.raises(ConfigError, match=r"unknown task .sit.; valid tasks: distill, stand, track"):
-        get_task("sit")
+    valid = "distill, goal, reach, sit, stand, track, velocity"
+    with pytest.raises(ConfigError, match=rf"unknown task .sofa.; valid tasks: {valid}"):
+        get_task("sofa")
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
@@ -109,7 +110,7 @@ def test_scripts_have_help(script):
 
 def test_train_script_rejects_unknown_task_and_resume():
     r = _run("scripts/train.py", "--task", "fly")
-    assert r.returncode == 2 and "valid tasks: distill, stand, track" in r.stderr
+    assert r.returncode == 2 and "valid tasks: distill, goal, reach, sit, stand, track, velocity" in r.stderr
     r = _run("scripts/train.py", "--task", "stand", "--resume", "/no/such/run")
     assert r.returncode == 2 and "no checkpoint or run directory" in r.stderr
 

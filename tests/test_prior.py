@@ -227,3 +227,57 @@ def test_exported_sampler_matches_the_eager_one(tmp_path, schedule):
     for b in (1, 5):
         hist, noise = torch.randn(b, 4, TOKEN_DIM), torch.randn(b, 4, TOKEN_DIM).clamp(-1, 1)
         torch.testing.assert_close(loaded(hist, noise), sample_chunk(m, hist, noise, 5, schedule), rtol=0, atol=1e-5)
+
+
+def test_prediction_meter_compares_in_the_priors_own_frame(prior_setup):
+    """Predicted states equal to the simulated ones, canonicalised to the context's first frame the way the
+    dataset's tokens are (``canonical_states``), give zero error; a 0.1 m shift of the predicted root x gives a
+    root-position error of 0.1 / 3 (mean over x, y, z)."""
+    from nap_newton.eval.prior import PredictionMeter
+    from nap_newton.prior.tokens import STATE
+
+    env = _nap_env(prior_setup)
+    layer, fe = env.layer, env.frame_env
+    w = torch.zeros(3, TOKEN_DIM)
+    env.step(w)  # fills the 4-frame history
+    keys = ("root_pos", "root_rot", "root_lin_vel", "root_ang_vel", "dof_pos", "dof_vel")
+    context = {k: layer.hist[k].clone() for k in keys}
+    new: dict[str, list[torch.Tensor]] = {k: [] for k in keys}
+
+    def grab(frame_env, alive):
+        for k in keys:
+            new[k].append(getattr(frame_env.scene, k).clone())
+
+    env.frame_observers.append(grab)
+    meter = PredictionMeter(env)
+    meter.begin()
+    out = env.step(w)
+    assert not bool(out.done.any())
+    frames = RawFrames(*(torch.cat((context[k], torch.stack(new[k], 1)), 1) for k in keys))
+    truth = canonical_states(frames)[:, 4:]
+    layer.predicted[..., STATE] = truth
+    meter.end()
+    assert max(meter.summary().values()) < 1e-5
+    meter.begin()
+    meter.frames = [truth[:, i] for i in range(4)]  # the same chunk again, predicted 0.1 m off in x
+    layer.predicted[..., STATE] = truth
+    layer.predicted[..., 32] += 0.1
+    meter.end()
+    assert meter.summary()["root_pos"] == pytest.approx(0.1 / 3 / 2, abs=1e-5)  # averaged with the first chunk
+
+
+def test_eval_prior_writes_all_three_parts(prior_setup, tmp_path):
+    import json
+
+    from nap_newton.cli.eval_prior import main as eval_main
+
+    out = tmp_path / "prior_eval.json"
+    rc = eval_main([str(prior_setup["prior"]), "--latent", str(prior_setup["latent"]), "--episodes", "3",
+                    "--num-envs", "3", "--seconds", "1", "--chunk", "4", "--batches", "1,2", "--windows", "4",
+                    "--out", str(out), "--record", str(tmp_path / "roll.npz")])  # fmt: skip
+    assert rc == 0
+    r = json.loads(out.read_text())
+    assert len(r["x0_error"]["all"]) == 50 and set(r["x0_error"]) >= {"latent", "root_pos", "joint_vel"}
+    assert r["closed_loop"]["episodes"] == 3 and 0.0 <= r["closed_loop"]["stay_up_fraction"] <= 1.0
+    assert [row["batch"] for row in r["speed"]["rows"]] == [1, 2]
+    assert (tmp_path / "roll.npz").is_file()

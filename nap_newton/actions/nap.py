@@ -47,8 +47,14 @@ class NapLayer:
                 raise ValueError(f"action.{key}: the NaP layer needs a {key} checkpoint")
         self.cfg, self.chunk = cfg, cfg.chunk
         self.device = torch.device(device)
-        self.prior, self.stats = load_prior(latest_checkpoint(project_path(cfg.prior)), device)
-        self.decoder = load_latent_model(latest_checkpoint(project_path(cfg.latent)), device)
+        found = {}
+        for key, maker in (("prior", "scripts/train_prior.py"), ("latent", "scripts/train.py --task distill")):
+            try:
+                found[key] = latest_checkpoint(project_path(getattr(cfg, key)))
+            except FileNotFoundError as e:
+                raise FileNotFoundError(f"action.{key}: {e} (one is made by {maker})") from e
+        self.prior, self.stats = load_prior(found["prior"], device)
+        self.decoder = load_latent_model(found["latent"], device)
         if cfg.history + cfg.chunk > self.prior.cfg.max_frames:
             raise ValueError(
                 f"action: history {cfg.history} + chunk {cfg.chunk} exceed the prior's "

@@ -13,6 +13,7 @@ import time
 from nap_newton.cli.args import positive_float, positive_int
 from nap_newton.config import ConfigError
 from nap_newton.envs.registry import TASKS
+from nap_newton.paths import RUNS_DIR
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         run_dir = Path(args.run_dir) if args.run_dir else newest.parent
     else:
-        run_dir = Path(args.run_dir) if args.run_dir else R.RUNS_DIR / args.task / time.strftime("%Y-%m-%d_%H-%M-%S")
+        run_dir = Path(args.run_dir) if args.run_dir else RUNS_DIR / args.task / time.strftime("%Y-%m-%d_%H-%M-%S")
     rank, local_rank, world = R.distributed_rank()
     device = args.device
     if world > 1 and device.startswith("cuda"):
@@ -76,7 +77,11 @@ def main(argv: list[str] | None = None) -> int:
         + f") dir={run_dir}"
         + (f" rank={rank}/{world}" if world > 1 else "")
     )
-    vec = R.build_env(args.task, cfg, task_cfg, device)
+    try:
+        vec = R.build_env(args.task, cfg, task_cfg, device)
+    except (FileNotFoundError, C.CheckpointError) as e:  # e.g. the NaP layer's prior or latent model
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     runner = R.make_runner(vec, cfg, run_dir, device)
     if args.resume:
         try:

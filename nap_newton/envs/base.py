@@ -59,6 +59,7 @@ class FrameOutput:
     truncated: torch.Tensor
     reward_terms: dict[str, torch.Tensor]
     diverged: torch.Tensor  # the part of ``terminated`` that is the divergence guard's (rewards zeroed there)
+    completed: torch.Tensor  # the task was accomplished: the episode ends in a terminal state that is no failure
 
 
 class Task:
@@ -91,6 +92,11 @@ class Task:
 
     def terminated(self) -> torch.Tensor:
         """Task-specific failure on top of the falls the env checks. Default: none."""
+        return torch.zeros(self.env.num_envs, dtype=torch.bool, device=self.env.device)
+
+    def completed(self) -> torch.Tensor:
+        """Worlds whose task is accomplished this frame (a goal reached and held): the episode ends there as a
+        terminal state (no value bootstrap) that is not a failure. Default: none."""
         return torch.zeros(self.env.num_envs, dtype=torch.bool, device=self.env.device)
 
     def truncated(self) -> torch.Tensor:
@@ -254,10 +260,11 @@ class FrameEnv:
         terms = {k: torch.where(diverged, 0.0, v) for k, v in self.task.reward().items()}
         reward = torch.stack(list(terms.values())).sum(0) if terms else torch.zeros(self.num_envs, device=self.device)
         terminated = self.fallen() | self.task.terminated() | diverged
+        completed = self.task.completed() & ~terminated
         truncated = (self.frame_count >= self.max_episode_frames) | self.task.truncated()
         for hook in self.frame_hooks:
             hook(self)
-        return FrameOutput(reward, terminated, truncated, terms, diverged)
+        return FrameOutput(reward, terminated, truncated, terms, diverged, completed)
 
     def observations(self) -> dict[str, torch.Tensor]:
         return self.task.observations()

@@ -126,10 +126,11 @@ class ChunkedEnv:
             self._ep_return += live * out.reward
             for key, val in out.reward_terms.items():
                 self._ep_terms[key] += live * val
-            ended = alive & (out.terminated | out.truncated)
+            ended = alive & (out.terminated | out.truncated | out.completed)
             fell |= alive & out.terminated
             diverged |= alive & out.diverged
-            time_out |= alive & out.truncated & ~out.terminated
+            # a time-out is bootstrapped by PPO; a completed task is a terminal state like a fall, without failing
+            time_out |= alive & out.truncated & ~out.terminated & ~out.completed
             done |= ended
             end_frame = torch.where(ended, fe.frame_count, end_frame)
             self.layer.observe_frame(fe, alive)

@@ -7,20 +7,30 @@ from typing import Any
 
 from nap_newton.config import ConfigError, from_dict
 from nap_newton.envs.base import Task
+from nap_newton.envs.tasks.goal import GoalCfg, GoalTask
+from nap_newton.envs.tasks.reach import ReachCfg, ReachTask
+from nap_newton.envs.tasks.sit import SitCfg, SitTask
 from nap_newton.envs.tasks.stand import StandCfg, StandTask
 from nap_newton.envs.tasks.track import TrackCfg, TrackTask
+from nap_newton.envs.tasks.velocity import VelocityCfg, VelocityTask
 
 
 @dataclass(frozen=True)
 class TaskEntry:
     task_cls: type[Task]
     cfg_cls: type
+    config: str  # the default training config in rsl_configs/
 
 
 TASKS: dict[str, TaskEntry] = {
-    "stand": TaskEntry(StandTask, StandCfg),
-    "track": TaskEntry(TrackTask, TrackCfg),
-    "distill": TaskEntry(TrackTask, TrackCfg),  # tracking, trained by distillation (rsl_configs/distill.yaml)
+    "stand": TaskEntry(StandTask, StandCfg, "stand.yaml"),
+    "track": TaskEntry(TrackTask, TrackCfg, "track.yaml"),
+    "distill": TaskEntry(TrackTask, TrackCfg, "distill.yaml"),  # tracking, trained by distillation
+    # the NaP tasks (../shared/specs/nap_method.md); their configs share rsl_configs/nap_base.yaml
+    "goal": TaskEntry(GoalTask, GoalCfg, "nap_goal.yaml"),
+    "reach": TaskEntry(ReachTask, ReachCfg, "nap_reach.yaml"),
+    "velocity": TaskEntry(VelocityTask, VelocityCfg, "nap_velocity.yaml"),
+    "sit": TaskEntry(SitTask, SitCfg, "nap_sit.yaml"),
 }
 
 

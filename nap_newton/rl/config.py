@@ -51,6 +51,21 @@ class AlgorithmCfg:
     schedule: str = "adaptive"
     desired_kl: float = ranged(0.01, gt=0.0)
     normalize_advantage_per_mini_batch: bool = False
+    # nap_newton.rl.ppo:BoundPPO only: coef x the bound loss on the policy mean beyond +-action_bound (paper: 10, 1)
+    bound_loss_coef: float | None = ranged(None, ge=0.0)
+    action_bound: float | None = ranged(None, gt=0.0)
+    # Samples per mini-batch (paper: 4096). Set, it decides num_mini_batches = num_envs x num_steps_per_env / it,
+    # so the mini-batch stays the same size whatever --num-envs is; it must divide that product (a smaller
+    # product is one mini-batch).
+    mini_batch_size: int | None = ranged(None, ge=1)
+
+    def __post_init__(self) -> None:
+        bound = self.bound_loss_coef is not None or self.action_bound is not None
+        if bound and not self.class_name.endswith("BoundPPO"):
+            raise ValueError(
+                f"algorithm: bound_loss_coef/action_bound need class_name nap_newton.rl.ppo:BoundPPO, "
+                f"not {self.class_name}"
+            )
 
 
 @dataclass

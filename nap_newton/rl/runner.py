@@ -30,8 +30,7 @@ _SCENE_KEYS_SET_ELSEWHERE = {"num_envs": "the top-level 'num_envs' (or --num-env
 
 
 def default_config_path(task: str) -> Path:
-    get_task(task)
-    return CONFIG_DIR / f"{task}.yaml"
+    return CONFIG_DIR / get_task(task).config
 
 
 def load_train_cfg(task: str, path: str | Path | None = None) -> tuple[TrainCfg, Any]:
@@ -65,6 +64,25 @@ def build_env(task: str, cfg: TrainCfg, task_cfg: Any, device: str) -> RslRlVecE
     )
 
 
+def algorithm_dict(cfg: TrainCfg) -> dict[str, Any]:
+    """``cfg.algorithm`` as the algorithm class takes it: our keys resolved (``mini_batch_size`` into
+    ``num_mini_batches``) and the bound-loss keys only where they are set."""
+    d = to_dict(cfg.algorithm)
+    size = d.pop("mini_batch_size")
+    if size is not None:
+        batch = cfg.num_envs * cfg.runner.num_steps_per_env
+        if batch > size and batch % size:
+            raise ConfigError(
+                f"algorithm.mini_batch_size {size} must divide num_envs x runner.num_steps_per_env = "
+                f"{cfg.num_envs} x {cfg.runner.num_steps_per_env} = {batch}"
+            )
+        d["num_mini_batches"] = max(batch // size, 1)  # a smaller batch (a CPU run) is one mini-batch
+    for key in ("bound_loss_coef", "action_bound"):
+        if d[key] is None:
+            del d[key]
+    return d
+
+
 def rsl_dict(cfg: TrainCfg) -> dict[str, Any]:
     """The dict OnPolicyRunner expects (rsl-rl 5.5 layout): PPO with actor and critic, or, with a ``distill``
     section, LatentDistillation with the latent student and the tracker's actor as the teacher."""
@@ -82,7 +100,7 @@ def rsl_dict(cfg: TrainCfg) -> dict[str, Any]:
         d["student"] = {"class_name": "nap_newton.rl.distill:LatentStudent", "model": to_dict(dc.model_cfg())}
         d["teacher"] = {**to_dict(cfg.actor), "class_name": "nap_newton.rl.distill:OffsetTeacher"}
     else:
-        d["algorithm"] = to_dict(cfg.algorithm)
+        d["algorithm"] = algorithm_dict(cfg)
         d["actor"] = to_dict(cfg.actor)
         d["critic"] = to_dict(cfg.critic)
         if d["critic"].get("distribution_cfg") is None:

@@ -8,24 +8,21 @@ Observation groups: ``policy`` and ``critic`` both get the 358-d proprioception.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
 
 from nap_newton.config import ranged
 from nap_newton.envs.base import Task
-from nap_newton.geometry.rotations import euler_xyz_to_quat, quat_mul, quat_rotate, yaw_quat
+from nap_newton.envs.tasks.common import StartCfg, standing_start
+from nap_newton.geometry.rotations import quat_rotate
 from nap_newton.humanoid import spec
-from nap_newton.humanoid.features import humanoid_fk, lowest_points
 
 CHEST = spec.BODY_NAMES.index("Chest")
 
 
 @dataclass
-class StandCfg:
-    pose_noise: float = ranged(0.05, ge=0.0)  # std of the initial hinge angles (rad), clipped at 2 std
-    tilt_noise: float = ranged(0.02, ge=0.0)  # std of the initial root roll/pitch (rad)
+class StandCfg(StartCfg):
     push_interval_s: tuple[float, float] = ranged((2.0, 4.0), gt=0.0)
     push_velocity: float = ranged(0.5, ge=0.0)  # max horizontal root velocity change per push (m/s)
     target_height: float = ranged(0.92, gt=0.0)
@@ -52,21 +49,8 @@ class StandTask(Task):
         return (torch.empty(count, device=self.env.device).uniform_(lo, hi) / dt).long()
 
     def reset(self, env_ids: torch.Tensor) -> None:
-        n, dev = len(env_ids), self.env.device
-        dof = (torch.randn(n, spec.NUM_DOFS, device=dev) * self.cfg.pose_noise).clamp(
-            -2 * self.cfg.pose_noise, 2 * self.cfg.pose_noise
-        )
-        tilt = torch.randn(n, 2, device=dev) * self.cfg.tilt_noise
-        zero = torch.zeros(n, device=dev)
-        yaw = yaw_quat(torch.empty(n, device=dev).uniform_(-math.pi, math.pi))
-        rot = quat_mul(yaw, euler_xyz_to_quat(torch.stack((tilt[:, 0], tilt[:, 1], zero), -1)))  # roll, pitch
-        # Drop height: lowest geom point 5 mm above the ground (the terrain tile's platform, or the plane).
-        spawn = self.env.spawn_points(env_ids)
-        pos, brot = humanoid_fk(torch.zeros(n, 3, device=dev), rot, dof)
-        root = spawn.clone()
-        root[:, 2] = spawn[:, 2] + 0.005 - lowest_points(pos, brot).min(dim=1).values
-        self.scene.reset(env_ids, root, rot, dof)
-        self._next_push[env_ids] = self._push_frames(n)
+        standing_start(self, env_ids, self.cfg)
+        self._next_push[env_ids] = self._push_frames(len(env_ids))
 
     def pre_frame(self) -> None:
         if self.cfg.push_velocity <= 0:

@@ -1,0 +1,126 @@
+"""``goal``: far goal reaching (paper Eq. 3-6; constants in ../shared/specs/nap_method.md).
+
+A pelvis goal is drawn at reset: at a distance in ``goal_distance`` and a bearing within ``goal_angle_deg`` of
+the initial heading (training: anywhere within 6 m; the paper's evaluation: 5 m within +-45 deg), at a height in
+``goal_height``. Per frame, with d the pelvis-goal distance (3-D):
+
+    R = (1 - l1 - l2) exp(-a1 d) + l1 R_ori + l2 R_stab
+    R_ori  = 1 if d <= 0.3 m else exp(a2 (d_fwd . d_goal - 1))       (horizontal unit vectors)
+    R_stab = -b (c1 v [v > v_th] + c2 w [w > w_th]),  b = b1 (d < 1.2 m), b2 (d < 6 m), else 0
+
+v and w are the pelvis' linear and angular speeds. Success: d <= 0.3 m for 0.5 s; that frame adds the sparse
+reward (100) and ends the episode as accomplished. Observation: proprioception, then the goal relative to the
+pelvis in the heading frame (3).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from nap_newton.config import ranged
+from nap_newton.envs.tasks.common import (
+    ControlTask,
+    HoldTimer,
+    StartCfg,
+    heading,
+    hold_frames,
+    standing_start,
+    to_heading_frame,
+    unit_xy,
+)
+from nap_newton.geometry.rotations import heading_angle
+
+
+@dataclass
+class GoalCfg(StartCfg):
+    goal_distance: tuple[float, float] = ranged((0.0, 6.0), ge=0.0)  # from the start, uniform
+    goal_angle_deg: float = ranged(180.0, ge=0.0, le=180.0)  # bearing within +- this of the initial heading
+    goal_height: tuple[float, float] = ranged((0.9, 0.92), ge=0.0)
+    success_radius: float = ranged(0.3, gt=0.0)
+    hold_s: float = ranged(0.5, gt=0.0)
+    alpha1: float = ranged(2.0, ge=0.0)  # 4.0 on uneven terrain
+    alpha2: float = ranged(2.0, ge=0.0)
+    lambda1: float = ranged(0.05, ge=0.0, le=1.0)  # orientation weight (0.35 uneven)
+    lambda2: float = ranged(0.35, ge=0.0, le=1.0)  # stability weight
+    c1: float = ranged(0.05, ge=0.0)
+    c2: float = ranged(0.15, ge=0.0)
+    beta1: float = ranged(2.0, ge=0.0)
+    beta2: float = ranged(1.0, ge=0.0)
+    near_radius: float = ranged(1.2, gt=0.0)  # beta1 inside, beta2 outside
+    far_radius: float = ranged(6.0, gt=0.0)  # no stability penalty beyond
+    v_threshold: float = ranged(0.6, ge=0.0)
+    w_threshold: float = ranged(0.5, ge=0.0)
+    sparse_reward: float = ranged(100.0, ge=0.0)
+    height_map: bool = False  # add the terrain height map (1024) as observation group "height_map"
+
+    def __post_init__(self) -> None:
+        if self.lambda1 + self.lambda2 > 1.0:
+            raise ValueError(f"task: lambda1 + lambda2 must be <= 1, got {self.lambda1} + {self.lambda2}")
+        for key in ("goal_distance", "goal_height"):
+            lo, hi = getattr(self, key)
+            if lo > hi:
+                raise ValueError(f"task.{key}: the low end {lo} exceeds the high end {hi}")
+
+
+class GoalTask(ControlTask):
+    cfg: GoalCfg
+
+    def __init__(self, cfg: GoalCfg, env) -> None:
+        super().__init__(cfg, env)
+        n, dev = env.num_envs, env.device
+        self.goal = torch.zeros(n, 3, device=dev)
+        self.hold = HoldTimer(n, hold_frames(cfg.hold_s, env.frame_dt), dev)
+        self.reached = torch.zeros(n, dtype=torch.bool, device=dev)  # held long enough this frame
+        self.done = torch.zeros(n, dtype=torch.bool, device=dev)  # succeeded this episode
+
+    def reset(self, env_ids: torch.Tensor) -> None:
+        standing_start(self, env_ids, self.cfg)
+        n, dev, c = len(env_ids), self.env.device, self.cfg
+        start = self.scene.root_pos[env_ids]
+        dist = torch.empty(n, device=dev).uniform_(*c.goal_distance)
+        half = math.radians(c.goal_angle_deg)
+        bearing = heading_angle(self.scene.root_rot[env_ids]) + torch.empty(n, device=dev).uniform_(-half, half)
+        self.goal[env_ids, :2] = start[:, :2] + dist[:, None] * unit_xy(bearing)
+        ground = self.env.ground_height(self.goal[env_ids, :2])
+        self.goal[env_ids, 2] = ground + torch.empty(n, device=dev).uniform_(*c.goal_height)
+        self.hold.reset(env_ids)
+        self.reached[env_ids] = False
+        self.done[env_ids] = False
+
+    def task_obs(self) -> torch.Tensor:
+        s = self.scene
+        return to_heading_frame(self.goal - s.root_pos, s.root_rot)
+
+    def reward(self) -> dict[str, torch.Tensor]:
+        s, c = self.scene, self.cfg
+        offset = self.goal - s.root_pos
+        d = offset.norm(dim=-1)
+        to_goal = offset[:, :2] / offset[:, :2].norm(dim=-1, keepdim=True).clamp_min(1e-6)
+        facing = (heading(s.root_rot) * to_goal).sum(-1)
+        ori = torch.where(d <= c.success_radius, 1.0, torch.exp(c.alpha2 * (facing - 1.0)))
+        v, w = s.root_lin_vel.norm(dim=-1), s.root_ang_vel.norm(dim=-1)
+        motion = c.c1 * torch.where(v > c.v_threshold, v, 0.0) + c.c2 * torch.where(w > c.w_threshold, w, 0.0)
+        beta = torch.where(d < c.near_radius, c.beta1, torch.where(d < c.far_radius, c.beta2, 0.0))
+        self.reached = self.hold.update(d <= c.success_radius)
+        self.done |= self.reached
+        return {
+            "location": (1.0 - c.lambda1 - c.lambda2) * torch.exp(-c.alpha1 * d),
+            "orientation": c.lambda1 * ori,
+            "stability": -c.lambda2 * beta * motion,
+            "success": c.sparse_reward * self.reached.float(),
+        }
+
+    def completed(self) -> torch.Tensor:
+        return self.reached
+
+    def success(self, env_ids: torch.Tensor, failed: torch.Tensor) -> torch.Tensor:
+        return self.done[env_ids]
+
+    def metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
+        return {"goal_distance": (self.goal[env_ids] - self.scene.root_pos[env_ids]).norm(dim=-1)}
+
+    def markers(self) -> dict[str, torch.Tensor]:
+        return {"goal": self.goal}

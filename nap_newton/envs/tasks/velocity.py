@@ -1,0 +1,85 @@
+"""``velocity``: velocity control (paper Eq. 7; constants in ../shared/specs/nap_method.md).
+
+Each episode draws a target horizontal velocity: a speed uniform in [0, ``max_speed``] and a direction uniform
+over the circle (d_target; also the heading to hold at speed 0). Per frame, with v the pelvis velocity on the
+ground plane and d_fwd the facing direction,
+
+    e = 1 - (d_fwd . d_target + 1) / 2,   lambda = e / (e + 0.05)
+    R = (1 - lambda) exp(-a3 |v_target - v|^2) + lambda (d_fwd . d_target + 1) / 2
+
+Evaluation: 200-frame episodes, velocity error = mean |v_target - v| over the frames after a 90-frame transition,
+success = no fall. Observation: proprioception, then v_target and d_target in the heading frame (4).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from nap_newton.config import ranged
+from nap_newton.envs.tasks.common import ControlTask, StartCfg, heading, standing_start, to_heading_frame, unit_xy
+
+
+@dataclass
+class VelocityCfg(StartCfg):
+    max_speed: float = ranged(3.0, ge=0.0)
+    alpha3: float = ranged(0.25, ge=0.0)
+    heading_eps: float = ranged(0.05, gt=0.0)  # lambda = e / (e + heading_eps)
+    transition_frames: int = ranged(90, ge=0)  # frames left out of the velocity error
+    height_map: bool = False
+
+
+class VelocityTask(ControlTask):
+    cfg: VelocityCfg
+
+    def __init__(self, cfg: VelocityCfg, env) -> None:
+        super().__init__(cfg, env)
+        n, dev = env.num_envs, env.device
+        self.direction = torch.zeros(n, 2, device=dev)
+        self.speed = torch.zeros(n, device=dev)
+        self.err_sum = torch.zeros(n, device=dev)
+        self.err_frames = torch.zeros(n, dtype=torch.long, device=dev)
+
+    @property
+    def target_velocity(self) -> torch.Tensor:
+        return self.speed[:, None] * self.direction
+
+    def reset(self, env_ids: torch.Tensor) -> None:
+        standing_start(self, env_ids, self.cfg)
+        n, dev = len(env_ids), self.env.device
+        self.direction[env_ids] = unit_xy(torch.empty(n, device=dev).uniform_(-math.pi, math.pi))
+        self.speed[env_ids] = torch.empty(n, device=dev).uniform_(0.0, self.cfg.max_speed)
+        self.err_sum[env_ids] = 0.0
+        self.err_frames[env_ids] = 0
+
+    def task_obs(self) -> torch.Tensor:
+        rot = self.scene.root_rot
+        return torch.cat((to_heading_frame(self.target_velocity, rot), to_heading_frame(self.direction, rot)), -1)
+
+    def reward(self) -> dict[str, torch.Tensor]:
+        s, c = self.scene, self.cfg
+        gap = self.target_velocity - s.root_lin_vel[:, :2]
+        align = ((heading(s.root_rot) * self.direction).sum(-1) + 1.0) / 2.0
+        e = 1.0 - align
+        lam = e / (e + c.heading_eps)
+        after = self.env.frame_count > c.transition_frames  # frame_count is 1 after the first frame
+        self.err_sum += torch.where(after, gap.norm(dim=-1), 0.0)
+        self.err_frames += after.long()
+        return {
+            "velocity": (1.0 - lam) * torch.exp(-c.alpha3 * gap.square().sum(-1)),
+            "heading": lam * align,
+        }
+
+    def metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
+        frames = self.err_frames[env_ids]
+        err = torch.where(frames > 0, self.err_sum[env_ids] / frames.clamp_min(1), float("nan"))
+        return {"velocity_error": err, "target_speed": self.speed[env_ids]}
+
+    def markers(self) -> dict[str, torch.Tensor]:
+        """A point 1 m ahead of the pelvis along the target velocity (scaled by speed / max speed)."""
+        s = self.scene
+        p = s.root_pos.clone()
+        p[:, :2] += self.target_velocity / max(self.cfg.max_speed, 1e-6)
+        return {"velocity_target": p}

@@ -1,0 +1,152 @@
+"""Evaluation of the diffusion prior (scripts/eval_prior.py): what it predicts, what it does in closed loop, and
+how fast it is. The closed-loop parts run the prior through the NaP layer (``actions/nap.py``) on flat ground,
+with Gaussian noise (clamped to +-1, as in training) in place of a policy.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import torch
+
+from nap_newton.envs.base import FrameEnv
+from nap_newton.envs.chunked import ChunkedEnv
+from nap_newton.humanoid.features import canonical_frame, compact_state
+from nap_newton.prior.dataset import LatentDataset
+from nap_newton.prior.diffusion import CausalDenoiser, sample_chunk
+from nap_newton.prior.tokens import GROUPS, STATE, TOKEN_DIM, TokenStats
+
+
+@torch.no_grad()
+def x0_errors(
+    model: CausalDenoiser, stats: TokenStats, data: LatentDataset, windows: int = 256, seed: int = 0
+) -> dict[str, list[float]]:
+    """Validation x0 error at every noise level, per feature group: each of up to ``windows`` validation
+    windows is noised to level k on every frame (clamped noise, as in training) and denoised in one call; the
+    error is the mean squared error of the normalised prediction. Returns group -> [error at level 0..K-1]."""
+    starts = data.val.starts if len(data.val.starts) else data.train.starts
+    g = torch.Generator(device="cpu").manual_seed(seed)
+    pick = starts[torch.randperm(len(starts), generator=g)[:windows].to(starts.device)]
+    x0 = stats.normalise(data.raw(pick))
+    out: dict[str, list[float]] = {name: [] for name in ("all", *GROUPS)}
+    for level in range(model.cfg.steps):
+        k = torch.full(x0.shape[:2], level, dtype=torch.long, device=x0.device)
+        eps = torch.randn(x0.shape, generator=g).to(x0.device).clamp(-1.0, 1.0)
+        ab = model.schedule.alpha_bar(k)[..., None]
+        err = (model(ab.sqrt() * x0 + (1 - ab).sqrt() * eps, k) - x0) ** 2
+        out["all"].append(float(err.mean()))
+        for name, sl in GROUPS.items():
+            out[name].append(float(err[..., sl].mean()))
+    return out
+
+
+class PredictionMeter:
+    """The prior's predicted states for each chunk against the states the simulator then produced, both in the
+    canonical frame of the chunk's first context frame. Only worlds whose chunk came from the prior (enough
+    history) and that lived through the whole chunk count. Errors are in physical units (de-normalised)."""
+
+    def __init__(self, env: ChunkedEnv) -> None:
+        self.env, self.layer = env, env.layer
+        self.frames: list[torch.Tensor] = []
+        self.sums: dict[str, float] = {}
+        self.count = 0
+        env.frame_observers.append(self._observe)
+
+    def close(self) -> None:
+        self.env.frame_observers.remove(self._observe)
+
+    def begin(self) -> None:
+        """Call before ``env.step``: remembers each world's canonical frame and whether the prior will act."""
+        layer = self.layer
+        h = layer.cfg.history
+        have = layer.count.clamp(max=h)
+        first = (h - have).clamp(max=h - 1)
+        idx = torch.arange(len(have), device=have.device)
+        self.origin, self.to_canon = canonical_frame(
+            layer.hist["root_pos"][idx, first], layer.hist["root_rot"][idx, first]
+        )
+        self.from_prior = have >= layer.cfg.min_history
+        self.frames = []
+
+    def _observe(self, fe: FrameEnv, alive: torch.Tensor) -> None:
+        s = fe.scene
+        state = compact_state(s.root_pos, s.root_rot, s.root_lin_vel, s.root_ang_vel, s.dof_pos, s.dof_vel,
+                              self.origin, self.to_canon)  # fmt: skip
+        self.frames.append(torch.where(alive[:, None], state, float("nan")))
+
+    def end(self) -> None:
+        """Call after ``env.step`` (or before the next ``begin``): compare the chunk's predicted and simulated
+        states. A world that ended inside the chunk has NaN frames after its end and is left out; one that ended
+        on the chunk's last frame was observed before its reset and counts."""
+        pred = self.layer.predicted_states()
+        if pred is None or len(self.frames) < pred.shape[1]:
+            return
+        sim = torch.stack(self.frames[: pred.shape[1]], dim=1)
+        self.frames = []
+        use = self.from_prior & torch.isfinite(sim).flatten(1).all(1)
+        if not bool(use.any()):
+            return
+        diff = (pred[use] - sim[use]).abs()
+        n = int(use.sum())
+        for name, sl in GROUPS.items():
+            if name == "latent":
+                continue
+            part = slice(sl.start - STATE.start, sl.stop - STATE.start)
+            self.sums[name] = self.sums.get(name, 0.0) + float(diff[..., part].mean()) * n
+        self.count += n
+
+    def summary(self) -> dict[str, float]:
+        """Mean absolute error per state group (m, m/s, rad/s; 6-D rotation components are unitless)."""
+        return {k: v / self.count for k, v in self.sums.items()} if self.count else {}
+
+
+def gaussian_noise_policy(env: ChunkedEnv, seed: int = 0):
+    """N(0, I) clamped to +-1 per chunk: the prior's own sampling, what NaP's policy replaces."""
+    gen = torch.Generator(device=env.device).manual_seed(seed)
+
+    def policy(obs):
+        return torch.randn(env.num_envs, env.num_actions, generator=gen, device=env.device).clamp(-1.0, 1.0)
+
+    return policy
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+@torch.no_grad()
+def chunk_latency_ms(
+    model: CausalDenoiser, batch: int, chunk: int, history: int, ddim_steps: int, schedule: str, repeats: int = 20
+) -> float:
+    """Median wall time (ms) of one chunk (DDIM from noise, given ``history`` frames) at ``batch`` worlds, after
+    a warm-up; CUDA is synchronised around each call."""
+    dev = next(model.parameters()).device
+    hist = torch.randn(batch, history, TOKEN_DIM, device=dev)
+    noise = torch.randn(batch, chunk, TOKEN_DIM, device=dev).clamp(-1, 1)
+    for _ in range(3):
+        sample_chunk(model, hist, noise, ddim_steps, schedule)
+    times = []
+    for _ in range(repeats):
+        _sync(dev)
+        t0 = time.perf_counter()
+        sample_chunk(model, hist, noise, ddim_steps, schedule)
+        _sync(dev)
+        times.append((time.perf_counter() - t0) * 1000.0)
+    return statistics.median(times)
+
+
+@torch.inference_mode()
+def loop_frames_per_s(env: ChunkedEnv, policy, chunks: int = 10) -> float:
+    """Simulated frames per wall-clock second of the whole loop (policy, prior, decoder, physics) over
+    ``chunks`` MDP steps of all worlds, after two warm-up steps; frames of every world count."""
+    obs = env.observations()
+    for _ in range(2):
+        obs = env.step(policy(obs)).observations
+    _sync(env.device)
+    t0 = time.perf_counter()
+    for _ in range(chunks):
+        obs = env.step(policy(obs)).observations
+    _sync(env.device)
+    return env.num_envs * env.chunk * chunks / (time.perf_counter() - t0)

@@ -1,0 +1,256 @@
+"""The four NaP tasks: rewards worked out by hand from the paper's equations (constants in
+../shared/specs/nap_method.md), success rules firing on exactly the frame the spec says, the sofa's placement and
+collision. States are set directly (``scene.reset`` with chosen poses and velocities), no physics needed except
+where a test says so."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from nap_newton.envs.base import EnvCfg, FrameEnv
+from nap_newton.envs.registry import get_task
+from nap_newton.envs.tasks.common import hold_frames
+from nap_newton.geometry.rotations import yaw_quat
+from nap_newton.humanoid import spec
+from nap_newton.sim.scene import SceneCfg
+
+N = 4
+
+
+def frame_env(task: str, **task_kw) -> FrameEnv:
+    entry = get_task(task)
+    cfg = EnvCfg(scene=SceneCfg(num_envs=N, device="cpu", use_graph=False, nconmax=160))
+    return FrameEnv(cfg, entry.task_cls, entry.cfg_cls(**task_kw))
+
+
+@pytest.fixture(scope="module")
+def goal_env():
+    return frame_env("goal")
+
+
+def place(fe: FrameEnv, yaw: list[float], lin_vel=None, ang_vel=None, height: float = 1.0) -> None:
+    """Every world's pelvis at (0, 0, height) facing ``yaw``, zero pose, the given root velocities."""
+    ids = torch.arange(N)
+    root = torch.tensor([[0.0, 0.0, height]]).repeat(N, 1)
+    rot = yaw_quat(torch.tensor(yaw))
+    fe.scene.reset(ids, root, rot, torch.zeros(N, spec.NUM_DOFS), lin_vel, ang_vel)
+
+
+def test_hold_lengths_in_frames():
+    assert hold_frames(0.5, 1 / 30) == 15  # far goal, sofa
+    assert hold_frames(0.2, 1 / 30) == 6  # hand reaching
+
+
+def test_goal_reward_terms_by_hand(goal_env):
+    fe, task = goal_env, goal_env.task
+    yaw = [0.3, 0.0, math.pi / 2, 0.0]
+    lin = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    ang = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.4], [0.0, 0.0, 2.0]])
+    place(fe, yaw, lin, ang)
+    task.hold.reset(torch.arange(N))
+    task.goal[:] = torch.tensor(
+        [
+            [0.0, 0.0, 1.0],  # at the pelvis
+            [2.0, 0.0, 1.0],  # 2 m straight ahead
+            [0.0, -2.0, 1.0],  # 2 m behind (facing +y)
+            [0.0, 1.0, 1.0],  # 1 m to the left, spinning at 2 rad/s
+        ]
+    )
+    r = task.reward()
+    # location (1 - 0.05 - 0.35) exp(-2 d); orientation 0.05 x (1 within 0.3 m, else exp(2 (cos - 1)));
+    # stability -0.35 beta (0.05 v [v > 0.6] + 0.15 w [w > 0.5]), beta 2 inside 1.2 m, 1 inside 6 m
+    expected_loc = [0.6, 0.6 * math.exp(-4.0), 0.6 * math.exp(-4.0), 0.6 * math.exp(-2.0)]
+    expected_ori = [0.05, 0.05, 0.05 * math.exp(-4.0), 0.05 * math.exp(-2.0)]
+    expected_stab = [0.0, 0.0, -0.35 * 1.0 * 0.05 * 1.0, -0.35 * 2.0 * 0.15 * 2.0]
+    assert r["location"].tolist() == pytest.approx(expected_loc, abs=1e-6)
+    assert r["orientation"].tolist() == pytest.approx(expected_ori, abs=1e-6)
+    assert r["stability"].tolist() == pytest.approx(expected_stab, abs=1e-6)
+    assert r["success"].tolist() == [0.0] * N
+    assert [round(v, 6) for v in expected_stab] == [0.0, 0.0, -0.0175, -0.21]
+
+
+def test_goal_success_fires_on_the_fifteenth_frame_held(goal_env):
+    fe, task = goal_env, goal_env.task
+    place(fe, [0.0] * N)
+    task.hold.reset(torch.arange(N))
+    task.done[:] = False
+    task.goal[:] = torch.tensor([[0.0, 0.0, 1.0], [0.29, 0.0, 1.0], [0.31, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    fired = []
+    for frame in range(1, 17):
+        if frame == 8:  # world 3 steps out of the goal for one frame: its 0.5 s start again
+            task.goal[3, 0] = 1.0
+        elif frame == 9:
+            task.goal[3, 0] = 0.0
+        r = task.reward()
+        fired.append((r["success"] / 100.0).tolist())
+        if frame == 15:
+            assert task.completed().tolist() == [True, True, False, False]
+    assert [f[0] for f in fired].index(1.0) == 14  # the 15th frame (0.5 s at 30 Hz)
+    assert sum(f[0] for f in fired) == 1.0  # once
+    assert [f[1] for f in fired] == [f[0] for f in fired]  # 0.29 m is inside 0.3 m
+    assert sum(f[2] for f in fired) == 0.0  # 0.31 m never
+    assert sum(f[3] for f in fired) == 0.0  # broken at frame 8: would fire at frame 23
+    assert task.success(torch.arange(N), torch.zeros(N, dtype=torch.bool)).tolist() == [True, True, False, False]
+
+
+def test_goal_sampling_follows_the_config():
+    fe = frame_env("goal", goal_distance=(5.0, 5.0), goal_angle_deg=45.0)
+    task = fe.task
+    for _ in range(3):
+        fe.reset(torch.arange(N))
+        offset = task.goal[:, :2] - fe.scene.root_pos[:, :2]
+        assert offset.norm(dim=-1).tolist() == pytest.approx([5.0] * N, abs=1e-5)
+        facing = task.task_obs()  # goal in the heading frame: x forward
+        bearing = torch.atan2(facing[:, 1], facing[:, 0])
+        assert bool((bearing.abs() <= math.radians(45.0) + 1e-4).all())
+        assert bool(((task.goal[:, 2] >= 0.9) & (task.goal[:, 2] <= 0.92)).all())
+
+
+def test_reach_reward_and_hold():
+    fe = frame_env("reach", one_target=True)
+    task = fe.task
+    place(fe, [0.0] * N)
+    task.hold.reset(torch.arange(N))
+    task.hits[:] = 0
+    hand = fe.scene.body_pos[:, spec.BODY_NAMES.index("R_Hand")].clone()
+    task.target[:] = hand + torch.tensor([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.3, 0.0], [0.0, 0.0, 0.31]])
+    r = task.reward()
+    assert r["location"].tolist() == pytest.approx([1.0, math.exp(-1.0), math.exp(-0.6), math.exp(-0.62)], abs=1e-5)
+    fired = [r["success"].tolist()]
+    for _ in range(6):
+        fired.append(task.reward()["success"].tolist())
+    # 0.2 s = 6 frames: worlds 0 and 2 (0.3 m is inside) fire on the 6th frame, once; 0.31 m and 0.5 m never
+    assert [f[0] for f in fired] == [0, 0, 0, 0, 0, 100.0, 0]
+    assert [f[2] for f in fired] == [f[0] for f in fired]
+    assert sum(f[1] + f[3] for f in fired) == 0.0
+    assert task.success(torch.arange(N), torch.zeros(N, dtype=torch.bool)).tolist() == [True, False, True, False]
+
+
+def test_reach_targets_are_replaced_when_reached_or_out_of_time():
+    fe = frame_env("reach", target_interval_s=(0.1, 0.1))  # 3 frames
+    task = fe.task
+    fe.reset(torch.arange(N))
+    first = task.target.clone()
+    task.reached[:] = torch.tensor([True, False, False, False])
+    fe.frame_count[:] = torch.tensor([1, 1, 3, 2])  # world 2's time is up
+    task.pre_frame()
+    moved = (task.target - first).norm(dim=-1) > 0
+    assert moved.tolist() == [True, False, True, False]
+    assert task.misses.tolist() == [0, 0, 1, 0]
+    rel = task.target[:, :2] - fe.scene.root_pos[:, :2]
+    assert bool((rel.norm(dim=-1) <= 1.0 + 1e-6).all())
+    assert bool(((task.target[:, 2] >= 0.4) & (task.target[:, 2] <= 2.0)).all())
+
+
+def test_velocity_reward_by_hand():
+    fe = frame_env("velocity")
+    task = fe.task
+    lin = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [2.0, 0.0, 0.5], [0.0, 0.0, 0.0]])
+    place(fe, [0.0, 0.0, 0.0, math.pi], lin)
+    task.direction[:] = torch.tensor([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0], [1.0, 0.0]])
+    task.speed[:] = torch.tensor([2.0, 1.0, 2.0, 0.0])
+    r = task.reward()
+    total = (r["velocity"] + r["heading"]).tolist()
+    # world 0: aligned (e = 0, lambda = 0), |gap| = 1: exp(-0.25)
+    # world 1: target heading at 90 deg: align 0.5, e 0.5, lambda 0.5 / 0.55; |gap| = 1
+    lam = 0.5 / 0.55
+    # world 2: aligned, the vertical velocity does not count: gap 0 -> 1
+    # world 3: facing away (align 0, e 1, lambda 1 / 1.05), target speed 0, at rest: (1 - lambda) x 1 + 0
+    lam3 = 1.0 / 1.05
+    expected = [math.exp(-0.25), (1 - lam) * math.exp(-0.25) + lam * 0.5, 1.0, 1.0 - lam3]
+    assert total == pytest.approx(expected, abs=1e-5)
+    assert [round(v, 5) for v in expected] == [0.7788, 0.52535, 1.0, 0.04762]
+
+
+def test_velocity_error_counts_only_after_the_transition():
+    fe = frame_env("velocity", transition_frames=2)
+    task = fe.task
+    place(fe, [0.0] * N, torch.tensor([[1.0, 0.0, 0.0]] * N))
+    task.direction[:] = torch.tensor([[1.0, 0.0]] * N)
+    task.speed[:] = torch.tensor([2.0, 1.0, 0.0, 3.0])
+    task.err_sum[:] = 0.0
+    task.err_frames[:] = 0
+    for frame in range(1, 6):  # frames 1..5; 3, 4 and 5 count
+        fe.frame_count[:] = frame
+        if frame <= 2:
+            task.speed[0] = 10.0  # the transition's error is left out
+        else:
+            task.speed[0] = 2.0
+        task.reward()
+    m = task.metrics(torch.arange(N))
+    assert m["velocity_error"].tolist() == pytest.approx([1.0, 0.0, 1.0, 2.0], abs=1e-6)
+
+
+def test_sofa_placement_reward_and_success_region():
+    fe = frame_env("sit")
+    task = fe.task
+    for _ in range(3):
+        fe.reset(torch.arange(N))
+        obs = task.task_obs()
+        # the seat centre in the heading frame: straight behind, 0.95-1.05 m (to within what the start's
+        # 0.02 rad tilt noise does to the heading)
+        sofa = obs[:, 3:6]
+        assert bool(((sofa[:, 0] <= -0.95 + 5e-3) & (sofa[:, 0] >= -1.05 - 5e-3)).all())
+        assert sofa[:, 1].abs().max().item() < 5e-3
+        facing = obs[:, 6:8]  # the sofa's front in the heading frame: within +-30 deg of forward
+        assert bool((torch.atan2(facing[:, 1], facing[:, 0]).abs() <= math.radians(30.0) + 1e-4).all())
+    target = task.target[0]
+    assert target[:2].tolist() == pytest.approx([-0.05, 0.0])
+    ids = torch.arange(N)
+    root = target.expand(N, 3) + torch.tensor([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.14, 0.0, 0.05], [0.16, 0.0, 0.0]])
+    fe.scene.reset(ids, root, yaw_quat(torch.zeros(N)), torch.zeros(N, spec.NUM_DOFS))
+    task.hold.reset(ids)
+    task.done[:] = False
+    r = task.reward()["location"].tolist()
+    assert r == pytest.approx([1.0, math.exp(-1.5), math.exp(-15 * math.hypot(0.14, 0.05)), math.exp(-2.4)], abs=1e-5)
+    for _ in range(14):
+        task.reward()
+    assert task.success(ids, torch.zeros(N, dtype=torch.bool)).tolist() == [True, True, True, False]
+
+
+def test_sofa_is_solid_in_every_world():
+    """A character dropped 0.3 m above the seat comes to rest on it, in every world."""
+    fe = frame_env("sit")
+    ids = torch.arange(N)
+    root = torch.tensor([[0.0, 0.0, 0.42 + spec.PELVIS_HEIGHT + 0.3]]).repeat(N, 1)
+    fe.scene.reset(ids, root, yaw_quat(torch.zeros(N)), torch.zeros(N, spec.NUM_DOFS))
+    for _ in range(30):
+        fe.scene.pd_targets.zero_()
+        fe.scene.step()
+    from nap_newton.humanoid.features import lowest_points
+
+    low = lowest_points(fe.scene.body_pos, fe.scene.body_rot).amin(dim=1)
+    assert bool((low > 0.40).all()), low  # on the cushion (0.42 m), not through it to the floor
+
+
+@pytest.mark.parametrize("task", ["goal", "sit"])
+def test_two_iterations_of_nap_training_then_evaluation(prior_setup, tmp_path, task):
+    """The shipped NaP config (BoundPPO, LayerNorm MLPs, the nap layer) with the tests' tiny prior and latent
+    model: two PPO iterations, then the generic evaluation of the checkpoint, end to end on the CPU."""
+    import json
+
+    from nap_newton.cli.play import main as play_main
+    from nap_newton.cli.train import main as train_main
+    from nap_newton.rl.runner import load_train_cfg
+
+    root = load_train_cfg.__globals__["CONFIG_DIR"]
+    cfg = tmp_path / "nap.yaml"
+    cfg.write_text(
+        f"base: {root / get_task(task).config}\naction:\n  prior: {prior_setup['prior']}\n"
+        f"  latent: {prior_setup['latent']}\n  chunk: 4\nrunner:\n  num_steps_per_env: 4\n"
+        "actor:\n  hidden_dims: [64, 32, 32]\ncritic:\n  hidden_dims: [64, 32, 32]\n"
+    )
+    run = tmp_path / "run"
+    args = ["--task", task, "--config", str(cfg), "--num-envs", "3", "--max-iterations", "2", "--run-dir", str(run)]
+    assert train_main(args) == 0
+    ledger = json.loads((run / "training.json").read_text())
+    assert ledger["iterations"] == 2 and ledger["env_frames"] == 2 * 3 * 4 * 4
+    out = tmp_path / "eval.json"
+    rc = play_main(["--task", task, "--config", str(cfg), "--checkpoint", str(run), "--episodes", "3",
+                    "--num-envs", "3", "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    stats = json.loads(out.read_text())
+    assert stats["episodes"] == 3 and stats["task"] == task
