@@ -250,7 +250,8 @@ def test_two_iterations_of_nap_training_then_evaluation(prior_setup, tmp_path, t
     assert ledger["iterations"] == 2 and ledger["env_frames"] == 2 * 3 * 4 * 4
     out = tmp_path / "eval.json"
     rc = play_main(["--task", task, "--config", str(cfg), "--checkpoint", str(run), "--episodes", "3",
-                    "--num-envs", "3", "--out", str(out)])  # fmt: skip
+                    "--num-envs", "3", "--out", str(out), "--fps-batches", "1,2"])  # fmt: skip
     assert rc == 0
     stats = json.loads(out.read_text())
-    assert stats["episodes"] == 3 and stats["task"] == task
+    assert stats["episodes"] == 3 and stats["task"] == task and stats["num_envs"] == 3
+    assert [row["num_envs"] for row in stats["speed"]] == [1, 2]

@@ -237,7 +237,7 @@ def test_prediction_meter_compares_in_the_priors_own_frame(prior_setup):
     from nap_newton.prior.tokens import STATE
 
     env = _nap_env(prior_setup)
-    layer, fe = env.layer, env.frame_env
+    layer = env.layer
     w = torch.zeros(3, TOKEN_DIM)
     env.step(w)  # fills the 4-frame history
     keys = ("root_pos", "root_rot", "root_lin_vel", "root_ang_vel", "dof_pos", "dof_vel")

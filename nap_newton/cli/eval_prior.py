@@ -18,17 +18,7 @@ import json
 import sys
 from pathlib import Path
 
-from nap_newton.cli.args import positive_float, positive_int
-
-
-def _sizes(text: str) -> list[int]:
-    try:
-        sizes = [int(v) for v in text.split(",") if v]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated world counts, got {text!r}") from None
-    if not sizes or min(sizes) < 1:
-        raise argparse.ArgumentTypeError(f"world counts must be >= 1, got {text!r}")
-    return sizes
+from nap_newton.cli.args import positive_float, positive_int, world_counts
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -44,7 +34,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--ddim-steps", type=positive_int, default=5)
     p.add_argument("--schedule", choices=["full_sequence", "autoregressive"], default="full_sequence",
                    help="the schedule of the closed loop (b); (c) measures both")  # fmt: skip
-    p.add_argument("--batches", type=_sizes, default=[1, 4096], help="world counts for (c), e.g. 1,4096")
+    p.add_argument("--batches", type=world_counts, default=[1, 4096], help="world counts for (c), e.g. 1,4096")
     p.add_argument("--windows", type=positive_int, default=256, help="validation windows for (a)")
     p.add_argument("--parts", default="a,b,c", help="which parts to run, e.g. a,c")
     p.add_argument("--seed", type=int, default=0)
@@ -71,14 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     import torch
 
-    from nap_newton.eval.episodes import run_episodes
-    from nap_newton.eval.prior import (
-        PredictionMeter,
-        chunk_latency_ms,
-        gaussian_noise_policy,
-        loop_frames_per_s,
-        x0_errors,
-    )
+    from nap_newton.eval.episodes import loop_frames_per_s, run_episodes
+    from nap_newton.eval.prior import PredictionMeter, chunk_latency_ms, gaussian_noise_policy, x0_errors
     from nap_newton.eval.results import write_json
     from nap_newton.prior.dataset import LatentDataset
     from nap_newton.prior.load import load_prior

@@ -8,7 +8,7 @@ import argparse
 import json
 import sys
 
-from nap_newton.cli.args import positive_float, positive_int
+from nap_newton.cli.args import positive_float, positive_int, world_counts
 from nap_newton.config import ConfigError
 from nap_newton.envs.registry import TASKS
 
@@ -31,12 +31,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--record-seconds", type=positive_float, default=None, help="how much to record (default: one episode)"
     )
+    p.add_argument(
+        "--fps-batches", type=world_counts, default=None,
+        help="also time the whole loop (policy, action layer, physics) at these world counts, e.g. 1,4096",
+    )  # fmt: skip
     return p.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from nap_newton.eval.episodes import run_episodes
+    from nap_newton.eval.episodes import loop_frames_per_s, run_episodes
     from nap_newton.eval.policies import SCRIPTED
     from nap_newton.eval.results import json_safe, write_json
     from nap_newton.rl import checkpoints as C
@@ -51,18 +55,22 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     cfg.num_envs = args.num_envs or min(args.episodes, max(cfg.num_envs, 1))
     R.seed_everything(args.seed)
-    vec = R.build_env(args.task, cfg, task_cfg, args.device)
-    env = vec.unwrapped
-    if ckpt is not None:
+
+    def build(num_envs: int):
+        """The env at ``num_envs`` worlds and the policy acting in it (the checkpoint's, or a scripted one)."""
+        cfg.num_envs = num_envs
+        vec = R.build_env(args.task, cfg, task_cfg, args.device)
+        if ckpt is None:
+            return vec.unwrapped, SCRIPTED[args.policy](vec.unwrapped)
         runner = R.make_runner(vec, cfg, None, args.device)
-        try:
-            R.load_checkpoint(runner, ckpt)
-        except C.CheckpointError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        policy = R.inference_policy(runner, args.device)
-    else:
-        policy = SCRIPTED[args.policy](env)
+        R.load_checkpoint(runner, ckpt)
+        return vec.unwrapped, R.inference_policy(runner, args.device)
+
+    try:
+        env, policy = build(cfg.num_envs)
+    except (FileNotFoundError, C.CheckpointError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     recorder = None
     if args.record:
         from nap_newton.render.record import TrajectoryRecorder
@@ -74,14 +82,21 @@ def main(argv: list[str] | None = None) -> int:
     if recorder is not None:
         recorder.trajectory(label=f"{args.task} {label}").save(args.record)
         print(f"recorded {len(recorder.pos)} frames of world 0 to {args.record}")
+    speed = []
+    for batch in args.fps_batches or []:
+        fps = loop_frames_per_s(*build(batch))
+        speed.append({"num_envs": batch, "frames_per_s": fps})
+        print(f"[play] whole loop at {batch} worlds: {fps:,.0f} simulated frames/s on {L.device_label(args.device)}")
+    num_envs = env.num_envs
     stats = {
         "task": args.task,
         "checkpoint": str(ckpt) if ckpt is not None else None,
         "policy": args.policy,
         "device": L.device_label(args.device),
-        "num_envs": cfg.num_envs,
+        "num_envs": num_envs,
         "training": L.load_ledger(ckpt.parent) if ckpt is not None else None,
         **stats,
+        **({"speed": speed} if speed else {}),
     }
     print(json.dumps(json_safe(stats), indent=2))
     if args.out:

@@ -147,3 +147,25 @@ def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dic
         "metrics": {k: mean([r[k] for r in kept if k in r]) for k in metric_keys},
         "wall_s": wall_s,
     }
+
+
+def sync(device: torch.device | str) -> None:
+    """Wait for the device's queued work (CUDA), so wall-clock timings measure the work itself."""
+    device = torch.device(device)
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+@torch.inference_mode()
+def loop_frames_per_s(env: ChunkedEnv, policy, chunks: int = 10) -> float:
+    """Simulated frames per wall-clock second of the whole loop (policy, prior, decoder, physics) over
+    ``chunks`` MDP steps of all worlds, after two warm-up steps; frames of every world count."""
+    obs = env.observations()
+    for _ in range(2):
+        obs = env.step(policy(obs)).observations
+    sync(env.device)
+    t0 = time.perf_counter()
+    for _ in range(chunks):
+        obs = env.step(policy(obs)).observations
+    sync(env.device)
+    return env.num_envs * env.chunk * chunks / (time.perf_counter() - t0)

@@ -12,6 +12,7 @@ import torch
 
 from nap_newton.envs.base import FrameEnv
 from nap_newton.envs.chunked import ChunkedEnv
+from nap_newton.eval.episodes import sync
 from nap_newton.humanoid.features import canonical_frame, compact_state
 from nap_newton.prior.dataset import LatentDataset
 from nap_newton.prior.diffusion import CausalDenoiser, sample_chunk
@@ -111,11 +112,6 @@ def gaussian_noise_policy(env: ChunkedEnv, seed: int = 0):
     return policy
 
 
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
 @torch.no_grad()
 def chunk_latency_ms(
     model: CausalDenoiser, batch: int, chunk: int, history: int, ddim_steps: int, schedule: str, repeats: int = 20
@@ -129,24 +125,9 @@ def chunk_latency_ms(
         sample_chunk(model, hist, noise, ddim_steps, schedule)
     times = []
     for _ in range(repeats):
-        _sync(dev)
+        sync(dev)
         t0 = time.perf_counter()
         sample_chunk(model, hist, noise, ddim_steps, schedule)
-        _sync(dev)
+        sync(dev)
         times.append((time.perf_counter() - t0) * 1000.0)
     return statistics.median(times)
-
-
-@torch.inference_mode()
-def loop_frames_per_s(env: ChunkedEnv, policy, chunks: int = 10) -> float:
-    """Simulated frames per wall-clock second of the whole loop (policy, prior, decoder, physics) over
-    ``chunks`` MDP steps of all worlds, after two warm-up steps; frames of every world count."""
-    obs = env.observations()
-    for _ in range(2):
-        obs = env.step(policy(obs)).observations
-    _sync(env.device)
-    t0 = time.perf_counter()
-    for _ in range(chunks):
-        obs = env.step(policy(obs)).observations
-    _sync(env.device)
-    return env.num_envs * env.chunk * chunks / (time.perf_counter() - t0)
