@@ -139,3 +139,25 @@ def test_terrain_is_drawn():
     stairs = TrajectoryRenderer([traj], width=96, height=64, terrain=terrain).frame(0)
     lower = np.abs(flat.astype(int) - stairs.astype(int)).sum(-1)[40:, :] > 30  # the ground part of the image
     assert lower.mean() > 0.05, "the stairs do not show"
+
+
+def test_scenery_boxes_round_trip_and_are_drawn(tmp_path):
+    """The sofa task's boxes travel in the trajectory file and show up in the rendering: a box next to the
+    character changes pixels that are background without it."""
+    from nap_newton.envs.tasks.sit import SitCfg, sofa_boxes
+
+    traj = _standing(2)
+    boxes = np.array([(*c, *h) for c, h in sofa_boxes(SitCfg())], dtype=np.float32)
+    assert boxes.shape == (4, 6)
+    traj.boxes = boxes + np.array([1.0, 0, 0, 0, 0, 0], np.float32)  # 1 m in front of the character
+    traj.save(tmp_path / "t.npz")
+    back = Trajectory.load(tmp_path / "t.npz")
+    np.testing.assert_array_equal(back.boxes, traj.boxes)
+    plain = _standing(2)
+    frames = []
+    for t in (back, plain):
+        r = TrajectoryRenderer([t], width=160, height=120)
+        frames.append(r.frame(0))
+        r.close()
+    with_box, without = frames
+    assert (np.abs(with_box.astype(int) - without.astype(int)).sum(-1) > 30).mean() > 0.02

@@ -132,6 +132,11 @@ class Task:
         """World positions (num_envs, 3) of the task's targets, for rendering. Default: none."""
         return {}
 
+    def scenery(self) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+        """Static boxes (centre, half extents; world frame, axis-aligned) to draw in renderings: what
+        ``add_static`` put in the scene, for a renderer that never sees the scene. Default: none."""
+        return []
+
     def pd_offset(self) -> torch.Tensor | None:
         """PD targets (num_envs, 69) that the frame env adds to the action layer's targets this frame, e.g. a
         reference pose, so that action 0 means "follow it". Default: none (the layer's targets are absolute)."""

@@ -41,4 +41,5 @@ class TrajectoryRecorder:
         if not self.pos:
             raise RuntimeError("nothing recorded yet")
         markers = [Marker(k, np.stack(v)) for k, v in self.markers.items()]
-        return Trajectory(np.stack(self.pos), np.stack(self.rot), 1.0 / self.env.frame_dt, markers, label)
+        boxes = np.array([(*c, *h) for c, h in self.env.task.scenery()], dtype=np.float32).reshape(-1, 6)
+        return Trajectory(np.stack(self.pos), np.stack(self.rot), 1.0 / self.env.frame_dt, markers, label, boxes)

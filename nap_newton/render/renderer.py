@@ -66,9 +66,9 @@ def _rgba(c: Sequence[float]) -> str:
     return " ".join(f"{v:.3f}" for v in c)
 
 
-def humanoid_mjcf(num_markers: int, color: Sequence[float], terrain=None) -> str:
-    """MJCF of the humanoid's geoms on 24 mocap bodies, a grid floor (or the terrain's heightfield), lights
-    and marker spheres."""
+def humanoid_mjcf(num_markers: int, color: Sequence[float], terrain=None, boxes: np.ndarray | None = None) -> str:
+    """MJCF of the humanoid's geoms on 24 mocap bodies, a grid floor (or the terrain's heightfield), lights,
+    marker spheres and the task's static boxes (``boxes``: (n, 6) centre, half extents)."""
     bodies = []
     for b in spec.BODIES:
         g = b.geom
@@ -89,6 +89,11 @@ def humanoid_mjcf(num_markers: int, color: Sequence[float], terrain=None) -> str
         for i in range(num_markers)
     ]
     floor = '<geom name="floor" type="plane" size="0 0 0.05" material="floor"/>'
+    scenery = "".join(
+        f'<geom type="box" pos="{_rgba(b[:3])}" size="{_rgba(b[3:])}" rgba="0.55 0.42 0.32 1" contype="0" '
+        'conaffinity="0"/>'
+        for b in (boxes if boxes is not None else [])
+    )
     hfield = ""
     if terrain is not None:
         z = terrain.heights
@@ -114,6 +119,7 @@ def humanoid_mjcf(num_markers: int, color: Sequence[float], terrain=None) -> str
   <worldbody>
     <light directional="true" pos="0 0 5" dir="-0.3 0.2 -1" diffuse="0.6 0.6 0.6" castshadow="true"/>
     {floor}
+    {scenery}
     {"".join(bodies)}
     {"".join(markers)}
   </worldbody>
@@ -143,8 +149,8 @@ class TrajectoryRenderer:
         self.mujoco = mujoco
         n_markers = max(len(t.markers) for t in self.trajs)
         self.models = [
-            mujoco.MjModel.from_xml_string(humanoid_mjcf(n_markers, COLORS[i % len(COLORS)], terrain))
-            for i in range(len(self.trajs))
+            mujoco.MjModel.from_xml_string(humanoid_mjcf(n_markers, COLORS[i % len(COLORS)], terrain, t.boxes))
+            for i, t in enumerate(self.trajs)
         ]
         if terrain is not None:
             z = terrain.heights

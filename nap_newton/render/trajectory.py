@@ -31,6 +31,7 @@ class Trajectory:
     fps: float = 30.0
     markers: list[Marker] = field(default_factory=list)
     label: str = ""
+    boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 6), np.float32))  # static scenery: centre, half
 
     def __post_init__(self) -> None:
         t = len(self.body_pos)
@@ -39,6 +40,8 @@ class Trajectory:
                 f"trajectory arrays must be (T, {spec.NUM_BODIES}, 3) and (T, {spec.NUM_BODIES}, 4), got "
                 f"{self.body_pos.shape} and {self.body_rot.shape}"
             )
+        if self.boxes.ndim != 2 or self.boxes.shape[1] != 6:
+            raise ValueError(f"scenery boxes must be (n, 6) (centre, half extents), got {self.boxes.shape}")
         for m in self.markers:
             if m.positions.shape != (t, 3):
                 raise ValueError(f"marker '{m.name}' must be ({t}, 3), got {m.positions.shape}")
@@ -61,6 +64,7 @@ class Trajectory:
             fps=np.array(self.fps),
             label=np.array(self.label),
             num_markers=np.array(len(self.markers)),
+            boxes=self.boxes.astype(np.float32),
             **extra,
         )
 
@@ -87,4 +91,5 @@ class Trajectory:
                 float(z["fps"]),
                 markers,
                 str(z["label"]) if "label" in z.files else "",
+                z["boxes"].astype(np.float32) if "boxes" in z.files else np.zeros((0, 6), np.float32),
             )

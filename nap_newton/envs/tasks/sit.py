@@ -92,6 +92,9 @@ class SitTask(ControlTask):
                 label=f"sofa_{i}",
             )
 
+    def scenery(self) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+        return sofa_boxes(self.cfg)
+
     def __init__(self, cfg: SitCfg, env) -> None:
         n, dev = env.num_envs, env.device
         self.target = torch.tensor([-cfg.target_depth, 0.0, seated_pelvis_height(cfg)], device=dev).expand(n, 3)
