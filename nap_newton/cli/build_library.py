@@ -1,17 +1,22 @@
 """Build a motion library from motion files or folders (AMASS .npz, CMU .amc with its .asf, .bvh).
 
-Every clip is retargeted onto the humanoid, resampled to 30 fps and grounded. A file that fails stops the build
-with a message naming it, unless --skip-bad is given; skipped files are then listed in the summary.
+Every clip is retargeted onto the humanoid, resampled to 30 fps, grounded and given its foot contacts (standing
+feet on the floor and planted, swing feet clear of it; --no-plant skips that). Files load in parallel processes
+(--workers). A file that fails stops the build with a message naming it, unless --skip-bad is given; skipped
+files are then listed in the summary.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from pathlib import Path
 
-from nap_newton.cli.args import positive_float
+from nap_newton.cli.args import positive_float, positive_int
 from nap_newton.motion.loaders import SUFFIXES, cmu_descriptions, load_motion
 
 
@@ -50,6 +55,20 @@ def speed_histogram(lib, bins=(0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, float("i
     return "\n".join(lines)
 
 
+def _load(job: tuple) -> tuple[object, str | None]:
+    """One file -> (clip, None) or (None, the error naming it); runs in a worker process."""
+    import torch
+
+    from nap_newton.motion.skeleton import MotionFormatError
+
+    torch.set_num_threads(1)
+    f, bone_map, fps, description, plant = job
+    try:
+        return load_motion(f, bone_map=bone_map, fps=fps, description=description, plant_feet=plant), None
+    except (MotionFormatError, ValueError, FileNotFoundError) as e:
+        return None, str(e)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("sources", nargs="+", help="motion files or folders (searched recursively)")
@@ -63,11 +82,14 @@ def main(argv: list[str] | None = None) -> int:
         help="CMU index CSV for descriptions (default: cmu_index.csv found next to or above the sources)",
     )
     p.add_argument("--skip-bad", action="store_true", help="skip files that fail to load (listed at the end)")
+    p.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1, help="processes (default: all cores)")
+    p.add_argument(
+        "--no-plant", action="store_true", help="skip the contact clean-up (feet on the floor, lifted, planted)"
+    )
     args = p.parse_args(argv)
 
     from nap_newton.motion.library import MotionLibrary, save_library
     from nap_newton.motion.retarget import mirror
-    from nap_newton.motion.skeleton import MotionFormatError
 
     files = find_files(args.sources)
     index = (
@@ -81,20 +103,24 @@ def main(argv: list[str] | None = None) -> int:
     desc = cmu_descriptions(index) if index else {}
     clips, skipped = [], []
     t0 = time.monotonic()
-    for i, f in enumerate(files):
-        progress(i, len(files), f.name, t0)
-        try:
-            clip = load_motion(f, bone_map=args.bone_map, fps=args.fps, description=desc.get(f.stem, ""))
-        except (MotionFormatError, ValueError, FileNotFoundError) as e:
-            if not args.skip_bad:
-                sys.stderr.write("\n")
-                print(f"error: {e}", file=sys.stderr)
-                return 2
-            skipped.append((f, str(e)))
-            continue
-        clips.append(clip)
-        if args.mirror:
-            clips.append(mirror(clip))
+    jobs = [(f, args.bone_map, args.fps, desc.get(f.stem, ""), not args.no_plant) for f in files]
+    workers = min(args.workers, len(files))
+    with ProcessPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
+        results = pool.map(_load, jobs, chunksize=2) if pool is not None else map(_load, jobs)
+        for i, (f, (clip, err)) in enumerate(zip(files, results, strict=True)):
+            progress(i, len(files), f.name, t0)
+            if err is not None:
+                if not args.skip_bad:
+                    sys.stderr.write("\n")
+                    print(f"error: {err}", file=sys.stderr)
+                    if pool is not None:
+                        pool.shutdown(cancel_futures=True)
+                    return 2
+                skipped.append((f, err))
+                continue
+            clips.append(clip)
+            if args.mirror:
+                clips.append(mirror(clip))
     progress(len(files), len(files), "done", t0)
     sys.stderr.write("\n")
     if not clips:

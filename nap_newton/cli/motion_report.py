@@ -10,6 +10,32 @@ from dataclasses import fields
 from pathlib import Path
 
 from nap_newton.cli.args import nonneg_float
+from nap_newton.motion.categories import CATEGORIES, added_take_descriptions, category
+
+
+def category_summary(rows: list, cats: list[str]) -> dict[str, dict]:
+    """Per category: clips, minutes, minutes usable (no flag) and flagged, the flagged minutes per reason (a clip
+    counts once per reason it has) and the duration-weighted mean foot skating."""
+    out: dict[str, dict] = {}
+    for name in [c for c in CATEGORIES if c in cats]:
+        mine = [r for r, c in zip(rows, cats, strict=True) if c == name]
+        dur = sum(r.duration_s for r in mine)
+        reasons: dict[str, float] = {}
+        for r in mine:
+            for flag in r.flags:
+                key = flag.split(" ")[0] if not flag.startswith("foot") else "foot skating"
+                key = {"off": "off the ground", "hinge": "hinge beyond 180", "joint": "joint speed"}.get(key, key)
+                reasons[key] = reasons.get(key, 0.0) + r.duration_s / 60
+        out[name] = {
+            "clips": len(mine),
+            "minutes": dur / 60,
+            "usable_min": sum(r.duration_s for r in mine if not r.flags) / 60,
+            "flagged_min": sum(r.duration_s for r in mine if r.flags) / 60,
+            "flagged_min_by_reason": reasons,
+            "mean_skating_m_s": sum(r.skating_m_s * r.duration_s for r in mine) / max(dur, 1e-9),
+            "max_skating_m_s": max(r.skating_m_s for r in mine),
+        }
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -18,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("library", help="library file from build_motion_library.py")
     p.add_argument("--json", default=None, help="also write the per-clip numbers here")
+    p.add_argument("--tags", default=None,
+                   help="a CSV with take and description columns whose descriptions carry '[category: X]' tags "
+                        "(../shared/motions/cmu/added_takes.csv); other clips are categorised by keywords")  # fmt: skip
     for f in fields(Thresholds):
         p.add_argument(f"--{f.name.replace('_', '-')}", type=nonneg_float, default=f.default, help="threshold")
     args = p.parse_args(argv)
@@ -48,11 +77,19 @@ def main(argv: list[str] | None = None) -> int:
             f"  {Path(r.source).stem}{' (mirror)' if lib.mirrored[r.clip] else ''} [{r.description}]: "
             f"{'; '.join(r.flags)}"
         )
+    tagged = added_take_descriptions(args.tags) if args.tags else {}
+    cats = [category(tagged.get(Path(r.source).stem, r.description)) for r in rows]
+    summary = category_summary(rows, cats)
+    print(f"\n{'category':<11} {'clips':>5} {'min':>6} {'usable':>7} {'flagged':>8} {'skating':>8}  flagged for")
+    for name, c in summary.items():
+        why = ", ".join(f"{k} {v:.1f}" for k, v in c["flagged_min_by_reason"].items())
+        print(f"{name:<11} {c['clips']:5d} {c['minutes']:6.1f} {c['usable_min']:7.1f} {c['flagged_min']:8.1f} "
+              f"{c['mean_skating_m_s']:8.3f}  {why}")  # fmt: skip
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(
-            json.dumps({"thresholds": th.__dict__, "clips": [r.to_dict() for r in rows]}, indent=2) + "\n"
-        )
+        clips = [{**r.to_dict(), "category": c} for r, c in zip(rows, cats, strict=True)]
+        out = {"library": str(args.library), "thresholds": th.__dict__, "categories": summary, "clips": clips}
+        Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
     return 0
 
 

@@ -14,7 +14,9 @@ from nap_newton.cli.args import positive_float, positive_int
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__)
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--motion", help="motion library (.npz); pick the clip with --clip")
+    src.add_argument(
+        "--motion", nargs="+", help="motion library (.npz); pick the clip with --clip; several: that clip side by side"
+    )
     src.add_argument("--trajectory", nargs="+", help="trajectory file(s) from play.py --record; several: side by side")
     src.add_argument("--checkpoint", help="policy checkpoint (or run folder) to roll out; needs --task")
     p.add_argument("--clip", default="0", help="clip index or a substring of its source file name (with --motion)")
@@ -31,7 +33,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def _clip_trajectory(path: str, clip: str, seconds: float | None):
+def _clip_trajectory(path: str, clip: str, seconds: float | None, name_library: bool = False):
     from nap_newton.motion.library import MotionLibrary
     from nap_newton.render.trajectory import Trajectory
 
@@ -47,9 +49,8 @@ def _clip_trajectory(path: str, clip: str, seconds: float | None):
         i = hits[0]
     c = lib.clip(i)
     n = len(c["body_pos"]) if seconds is None else min(len(c["body_pos"]), round(seconds * float(lib.clip_fps[i])))
-    return Trajectory(
-        c["body_pos"][:n].numpy(), c["body_rot"][:n].numpy(), float(lib.clip_fps[i]), label=Path(lib.sources[i]).stem
-    )
+    label = Path(lib.sources[i]).stem + (f" ({Path(path).stem})" if name_library else "")
+    return Trajectory(c["body_pos"][:n].numpy(), c["body_rot"][:n].numpy(), float(lib.clip_fps[i]), label=label)
 
 
 def _rollout_trajectory(
@@ -93,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     try:
         if args.motion:
-            trajs = [_clip_trajectory(args.motion, args.clip, args.seconds)]
+            trajs = [_clip_trajectory(m, args.clip, args.seconds, len(args.motion) > 1) for m in args.motion]
         elif args.trajectory:
             trajs = [Trajectory.load(p) for p in args.trajectory]
         else:

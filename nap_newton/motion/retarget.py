@@ -31,6 +31,13 @@ from nap_newton.geometry.rotations import (
 )
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import humanoid_fk, lowest_points
+from nap_newton.motion.contacts import (
+    ground_on_contacts,
+    lift_swing_feet,
+    no_new_penetration,
+    plant_feet,
+    source_contacts,
+)
 from nap_newton.motion.skeleton import MotionFormatError, SkeletonMotion
 
 BONE_MAP_DIR = Path(__file__).parent / "bone_maps"
@@ -83,6 +90,8 @@ class HumanoidClip:
     description: str = ""
     mirrored: bool = False
     airborne_s: float = 0.0  # longest time with every foot above 0.3 m, measured before per-window grounding
+    # (T, 2) bool, left and right foot standing, detected in the source (motion/contacts.py); None: not known
+    contacts: np.ndarray | None = None
 
     @property
     def num_frames(self) -> int:
@@ -357,7 +366,10 @@ def retarget_skeleton(motion: SkeletonMotion, bone_map: BoneMap) -> HumanoidClip
     local = quat_mul(quat_conj(torch.from_numpy(gq[:, parents])), torch.from_numpy(gq[:, 1:])).numpy()
     scale = _leg_length(rest) / _leg_length(src)
     root = src["Pelvis"] * scale
-    return HumanoidClip(root, gq[:, 0], local, motion.fps, motion.source, motion.description)
+    contacts = np.stack(
+        [source_contacts(src[f"{s}_Ankle"] * scale, src[f"{s}_Toe"] * scale, motion.fps) for s in ("L", "R")], 1
+    )
+    return HumanoidClip(root, gq[:, 0], local, motion.fps, motion.source, motion.description, contacts=contacts)
 
 
 # SMPL rest frame (x left, y up, z forward) -> humanoid frame (x forward, y left, z up).
@@ -404,7 +416,10 @@ def resample(clip: HumanoidClip, fps: float = 30.0) -> HumanoidClip:
 
     root = slerp(clip.root_rot, a)
     local = slerp(clip.local_rot, a[:, :, None])
-    return replace(clip, root_pos=pos, root_rot=root, local_rot=local, fps=fps)
+    contacts = (
+        None if clip.contacts is None else clip.contacts[np.clip(np.round(t).astype(int), 0, clip.num_frames - 1)]
+    )
+    return replace(clip, root_pos=pos, root_rot=root, local_rot=local, fps=fps, contacts=contacts)
 
 
 def foot_heights(clip: HumanoidClip) -> np.ndarray:
@@ -465,4 +480,38 @@ def mirror(clip: HumanoidClip) -> HumanoidClip:
     flip = np.array([-1.0, 1.0, -1.0, 1.0])
     root = clip.root_pos * np.array([1.0, -1.0, 1.0])
     local = clip.local_rot[:, [m - 1 for m in _MIRROR_BODY[1:]]] * flip
-    return replace(clip, root_pos=root, root_rot=clip.root_rot * flip, local_rot=local, mirrored=not clip.mirrored)
+    contacts = None if clip.contacts is None else clip.contacts[:, ::-1].copy()
+    return replace(clip, root_pos=root, root_rot=clip.root_rot * flip, local_rot=local, mirrored=not clip.mirrored,
+                   contacts=contacts)  # fmt: skip
+
+
+def clip_contacts(clip: HumanoidClip) -> np.ndarray:
+    """(T, 2) the clip's foot contacts: the source's when retargeting found them, else detected on the clip's
+    own ankles and toes (AMASS: the source is the humanoid's skeleton)."""
+    if clip.contacts is not None:
+        return clip.contacts
+    pos, _ = clip_fk(clip)
+    ids = {n: spec.BODY_NAMES.index(n) for n in ("L_Ankle", "L_Toe", "R_Ankle", "R_Toe")}
+    return np.stack(
+        [source_contacts(pos[:, ids[f"{s}_Ankle"]], pos[:, ids[f"{s}_Toe"]], clip.fps) for s in ("L", "R")], 1
+    )
+
+
+def plant(clip: HumanoidClip, blend_frames: int = 1, clearance_m: float = 0.025) -> HumanoidClip:
+    """Contact-aware clean-up (motion/contacts.py): standing feet put on the floor (root height), swing feet
+    lifted to ``clearance_m`` by a leg IK where they skim it, then standing feet planted by correcting the
+    root's horizontal path."""
+    contacts = clip_contacts(clip)
+    pos, rot = clip_fk(clip)
+    low_before = _lowest(pos, rot)
+    out = replace(clip, root_pos=ground_on_contacts(clip.root_pos, pos, rot, contacts), contacts=contacts)
+    dof = lift_swing_feet(out.root_pos, out.root_rot, out.dof_pos(), contacts, clearance_m)
+    out = replace(out, local_rot=euler_xyz_to_quat(torch.from_numpy(dof.reshape(-1, spec.NUM_JOINTS, 3))).numpy())
+    pos, rot = clip_fk(out)
+    root = no_new_penetration(out.root_pos, low_before, _lowest(pos, rot))
+    return replace(out, root_pos=plant_feet(root, pos, rot, contacts, blend_frames))
+
+
+def _lowest(pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """(T,) the lowest point of any geom per frame."""
+    return lowest_points(torch.from_numpy(pos), torch.from_numpy(rot)).min(dim=1).values.numpy()
