@@ -262,11 +262,24 @@ def test_cmu_walk_duration_and_speed():
     """02_01.amc holds 343 frames at 120 fps (2.85 s: 86 frames at 30 fps). Its first and last root lines read
     x, z = (10.4194, -30.1003) and (11.0237, 29.4538) ASF units of 1/0.45 inch (Y up): 59.557 units = 3.362 m,
     1.18 m/s. The humanoid's shorter legs walk it a little shorter (retargeting scales the root path to the
-    humanoid's leg length): within 10 percent."""
-    clip = load_motion(CMU / "asfamc" / "02" / "02_01.amc")
-    assert clip.num_frames == 86 and clip.fps == 30.0
-    speed = np.linalg.norm(clip.root_pos[-1, :2] - clip.root_pos[0, :2]) / clip.duration
-    assert speed == pytest.approx(1.18, rel=0.10), speed
+    humanoid's leg length): within 10 percent. Planting the stance feet (motion/contacts.py) makes the humanoid
+    walk at its own stride, slower still (measured 1.06 m/s), and takes the foot skating from 0.36 m/s (the
+    report's measure) to at most 0.1 m/s."""
+    from nap_newton.motion.quality import foot_skating
+    from nap_newton.motion.retarget import clip_fk
+
+    path = CMU / "asfamc" / "02" / "02_01.amc"
+    speeds, skating = [], []
+    for plant in (False, True):
+        clip = load_motion(path, plant_feet=plant)
+        assert clip.num_frames == 86 and clip.fps == 30.0
+        speeds.append(np.linalg.norm(clip.root_pos[-1, :2] - clip.root_pos[0, :2]) / clip.duration)
+        pos, rot = clip_fk(clip)
+        s = foot_skating(torch.from_numpy(pos), torch.from_numpy(rot), clip.fps, 0.02)
+        skating.append(float(np.nanmean(s)))
+    assert speeds[0] == pytest.approx(1.18, rel=0.10), speeds
+    assert 0.8 * speeds[0] < speeds[1] < speeds[0]
+    assert skating[0] > 0.3 and skating[1] <= 0.1, skating
 
 
 def test_library_file_and_sampler(tmp_path):
