@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Pack what the offline GPU machine lacks into parts that each fit one device call (64 MiB with the tree):
-#   .dev/s1 .dev/s2  the Python packages that ../shared/gpu/fetch_device_wheels.sh downloaded, unzipped (warp's
-#                    tests and examples dropped) and xz-compressed: 187 MB of wheels -> 123 MB
+#   .dev/s1-s3       the Python packages that ../shared/gpu/fetch_device_wheels.sh downloaded, unzipped (warp's
+#                    tests and examples dropped) and xz-compressed: 187 MB of wheels -> 123 MB, in three parts
+#                    (two no longer fit once the tree passed ~3 MB)
 #   .dev/l1 .dev/l2  the motion library runs/motion/cmu.npz (94 MB for ../shared/motions/cmu), if present
 #   bash ../shared/gpu/fetch_device_wheels.sh && bash scripts/device/make_bundle.sh
 # Then, back to back on one held machine, one part per call (carry [".dev/s1"] with command `true`, ...), the
@@ -19,8 +20,8 @@ find "$tmp/site" -name __pycache__ -prune -exec rm -rf {} +
 echo "compressing $(du -sh "$tmp/site" | cut -f1) of packages (a few minutes)"
 tar cf - -C "$tmp" site | xz -T0 -6 > "$tmp/site.tar.xz"
 rm -rf .dev/s[0-9]* .dev/l[0-9]*
-mkdir -p .dev/s1 .dev/s2
-split -n 2 -d "$tmp/site.tar.xz" "$tmp/spart_" && mv "$tmp/spart_00" .dev/s1/ && mv "$tmp/spart_01" .dev/s2/
+mkdir -p .dev/s1 .dev/s2 .dev/s3
+split -n 3 -d "$tmp/site.tar.xz" "$tmp/spart_" && mv "$tmp/spart_00" .dev/s1/ && mv "$tmp/spart_01" .dev/s2/ && mv "$tmp/spart_02" .dev/s3/
 if [ -f runs/motion/cmu.npz ]; then
   mkdir -p .dev/l1 .dev/l2
   split -n 2 -d runs/motion/cmu.npz "$tmp/lpart_" && mv "$tmp/lpart_00" .dev/l1/ && mv "$tmp/lpart_01" .dev/l2/
