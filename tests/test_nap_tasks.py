@@ -47,14 +47,14 @@ def test_hold_lengths_in_frames():
 def test_goal_reward_terms_by_hand(goal_env):
     fe, task = goal_env, goal_env.task
     yaw = [0.3, 0.0, math.pi / 2, 0.0]
-    lin = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    lin = torch.tensor([[0.5, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
     ang = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.4], [0.0, 0.0, 2.0]])
     place(fe, yaw, lin, ang)
     task.hold.reset(torch.arange(N))
     task.goal[:] = torch.tensor(
         [
-            [0.0, 0.0, 1.0],  # at the pelvis
-            [2.0, 0.0, 1.0],  # 2 m straight ahead
+            [0.0, 0.0, 1.0],  # at the pelvis, moving at 0.5 m/s (below the 0.6 threshold)
+            [7.0, 0.0, 1.0],  # 7 m straight ahead at 1 m/s: beyond 6 m, no stability penalty
             [0.0, -2.0, 1.0],  # 2 m behind (facing +y)
             [0.0, 1.0, 1.0],  # 1 m to the left, spinning at 2 rad/s
         ]
@@ -62,7 +62,7 @@ def test_goal_reward_terms_by_hand(goal_env):
     r = task.reward()
     # location (1 - 0.05 - 0.35) exp(-2 d); orientation 0.05 x (1 within 0.3 m, else exp(2 (cos - 1)));
     # stability -0.35 beta (0.05 v [v > 0.6] + 0.15 w [w > 0.5]), beta 2 inside 1.2 m, 1 inside 6 m
-    expected_loc = [0.6, 0.6 * math.exp(-4.0), 0.6 * math.exp(-4.0), 0.6 * math.exp(-2.0)]
+    expected_loc = [0.6, 0.6 * math.exp(-14.0), 0.6 * math.exp(-4.0), 0.6 * math.exp(-2.0)]
     expected_ori = [0.05, 0.05, 0.05 * math.exp(-4.0), 0.05 * math.exp(-2.0)]
     expected_stab = [0.0, 0.0, -0.35 * 1.0 * 0.05 * 1.0, -0.35 * 2.0 * 0.15 * 2.0]
     assert r["location"].tolist() == pytest.approx(expected_loc, abs=1e-6)

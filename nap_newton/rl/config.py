@@ -29,6 +29,9 @@ class ModelCfg:
     activation: str = "elu"
     obs_normalization: bool = True
     distribution_cfg: DistributionCfg | None = None
+    # nap_newton.rl.models:TaskEncoderMLPModel only: the groups encoded by the task MLP, and its widths
+    task_groups: list[str] | None = None
+    task_hidden_dims: list[int] | None = ranged(None, ge=1)
 
 
 @dataclass

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 
+import torch
 import torch.nn as nn
 from rsl_rl.models import MLPModel
 from rsl_rl.utils import resolve_nn_activation
@@ -52,3 +53,52 @@ class LayerNormMLPModel(MLPModel):
         self.mlp = LayerNormMLP(self._get_latent_dim(), out, list(hidden_dims), activation)
         if self.distribution is not None:
             self.distribution.init_mlp_weights(self.mlp)
+
+
+class TaskEncoderMLPModel(LayerNormMLPModel):
+    """The paper's terrain policy: proprioception goes to the main MLP directly, the height map and the task
+    inputs (``task_groups``) first through a task MLP (``task_hidden_dims``, [512, 256]) whose output joins it.
+
+    Observation normalisation covers every group, as in ``MLPModel``; the normalised vector is then split by
+    group. Used for actor and critic alike (``obs_groups`` names all groups, ``task_groups`` the encoded ones)."""
+
+    def __init__(self, obs, obs_groups, obs_set, output_dim, hidden_dims=(256, 256, 256), activation="elu",
+                 obs_normalization=False, distribution_cfg=None, task_groups=("task", "height_map"),
+                 task_hidden_dims=(512, 256)) -> None:  # fmt: skip
+        groups = list(obs_groups[obs_set])
+        missing = [g for g in task_groups if g not in groups]
+        if missing or len(task_groups) == len(groups):
+            raise ValueError(
+                f"{obs_set}: task_groups {list(task_groups)} must be some, not all, of the observation groups {groups}"
+            )
+        sizes = [int(obs[g].shape[-1]) for g in groups]
+        starts = [sum(sizes[:i]) for i in range(len(groups))]
+        self._main_cols = [c for g, s, n in zip(groups, starts, sizes, strict=True) if g not in task_groups
+                           for c in range(s, s + n)]  # fmt: skip
+        self._task_cols = [c for g, s, n in zip(groups, starts, sizes, strict=True) if g in task_groups
+                           for c in range(s, s + n)]  # fmt: skip
+        self._task_out = int(task_hidden_dims[-1])
+        super().__init__(obs, obs_groups, obs_set, output_dim, hidden_dims, activation, obs_normalization,
+                         distribution_cfg)  # fmt: skip
+        layers: list[nn.Module] = []
+        width = len(self._task_cols)
+        for h in task_hidden_dims:
+            layers += [nn.Linear(width, h), resolve_nn_activation(activation)]
+            width = h
+        self.task_mlp = nn.Sequential(*layers)
+        self.register_buffer("main_index", torch.tensor(self._main_cols), persistent=False)
+        self.register_buffer("task_index", torch.tensor(self._task_cols), persistent=False)
+
+    def _get_latent_dim(self) -> int:
+        return len(self._main_cols) + self._task_out
+
+    def get_latent(self, obs, masks=None, hidden_state=None) -> torch.Tensor:
+        x = super().get_latent(obs, masks, hidden_state)  # concatenated and normalised
+        main, task = x.index_select(-1, self.main_index), x.index_select(-1, self.task_index)
+        return torch.cat((main, self.task_mlp(task)), dim=-1)
+
+    def as_jit(self) -> nn.Module:
+        raise NotImplementedError("TaskEncoderMLPModel has no TorchScript export yet (the checkpoint loads as is)")
+
+    def as_onnx(self) -> nn.Module:
+        raise NotImplementedError("TaskEncoderMLPModel has no ONNX export yet (the checkpoint loads as is)")

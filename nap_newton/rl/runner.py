@@ -21,7 +21,7 @@ from nap_newton.config import ConfigError, load, load_yaml, to_dict
 from nap_newton.envs.registry import get_task, task_config
 from nap_newton.paths import CONFIG_DIR
 from nap_newton.rl import checkpoints as C
-from nap_newton.rl.config import TrainCfg
+from nap_newton.rl.config import ModelCfg, TrainCfg
 from nap_newton.rl.ledger import TrainingLedger
 from nap_newton.rl.vecenv import RslRlVecEnv
 
@@ -83,6 +83,15 @@ def algorithm_dict(cfg: TrainCfg) -> dict[str, Any]:
     return d
 
 
+def model_dict(model: ModelCfg) -> dict[str, Any]:
+    """A network's config as its class takes it: the keys only some classes know left out where unset."""
+    d = to_dict(model)
+    for key in ("task_groups", "task_hidden_dims"):
+        if d[key] is None:
+            del d[key]
+    return d
+
+
 def rsl_dict(cfg: TrainCfg) -> dict[str, Any]:
     """The dict OnPolicyRunner expects (rsl-rl 5.5 layout): PPO with actor and critic, or, with a ``distill``
     section, LatentDistillation with the latent student and the tracker's actor as the teacher."""
@@ -98,13 +107,14 @@ def rsl_dict(cfg: TrainCfg) -> dict[str, Any]:
             "loss": to_dict(dc.loss),
         }
         d["student"] = {"class_name": "nap_newton.rl.distill:LatentStudent", "model": to_dict(dc.model_cfg())}
-        d["teacher"] = {**to_dict(cfg.actor), "class_name": "nap_newton.rl.distill:OffsetTeacher"}
+        d["teacher"] = {**model_dict(cfg.actor), "class_name": "nap_newton.rl.distill:OffsetTeacher"}
     else:
         d["algorithm"] = algorithm_dict(cfg)
-        d["actor"] = to_dict(cfg.actor)
-        d["critic"] = to_dict(cfg.critic)
+        d["actor"] = model_dict(cfg.actor)
+        d["critic"] = model_dict(cfg.critic)
         if d["critic"].get("distribution_cfg") is None:
             d["critic"].pop("distribution_cfg", None)
+
     d["seed"] = cfg.seed
     return d
 

@@ -97,8 +97,12 @@ class ControlTask(Task):
         raise NotImplementedError
 
     def observations(self) -> dict[str, torch.Tensor]:
-        obs = torch.cat((self.env.proprioception(), self.task_obs()), dim=-1)
+        """``policy`` and ``critic``: proprioception then the task's inputs. With ``height_map`` (terrain), the
+        parts as their own groups as well, for a model that encodes them separately (rl/models.py's
+        ``TaskEncoderMLPModel``): ``proprio``, ``task`` and ``height_map`` (1024)."""
+        proprio, task = self.env.proprioception(), self.task_obs()
+        obs = torch.cat((proprio, task), dim=-1)
         groups = {"policy": obs, "critic": obs}
         if getattr(self.cfg, "height_map", False):
-            groups["height_map"] = self.env.height_map()
+            groups.update(proprio=proprio, task=task, height_map=self.env.height_map())
         return groups

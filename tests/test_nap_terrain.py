@@ -1,0 +1,91 @@
+"""NaP on uneven terrain: the split policy (proprioception to the main MLP, height map and task inputs through a
+task MLP), goals on the terrain's surface, and a two-iteration terrain run with its evaluation on the CPU."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from nap_newton.rl.models import TaskEncoderMLPModel
+
+GROUPS = {"actor": ["proprio", "task", "height_map"], "critic": ["proprio", "task", "height_map"]}
+
+
+def _obs(n: int = 4, seed: int = 0) -> TensorDict:
+    g = torch.Generator().manual_seed(seed)
+    return TensorDict(
+        {"proprio": torch.randn(n, 10, generator=g), "task": torch.randn(n, 3, generator=g),
+         "height_map": torch.randn(n, 16, generator=g)},
+        batch_size=[n],
+    )  # fmt: skip
+
+
+def _model() -> TaskEncoderMLPModel:
+    torch.manual_seed(0)
+    return TaskEncoderMLPModel(_obs(), GROUPS, "actor", 5, [32, 16], "swish", False, None,
+                               task_groups=["task", "height_map"], task_hidden_dims=[24, 8])  # fmt: skip
+
+
+def test_task_mlp_takes_the_height_map_and_task_inputs():
+    model = _model()
+    assert model.task_mlp[0].in_features == 3 + 16 and model.task_mlp[-2].out_features == 8
+    assert model.mlp[0].in_features == 10 + 8  # proprioception plus the task MLP's output
+    obs = _obs()
+    base = model(obs)
+    other = obs.clone()
+    other["height_map"] = other["height_map"] + 0.5  # another terrain under the character
+    assert not torch.allclose(model(other), base)
+    with torch.no_grad():  # route check: without the task MLP the height map cannot matter
+        for m in model.task_mlp:
+            if isinstance(m, torch.nn.Linear):
+                m.weight.zero_()
+                m.bias.zero_()
+    torch.testing.assert_close(model(other), model(obs))
+    moved = obs.clone()
+    moved["proprio"] = moved["proprio"] + 0.5
+    assert not torch.allclose(model(moved), model(obs))  # proprioception goes around it
+
+
+def test_task_groups_must_be_some_of_the_groups():
+    with pytest.raises(ValueError, match="must be some, not all"):
+        TaskEncoderMLPModel(_obs(), GROUPS, "actor", 5, [8], "swish", task_groups=["terrain"])
+
+
+def test_goals_lie_on_the_terrain_surface():
+    from nap_newton.envs.base import EnvCfg, FrameEnv
+    from nap_newton.envs.tasks.goal import GoalCfg, GoalTask
+    from nap_newton.sim.scene import SceneCfg
+
+    cfg = EnvCfg(scene=SceneCfg(num_envs=4, device="cpu", use_graph=False), terrain="terrains/nap_uneven.yaml")
+    fe = FrameEnv(cfg, GoalTask, GoalCfg(height_map=True))
+    for _ in range(2):
+        fe.reset(torch.arange(4))
+        above = fe.task.goal[:, 2] - fe.ground_height(fe.task.goal[:, :2])
+        assert bool(((above >= 0.9 - 1e-5) & (above <= 0.92 + 1e-5)).all()), above
+    obs = fe.observations()
+    assert obs["height_map"].shape == (4, 1024) and obs["task"].shape == (4, 3) and obs["proprio"].shape == (4, 358)
+
+
+def test_two_iterations_of_terrain_nap_then_evaluation(prior_setup, tmp_path):
+    import json
+
+    from nap_newton.cli.play import main as play_main
+    from nap_newton.cli.train import main as train_main
+    from nap_newton.rl.runner import load_train_cfg
+
+    root = load_train_cfg.__globals__["CONFIG_DIR"]
+    cfg = tmp_path / "nap.yaml"
+    cfg.write_text(
+        f"base: {root / 'nap_terrain_goal.yaml'}\naction:\n  prior: {prior_setup['prior']}\n"
+        f"  latent: {prior_setup['latent']}\nrunner:\n  num_steps_per_env: 4\n"
+        "actor:\n  hidden_dims: [64, 32]\n  task_hidden_dims: [32, 16]\n"
+        "critic:\n  hidden_dims: [64, 32]\n  task_hidden_dims: [32, 16]\n"
+    )
+    run = tmp_path / "run"
+    args = ["--task", "goal", "--config", str(cfg), "--num-envs", "2", "--max-iterations", "2", "--run-dir", str(run)]
+    assert train_main(args) == 0
+    out = tmp_path / "eval.json"
+    assert play_main(["--task", "goal", "--config", str(cfg), "--checkpoint", str(run), "--episodes", "2",
+                      "--num-envs", "2", "--out", str(out)]) == 0  # fmt: skip
+    assert json.loads(out.read_text())["episodes"] == 2
