@@ -159,17 +159,27 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    """``over`` on top of ``base``: mappings merge key by key, anything else (lists too) replaces."""
+REPLACE_KEY = "_replace"
+
+
+def merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``: mappings merge key by key, anything else (lists too) replaces. A mapping
+    with ``_replace: true`` replaces the base's mapping whole (e.g. another action layer, whose keys differ)."""
     out = dict(base)
     for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+        if isinstance(v, dict) and v.get(REPLACE_KEY) is True:
+            out[k] = {kk: vv for kk, vv in v.items() if kk != REPLACE_KEY}
+        elif isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = v
     return out
 
 
 def load_yaml(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
     """A YAML mapping. A top-level ``base: other.yaml`` (relative to this file) loads that file first and
-    merges this one over it, so a variant config states only what it changes."""
+    merges this one over it, so a variant config states only what it changes (``_replace: true`` in a mapping
+    drops the base's version of it)."""
     path = Path(path)
     if not path.is_file():
         where = f" (the base of {_chain[-1]})" if _chain else ""
@@ -187,7 +197,7 @@ def load_yaml(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]
         return data
     if not isinstance(base, str):
         raise ConfigError(f"{path}: 'base' must be a file name, got {base!r}")
-    return _merge(load_yaml(path.parent / base, (*_chain, path.resolve())), data)
+    return merge(load_yaml(path.parent / base, (*_chain, path.resolve())), data)
 
 
 def load(cls: type[T], path: str | Path) -> T:

@@ -1,5 +1,5 @@
 # Far goal reaching (envs/tasks/goal.py): training goals anywhere within 6 m; the paper's evaluation distribution
-# is nap_goal_eval.yaml (5 m, within +-45 deg of the initial heading).
+# is the overlay eval_goal.yaml (play.py --overlay: 5 m, within +-45 deg of the initial heading).
 base: nap_base.yaml
 runner:
   experiment_name: nap_goal

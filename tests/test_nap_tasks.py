@@ -255,3 +255,44 @@ def test_two_iterations_of_nap_training_then_evaluation(prior_setup, tmp_path, t
     stats = json.loads(out.read_text())
     assert stats["episodes"] == 3 and stats["task"] == task and stats["num_envs"] == 3
     assert [row["num_envs"] for row in stats["speed"]] == [1, 2]
+
+
+@pytest.mark.parametrize("method", ["raw", "latent"])
+def test_baselines_train_two_iterations_and_evaluate_on_the_paper_distribution(prior_setup, tmp_path, method):
+    """Raw PPO (identity layer) and latent PPO (residual on the learned prior's mean) on the far-goal task with
+    the NaP PPO settings; evaluated with the paper's far-goal overlay (goals at 5 m)."""
+    import json
+
+    from nap_newton.cli.play import main as play_main
+    from nap_newton.cli.train import main as train_main
+    from nap_newton.rl.runner import load_train_cfg
+
+    root = load_train_cfg.__globals__["CONFIG_DIR"]
+    cfg = tmp_path / "b.yaml"
+    action = f"  checkpoint: {prior_setup['latent']}\n" if method == "latent" else "  chunk: 1\n"
+    base = root / f"{method}_goal.yaml"
+    cfg.write_text(
+        f"base: {base}\naction:\n{action}runner:\n  num_steps_per_env: 4\n"
+        "actor:\n  hidden_dims: [32, 16]\ncritic:\n  hidden_dims: [32, 16]\n"
+    )
+    loaded, _ = load_train_cfg("goal", cfg)
+    assert loaded.action["name"] == ("identity" if method == "raw" else "latent") and "prior" not in loaded.action
+    run = tmp_path / "run"
+    assert train_main(["--task", "goal", "--config", str(cfg), "--num-envs", "2", "--max-iterations", "2",
+                       "--run-dir", str(run)]) == 0  # fmt: skip
+    out = tmp_path / "eval.json"
+    overlay = str(root / "eval_goal.yaml")
+    assert play_main(["--task", "goal", "--config", str(cfg), "--overlay", overlay, "--checkpoint", str(run),
+                      "--episodes", "2", "--num-envs", "2", "--out", str(out)]) == 0  # fmt: skip
+    stats = json.loads(out.read_text())
+    assert stats["episodes"] == 2
+
+
+def test_overlay_sets_the_paper_goal_distribution():
+    from nap_newton.rl.runner import load_train_cfg
+
+    root = load_train_cfg.__globals__["CONFIG_DIR"]
+    _, tcfg = load_train_cfg("goal", root / "raw_goal.yaml", [root / "eval_goal.yaml"])
+    assert tcfg.goal_distance == (5.0, 5.0) and tcfg.goal_angle_deg == 45.0
+    cfg, tcfg = load_train_cfg("reach", None, [root / "eval_reach.yaml"])
+    assert tcfg.one_target and cfg.env.episode_length_s == 2.0 and cfg.action["name"] == "nap"

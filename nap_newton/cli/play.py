@@ -19,7 +19,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--checkpoint", help="model_N.pt or a run directory (latest checkpoint)")
     who.add_argument("--policy", choices=["zero", "random", "reference-pd"], help="a scripted agent instead")
-    p.add_argument("--config", default=None, help="training YAML (default rsl_configs/<task>.yaml)")
+    p.add_argument("--config", default=None, help="training YAML (default: the task's, rsl_configs/)")
+    p.add_argument(
+        "--overlay", action="append", default=[],
+        help="YAML merged over the config, e.g. rsl_configs/eval_goal.yaml (the paper's evaluation); repeatable",
+    )  # fmt: skip
     p.add_argument("--device", default="cpu")
     p.add_argument(
         "--num-envs", type=positive_int, default=None, help="parallel worlds (default: min(episodes, config))"
@@ -48,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     from nap_newton.rl import runner as R
 
     try:
-        cfg, task_cfg = R.load_train_cfg(args.task, args.config)
+        cfg, task_cfg = R.load_train_cfg(args.task, args.config, args.overlay)
         ckpt = C.latest_checkpoint(args.checkpoint) if args.checkpoint else None
     except (ConfigError, FileNotFoundError, C.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)

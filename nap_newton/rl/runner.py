@@ -17,7 +17,7 @@ from rsl_rl.runners import OnPolicyRunner
 
 from nap_newton.actions.registry import layer_config
 from nap_newton.compose import make_env
-from nap_newton.config import ConfigError, load, load_yaml, to_dict
+from nap_newton.config import ConfigError, from_dict, load_yaml, merge, to_dict
 from nap_newton.envs.registry import get_task, task_config
 from nap_newton.paths import CONFIG_DIR
 from nap_newton.rl import checkpoints as C
@@ -33,15 +33,25 @@ def default_config_path(task: str) -> Path:
     return CONFIG_DIR / get_task(task).config
 
 
-def load_train_cfg(task: str, path: str | Path | None = None) -> tuple[TrainCfg, Any]:
-    """The task's training config and its validated task config; the action section is validated too. Errors
-    name the file and key."""
+def load_train_cfg(
+    task: str, path: str | Path | None = None, overlays: list[str | Path] | tuple = ()
+) -> tuple[TrainCfg, Any]:
+    """The task's training config and its validated task config; the action section is validated too. Each of
+    ``overlays`` (YAML, e.g. rsl_configs/eval_goal.yaml: the paper's evaluation distribution) is merged on top,
+    so one evaluation setting serves every method. Errors name the file and key."""
     path = Path(path) if path else default_config_path(task)
-    scene = (load_yaml(path).get("env") or {}).get("scene") or {}
+    data = load_yaml(path)
+    for extra in overlays:
+        data = merge(data, load_yaml(extra))
+    scene = (data.get("env") or {}).get("scene") or {}
     for key, where in _SCENE_KEYS_SET_ELSEWHERE.items():
         if key in scene:
             raise ConfigError(f"{path}: env.scene.{key} is not set here; it comes from {where}")
-    cfg = load(TrainCfg, path)
+    try:
+        cfg = from_dict(TrainCfg, data)
+    except ConfigError as e:
+        names = ", ".join(str(p) for p in (path, *overlays))
+        raise ConfigError(f"{names}: {e}") from e
     try:
         tcfg = task_config(task, cfg.task)
         layer_config(cfg.action)
