@@ -41,7 +41,10 @@ def test_action_layer_chosen_by_name_in_yaml(tmp_path):
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("action:\n  name: warp_drive\n", "unknown action layer 'warp_drive'; valid layers: identity, latent, nap"),
+        (
+            "action:\n  name: warp_drive\n",
+            "unknown action layer 'warp_drive'; valid layers: guidance, identity, latent, nap",
+        ),
         ("action:\n  name: identity\n  ddim_steps: 5\n", "unknown config key 'action.ddim_steps'"),
         ("action:\n  chunk: 0\n", "action.chunk: 0 is out of range (must be >= 1)"),
         ("env:\n  scene:\n    num_envs: 8\n", "env.scene.num_envs is not set here; it comes from the top-level"),

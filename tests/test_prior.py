@@ -281,3 +281,50 @@ def test_eval_prior_writes_all_three_parts(prior_setup, tmp_path):
     assert r["closed_loop"]["episodes"] == 3 and 0.0 <= r["closed_loop"]["stay_up_fraction"] <= 1.0
     assert [row["batch"] for row in r["speed"]["rows"]] == [1, 2]
     assert (tmp_path / "roll.npz").is_file()
+
+
+def test_guidance_moves_the_chunk_toward_a_lower_cost(prior_setup):
+    """Cost-guided DDIM with scale 0 is the plain full-sequence sampler; with a positive scale the clean chunk
+    ends closer to a target (here: the normalised root-position features at +1)."""
+    from nap_newton.prior.guidance import guided_chunk
+    from nap_newton.prior.load import load_prior
+    from nap_newton.rl.checkpoints import latest_checkpoint
+
+    model, _ = load_prior(latest_checkpoint(prior_setup["prior"]))
+    g = torch.Generator().manual_seed(0)
+    hist = torch.randn(6, 4, TOKEN_DIM, generator=g)
+    noise = torch.randn(6, 4, TOKEN_DIM, generator=g).clamp(-1, 1)
+
+    def cost(x):
+        return (x[..., 32:35] - 1.0).square().sum((-1, -2))
+
+    plain = guided_chunk(model, hist, noise, cost, 0.0)
+    torch.testing.assert_close(plain, sample_chunk(model, hist, noise, 5, "full_sequence"), rtol=0, atol=1e-6)
+    guided = guided_chunk(model, hist, noise, cost, 0.05)
+    assert bool((cost(guided) < cost(plain)).all()), (cost(guided), cost(plain))
+
+
+def test_guidance_layer_lowers_the_goal_cost_of_its_forecast(prior_setup):
+    """The guidance baseline on the far-goal task: from the same history and noise, a positive scale forecasts
+    the pelvis closer to the goal than the unguided prior does; the layer takes no policy action."""
+    from nap_newton.compose import make_env
+    from nap_newton.envs.base import PredictedMotion
+    from nap_newton.rl.runner import load_train_cfg
+
+    root = load_train_cfg.__globals__["CONFIG_DIR"]
+    costs = []
+    for scale in (0.0, 0.2):
+        cfg, tcfg = load_train_cfg("goal", root / "guidance_goal.yaml")
+        cfg.num_envs = 3
+        cfg.action.update(prior=str(prior_setup["prior"]), latent=str(prior_setup["latent"]), chunk=4, scale=scale)
+        torch.manual_seed(0)
+        env = make_env("goal", cfg, tcfg, "cpu")
+        assert env.num_actions == 0
+        env.step(torch.zeros(3, 0))  # fills the history
+        env.layer.begin_chunk(torch.zeros(3, 0), env.frame_env)
+        pred = env.layer.predicted
+        motion = env.layer.world_motion(env.layer.stats.normalise(pred), {
+            k: v for k, v in env.layer.hist.items()})  # fmt: skip
+        assert isinstance(motion, PredictedMotion)
+        costs.append(env.task.guidance_cost(torch.arange(3), motion))
+    assert bool((costs[1] < costs[0]).all()), costs

@@ -99,10 +99,22 @@ class NapLayer:
                 continue
             past = {key: v[ids, h - length :] for key, v in self.hist.items()}
             raw = tokens(past["z"], RawFrames(*(past[f] for f in list(past)[1:])))
-            x = sample_chunk(self.prior, self.stats.normalise(raw), noise[ids], self.cfg.ddim_steps, self.cfg.schedule)
+            x = self.sample(ids, self.stats.normalise(raw), noise[ids], past, env)
             out = self.stats.denormalise(x)
             lat[ids], pred[ids] = out[..., Z], out
         self.latents, self.predicted, self._frame = lat, pred, 0
+
+    def sample(
+        self,
+        ids: torch.Tensor,
+        history: torch.Tensor,
+        noise: torch.Tensor,
+        past: dict[str, torch.Tensor],
+        env: FrameEnv,
+    ) -> torch.Tensor:
+        """The clean normalised chunk (m, k, 254) of worlds ``ids`` from their normalised ``history`` tokens and
+        initial ``noise`` (``past``: their raw history frames, for layers that need the world frame)."""
+        return sample_chunk(self.prior, history, noise, self.cfg.ddim_steps, self.cfg.schedule)
 
     @torch.no_grad()
     def frame_targets(self, frame: int, env: FrameEnv) -> torch.Tensor:

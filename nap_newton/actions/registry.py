@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from nap_newton.actions.base import ActionCfg
+from nap_newton.actions.guidance import GuidanceLayer, GuidanceLayerCfg
 from nap_newton.actions.identity import IdentityCfg, IdentityLayer
 from nap_newton.actions.latent import LatentLayer, LatentLayerCfg
 from nap_newton.actions.nap import NapLayer, NapLayerCfg
@@ -23,6 +24,7 @@ LAYERS: dict[str, LayerEntry] = {
     "identity": LayerEntry(IdentityLayer, IdentityCfg),
     "latent": LayerEntry(LatentLayer, LatentLayerCfg),
     "nap": LayerEntry(NapLayer, NapLayerCfg),
+    "guidance": LayerEntry(GuidanceLayer, GuidanceLayerCfg),  # a baseline: no policy, cost gradients
 }
 
 

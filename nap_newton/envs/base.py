@@ -62,6 +62,15 @@ class FrameOutput:
     completed: torch.Tensor  # the task was accomplished: the episode ends in a terminal state that is no failure
 
 
+@dataclass
+class PredictedMotion:
+    """A motion model's forecast for the next k frames of some worlds, in the world frame: what a guided sampler
+    (actions/guidance.py) asks a task to score, without the task knowing where the forecast came from."""
+
+    root_pos: torch.Tensor  # (m, k, 3) pelvis positions
+    root_lin_vel: torch.Tensor  # (m, k, 3) pelvis linear velocities
+
+
 class Task:
     """Per-frame task logic. Subclasses set ``cfg`` and implement the hooks; ``env`` gives scene access."""
 
@@ -131,6 +140,11 @@ class Task:
     def markers(self) -> dict[str, torch.Tensor]:
         """World positions (num_envs, 3) of the task's targets, for rendering. Default: none."""
         return {}
+
+    def guidance_cost(self, env_ids: torch.Tensor, motion: PredictedMotion) -> torch.Tensor:
+        """(m,) a differentiable cost of a forecast motion for worlds ``env_ids`` (lower is better), for
+        test-time guidance. Default: the task has none."""
+        raise NotImplementedError(f"{type(self).__name__} has no guidance cost (test-time guidance needs one)")
 
     def scenery(self) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
         """Static boxes (centre, half extents; world frame, axis-aligned) to draw in renderings: what

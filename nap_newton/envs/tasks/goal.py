@@ -113,6 +113,10 @@ class GoalTask(ControlTask):
             "success": c.sparse_reward * self.reached.float(),
         }
 
+    def guidance_cost(self, env_ids: torch.Tensor, motion) -> torch.Tensor:
+        """Mean pelvis-goal distance over the forecast frames."""
+        return (motion.root_pos - self.goal[env_ids, None]).norm(dim=-1).mean(-1)
+
     def completed(self) -> torch.Tensor:
         return self.reached
 

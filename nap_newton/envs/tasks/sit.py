@@ -134,6 +134,10 @@ class SitTask(ControlTask):
         self.done |= self.hold.update(inside)
         return {"location": torch.exp(-c.alpha1 * off.norm(dim=-1))}
 
+    def guidance_cost(self, env_ids: torch.Tensor, motion) -> torch.Tensor:
+        """Mean pelvis-seat-target distance over the forecast frames."""
+        return (motion.root_pos - self.target[env_ids, None]).norm(dim=-1).mean(-1)
+
     def success(self, env_ids: torch.Tensor, failed: torch.Tensor) -> torch.Tensor:
         return self.done[env_ids]
 

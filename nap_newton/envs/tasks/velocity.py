@@ -72,6 +72,11 @@ class VelocityTask(ControlTask):
             "heading": lam * align,
         }
 
+    def guidance_cost(self, env_ids: torch.Tensor, motion) -> torch.Tensor:
+        """Mean squared horizontal velocity error over the forecast frames."""
+        gap = motion.root_lin_vel[..., :2] - self.target_velocity[env_ids, None]
+        return gap.square().sum(-1).mean(-1)
+
     def metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
         frames = self.err_frames[env_ids]
         err = torch.where(frames > 0, self.err_sum[env_ids] / frames.clamp_min(1), float("nan"))

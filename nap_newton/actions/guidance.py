@@ -1,0 +1,79 @@
+"""The guidance baseline (UniPhys-style; ../shared/specs/nap_method.md "Baselines"): the NaP layer's prior and
+decoder with random initial noise, steered at test time by the gradient of the task's differentiable cost on
+the predicted clean chunk (``prior/guidance.py``) instead of by a trained policy. No training: the "policy" is
+empty (0 actions; run it with ``play.py --policy zero``).
+
+The task supplies the cost (``Task.guidance_cost``) on world-frame quantities; this layer turns the prior's
+canonical prediction into them (the canonical frame is the first history frame's, as in the prior's tokens).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from nap_newton.actions.nap import NapLayer, NapLayerCfg
+from nap_newton.config import ranged
+from nap_newton.envs.base import FrameEnv, PredictedMotion
+from nap_newton.geometry.rotations import quat_conj, quat_rotate
+from nap_newton.humanoid.features import canonical_frame
+from nap_newton.prior.guidance import best_of, guided_chunk
+from nap_newton.prior.tokens import TOKEN_DIM
+
+ROOT_POS = slice(32, 35)  # tokens: z (32), then the compact state's root position and linear velocity
+ROOT_LIN_VEL = slice(41, 44)
+
+
+@dataclass
+class GuidanceLayerCfg(NapLayerCfg):
+    name: str = "guidance"
+    scale: float = ranged(1.0, ge=0.0)  # x0' = x0 - scale * d cost / d x_k at every DDIM step
+    candidates: int = ranged(1, ge=1)  # noises sampled per world; the cheapest chunk is kept
+    seed: int = 0
+
+
+class GuidanceLayer(NapLayer):
+    def __init__(self, cfg: GuidanceLayerCfg, num_envs: int, device: torch.device | str) -> None:
+        if cfg.schedule != "full_sequence":
+            raise ValueError("action.schedule: guidance denoises the chunk all together (full_sequence)")
+        super().__init__(cfg, num_envs, device)
+        self.cfg: GuidanceLayerCfg = cfg
+        self.action_dim = 0
+        self._gen = torch.Generator(device=self.device).manual_seed(cfg.seed)
+
+    def noise_of(self, actions: torch.Tensor) -> torch.Tensor:
+        """Random initial noise (clamped N(0, I), as in training), ignoring the empty action."""
+        n = len(actions)
+        return self._noise(n)
+
+    def _noise(self, n: int) -> torch.Tensor:
+        x = torch.randn(n, self.chunk, TOKEN_DIM, generator=self._gen, device=self.device)
+        return x.clamp(-1.0, 1.0)
+
+    def world_motion(self, x: torch.Tensor, past: dict[str, torch.Tensor]) -> PredictedMotion:
+        """Normalised tokens (m, k, 254) -> the predicted pelvis positions and velocities in the world frame."""
+        origin, to_canon = canonical_frame(past["root_pos"][:, 0], past["root_rot"][:, 0])
+        raw = self.stats.denormalise(x)
+        back = quat_conj(to_canon)[:, None].expand(-1, x.shape[1], 4)
+        pos = origin[:, None] + quat_rotate(back, raw[..., ROOT_POS])
+        vel = quat_rotate(back, raw[..., ROOT_LIN_VEL])
+        return PredictedMotion(pos, vel)
+
+    def sample(self, ids, history, noise, past, env: FrameEnv) -> torch.Tensor:
+        c, task = self.cfg, env.task
+
+        def cost(x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+            return task.guidance_cost(rows, self.world_motion(x, {k: v.repeat_interleave(reps, 0)
+                                                                  for k, v in past.items()}))  # fmt: skip
+
+        reps = c.candidates
+        rows = ids.repeat_interleave(reps)
+        hist = history.repeat_interleave(reps, 0)
+        extra = self._noise(len(ids) * (reps - 1)).view(len(ids), reps - 1, *noise.shape[1:])
+        starts = torch.cat((noise[:, None], extra), 1)
+        x = guided_chunk(self.prior, hist, starts.flatten(0, 1), lambda x: cost(x, rows), c.scale, c.ddim_steps)
+        if reps == 1:
+            return x
+        final = cost(x, rows).view(len(ids), reps)
+        return best_of(x.view(len(ids), reps, *x.shape[1:]), final)
