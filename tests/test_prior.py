@@ -328,3 +328,21 @@ def test_guidance_layer_lowers_the_goal_cost_of_its_forecast(prior_setup):
         assert isinstance(motion, PredictedMotion)
         costs.append(env.task.guidance_cost(torch.arange(3), motion))
     assert bool((costs[1] < costs[0]).all()), costs
+
+
+def test_guidance_baseline_evaluates_with_the_zero_policy(prior_setup, tmp_path):
+    """The guidance baseline needs no training: play.py runs it with ``--policy zero`` (an empty action)."""
+    import json
+
+    from nap_newton.cli.play import main as play_main
+    from nap_newton.rl.runner import load_train_cfg
+
+    root = load_train_cfg.__globals__["CONFIG_DIR"]
+    cfg = tmp_path / "g.yaml"
+    cfg.write_text(f"base: {root / 'guidance_velocity.yaml'}\naction:\n  prior: {prior_setup['prior']}\n"
+                   f"  latent: {prior_setup['latent']}\n  chunk: 4\n  candidates: 2\n")  # fmt: skip
+    out = tmp_path / "e.json"
+    assert play_main(["--task", "velocity", "--config", str(cfg), "--policy", "zero", "--episodes", "2",
+                      "--num-envs", "2", "--out", str(out)]) == 0  # fmt: skip
+    r = json.loads(out.read_text())
+    assert r["episodes"] == 2 and "velocity_error" in r["metrics"]
