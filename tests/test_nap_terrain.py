@@ -88,4 +88,23 @@ def test_two_iterations_of_terrain_nap_then_evaluation(prior_setup, tmp_path):
     out = tmp_path / "eval.json"
     assert play_main(["--task", "goal", "--config", str(cfg), "--checkpoint", str(run), "--episodes", "2",
                       "--num-envs", "2", "--out", str(out)]) == 0  # fmt: skip
-    assert json.loads(out.read_text())["episodes"] == 2
+    stats = json.loads(out.read_text())
+    assert stats["episodes"] == 2
+    cells = [c for levels in stats["success_by_terrain"].values() for c in levels.values()]
+    assert sum(c["episodes"] for c in cells) == 2
+
+
+def test_success_is_broken_down_by_terrain_type_and_level():
+    from nap_newton.eval.episodes import summarise_episodes
+
+    def rec(i, ok, t, lv):
+        return {"world": i, "index": 0, "success": ok, "failed": not ok, "diverged": False, "length_s": 1.0,
+                "return": 1.0, "jerk": 10.0, "terrain_type": t, "terrain_level": lv}  # fmt: skip
+
+    out = summarise_episodes([rec(0, True, "stairs_up", 0), rec(1, False, "stairs_up", 0),
+                              rec(2, True, "smooth_slope", 2)], 3, 1.0)  # fmt: skip
+    assert out["success_by_terrain"] == {
+        "smooth_slope": {"2": {"success_rate": 1.0, "episodes": 1}},
+        "stairs_up": {"0": {"success_rate": 0.5, "episodes": 2}},
+    }
+    assert out["metrics"] == {}  # the tile is not averaged as a metric

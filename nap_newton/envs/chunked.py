@@ -56,6 +56,8 @@ class EpisodeEnds:
     frames: torch.Tensor  # (m,) frames lived
     returns: torch.Tensor  # (m,) undiscounted sum of frame rewards
     metrics: dict[str, torch.Tensor] = field(default_factory=dict)  # the task's, (m,) each
+    # on a terrain: each world's tile when its episode ended, (level, column) (m,) each; None on flat ground
+    terrain: tuple[torch.Tensor, torch.Tensor] | None = None
 
 
 @dataclass
@@ -151,6 +153,7 @@ class ChunkedEnv:
                 frames=end_frame[ids],
                 returns=self._ep_return[ids].clone(),
                 metrics=fe.task.metrics(ids),
+                terrain=None if fe.curriculum is None else (fe.curriculum.levels[ids], fe.curriculum.columns[ids]),
             )
             log.update(self._episode_log(episodes))
             fe.end_episodes(ids, fell[ids], episodes.returns)
@@ -175,5 +178,12 @@ class ChunkedEnv:
             val[ids] = 0.0
         for key, val in ends.metrics.items():
             log[f"/episode_metric/{key}"] = val.float().mean()
+        if ends.terrain is not None:  # success per level and per terrain type, where episodes ended
+            levels, columns = ends.terrain
+            types = self.frame_env.terrain.column_types
+            for lv in levels.unique().tolist():
+                log[f"/terrain_success/level_{lv}"] = ends.success[levels == lv].float().mean()
+            for col in columns.unique().tolist():
+                log[f"/terrain_success/{types[col]}"] = ends.success[columns == col].float().mean()
         self._ep_return[ids] = 0.0
         return log

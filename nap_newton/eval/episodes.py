@@ -100,6 +100,10 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
                     strict=True,
                 )
                 metrics = {k: v.tolist() for k, v in ends.metrics.items()}
+                if ends.terrain is not None:  # the tile each episode ended on, for the per-terrain breakdown
+                    types = fe.terrain.column_types
+                    metrics["terrain_level"] = ends.terrain[0].tolist()
+                    metrics["terrain_type"] = [types[c] for c in ends.terrain[1].tolist()]
                 for j, (i, ok, failed, diverged, frames, ret, jk) in enumerate(rows):
                     if counts[i] < quota:
                         records.append(
@@ -130,13 +134,14 @@ def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dic
     records.sort(key=lambda r: (r["index"], r["world"]))
     kept = records[:episodes]
     fixed = {"world", "index", "success", "failed", "diverged", "length_s", "return", "jerk"}
-    metric_keys = sorted({k for r in kept for k in r} - fixed)
+    terrain = {"terrain_level", "terrain_type"}
+    metric_keys = sorted({k for r in kept for k in r} - fixed - terrain)
 
     def mean(vals: list[float]) -> float:
         vals = [v for v in vals if not math.isnan(v)]
         return float(np.mean(vals)) if vals else float("nan")
 
-    return {
+    out = {
         "episodes": len(kept),
         "success_rate": sum(r["success"] for r in kept) / len(kept),
         "mean_length_s": mean([r["length_s"] for r in kept]),
@@ -147,6 +152,17 @@ def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dic
         "metrics": {k: mean([r[k] for r in kept if k in r]) for k in metric_keys},
         "wall_s": wall_s,
     }
+    if any("terrain_type" in r for r in kept):  # success by terrain type and level: {type: {level: [rate, n]}}
+        table: dict[str, dict[str, list]] = {}
+        for r in kept:
+            cell = table.setdefault(r["terrain_type"], {}).setdefault(str(r["terrain_level"]), [0, 0])
+            cell[0] += int(r["success"])
+            cell[1] += 1
+        out["success_by_terrain"] = {
+            t: {lv: {"success_rate": ok / n, "episodes": n} for lv, (ok, n) in sorted(levels.items())}
+            for t, levels in sorted(table.items())
+        }
+    return out
 
 
 def sync(device: torch.device | str) -> None:
