@@ -296,3 +296,38 @@ def test_overlay_sets_the_paper_goal_distribution():
     assert tcfg.goal_distance == (5.0, 5.0) and tcfg.goal_angle_deg == 45.0
     cfg, tcfg = load_train_cfg("reach", None, [root / "eval_reach.yaml"])
     assert tcfg.one_target and cfg.env.episode_length_s == 2.0 and cfg.action["name"] == "nap"
+
+
+def test_waypoints_advance_when_reached_and_the_episode_goes_on():
+    from nap_newton.eval.commands import WaypointCommander, parse_points
+
+    fe = frame_env("goal")
+    task = fe.task
+    start = fe.scene.root_pos[:, :2].clone()
+    WaypointCommander(fe, parse_points("1,0 2,0.5"))
+    torch.testing.assert_close(task.goal[:, :2], start + torch.tensor([1.0, 0.0]))
+    fe.frame_count[:] = 5
+    task.reached = torch.tensor([True, False, True, False])
+    assert not bool(task.completed().any())  # waypoints: reaching one does not end the episode
+    fe.frame_hooks[-1](fe)
+    expected = start + torch.tensor([[2.0, 0.5], [1.0, 0.0], [2.0, 0.5], [1.0, 0.0]])
+    torch.testing.assert_close(task.goal[:, :2], expected)
+    fe.frame_hooks[-1](fe)  # the last waypoint stays
+    torch.testing.assert_close(task.goal[:, :2], expected)
+    with pytest.raises(ValueError, match="x,y x,y"):
+        parse_points("1;2")
+
+
+def test_velocity_commands_follow_their_times():
+    from nap_newton.eval.commands import VelocityCommander, parse_velocities
+
+    fe = frame_env("velocity")
+    task = fe.task
+    fe.frame_count[:] = 0
+    VelocityCommander(fe, parse_velocities("0:1,0 0.5:0,2"))
+    torch.testing.assert_close(task.target_velocity, torch.tensor([[1.0, 0.0]] * N))
+    fe.frame_count[:] = torch.tensor([14, 15, 16, 300])  # 0.5 s is frame 15 at 30 Hz
+    fe.frame_hooks[-1](fe)
+    torch.testing.assert_close(task.target_velocity, torch.tensor([[1.0, 0.0], [0.0, 2.0], [0.0, 2.0], [0.0, 2.0]]))
+    with pytest.raises(ValueError, match="increasing"):
+        parse_velocities("1:0,0 0:1,1")

@@ -36,6 +36,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--record-seconds", type=positive_float, default=None, help="how much to record (default: one episode)"
     )
     p.add_argument(
+        "--waypoints",
+        default=None,
+        help="far goal: walk through 'x,y x,y ...' (m, from each start) instead of random goals",
+    )
+    p.add_argument(
+        "--velocities",
+        default=None,
+        help="velocity control: 't:vx,vy ...' (s: m/s) commands instead of one random target",
+    )
+    p.add_argument(
         "--fps-batches", type=world_counts, default=None,
         help="also time the whole loop (policy, action layer, physics) at these world counts, e.g. 1,4096",
     )  # fmt: skip
@@ -44,6 +54,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from nap_newton.eval.commands import VelocityCommander, WaypointCommander, parse_points, parse_velocities
     from nap_newton.eval.episodes import loop_frames_per_s, run_episodes
     from nap_newton.eval.policies import SCRIPTED
     from nap_newton.eval.results import json_safe, write_json
@@ -73,6 +84,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         env, policy = build(cfg.num_envs)
     except (FileNotFoundError, C.CheckpointError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    try:
+        if args.waypoints:
+            WaypointCommander(env.frame_env, parse_points(args.waypoints))
+        if args.velocities:
+            VelocityCommander(env.frame_env, parse_velocities(args.velocities))
+    except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     recorder = None

@@ -54,6 +54,7 @@ class GoalCfg(StartCfg):
     v_threshold: float = ranged(0.6, ge=0.0)
     w_threshold: float = ranged(0.5, ge=0.0)
     sparse_reward: float = ranged(100.0, ge=0.0)
+    end_on_success: bool = True  # false: the episode goes on (a waypoint list feeds the next goal)
     height_map: bool = False  # add the terrain height map (1024) as observation group "height_map"
 
     def __post_init__(self) -> None:
@@ -118,7 +119,14 @@ class GoalTask(ControlTask):
         return (motion.root_pos - self.goal[env_ids, None]).norm(dim=-1).mean(-1)
 
     def completed(self) -> torch.Tensor:
-        return self.reached
+        return self.reached if self.cfg.end_on_success else torch.zeros_like(self.reached)
+
+    def set_goals(self, env_ids: torch.Tensor, xy: torch.Tensor, height: float = 0.91) -> None:
+        """Put the goal of worlds ``env_ids`` at ``xy`` (m, 2), ``height`` above the ground there (a steering
+        script's waypoint); the hold timer starts again."""
+        self.goal[env_ids, :2] = xy
+        self.goal[env_ids, 2] = self.env.ground_height(xy) + height
+        self.hold.reset(env_ids)
 
     def success(self, env_ids: torch.Tensor, failed: torch.Tensor) -> torch.Tensor:
         return self.done[env_ids]

@@ -54,6 +54,14 @@ class VelocityTask(ControlTask):
         self.err_sum[env_ids] = 0.0
         self.err_frames[env_ids] = 0
 
+    def set_command(self, env_ids: torch.Tensor, velocity: torch.Tensor) -> None:
+        """A steering script's command: target velocity (m, 2) on the ground plane; at speed 0 the heading target
+        stays as it was."""
+        speed = velocity.norm(dim=-1)
+        self.speed[env_ids] = speed
+        moving = speed > 1e-6
+        self.direction[env_ids[moving]] = velocity[moving] / speed[moving, None]
+
     def task_obs(self) -> torch.Tensor:
         rot = self.scene.root_rot
         return torch.cat((to_heading_frame(self.target_velocity, rot), to_heading_frame(self.direction, rot)), -1)
