@@ -21,10 +21,12 @@ from nap_newton.humanoid.features import humanoid_fk, lowest_points
 
 @dataclass
 class StartCfg:
-    """A standing start: the zero pose with small hinge and tilt noise, dropped 5 mm above the ground."""
+    """What the control tasks' configs share: a standing start (the zero pose with small hinge and tilt noise,
+    dropped 5 mm above the ground) and the opt-in terrain height map."""
 
     pose_noise: float = ranged(0.05, ge=0.0)  # std of the initial hinge angles (rad), clipped at 2 std
     tilt_noise: float = ranged(0.02, ge=0.0)  # std of the initial root roll/pitch (rad)
+    height_map: bool = False  # add the terrain height map (1024) as observation group "height_map"
 
 
 def standing_start(
@@ -103,6 +105,6 @@ class ControlTask(Task):
         proprio, task = self.env.proprioception(), self.task_obs()
         obs = torch.cat((proprio, task), dim=-1)
         groups = {"policy": obs, "critic": obs}
-        if getattr(self.cfg, "height_map", False):
+        if self.cfg.height_map:
             groups.update(proprio=proprio, task=task, height_map=self.env.height_map())
         return groups

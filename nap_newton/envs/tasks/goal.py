@@ -55,7 +55,6 @@ class GoalCfg(StartCfg):
     w_threshold: float = ranged(0.5, ge=0.0)
     sparse_reward: float = ranged(100.0, ge=0.0)
     end_on_success: bool = True  # false: the episode goes on (a waypoint list feeds the next goal)
-    height_map: bool = False  # add the terrain height map (1024) as observation group "height_map"
 
     def __post_init__(self) -> None:
         if self.lambda1 + self.lambda2 > 1.0:

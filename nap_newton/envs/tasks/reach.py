@@ -41,7 +41,6 @@ class ReachCfg(StartCfg):
     alpha1: float = ranged(2.0, ge=0.0)
     sparse_reward: float = ranged(100.0, ge=0.0)
     one_target: bool = False  # evaluation: one target per episode, which ends when it is reached
-    height_map: bool = False
 
 
 class ReachTask(ControlTask):

@@ -31,7 +31,6 @@ class StandCfg(StartCfg):
     w_still: float = ranged(0.2, ge=0.0)
     w_calm: float = ranged(0.1, ge=0.0)
     w_alive: float = ranged(0.1, ge=0.0)
-    height_map: bool = False  # add the terrain height map (1024) as observation group "height_map"
 
 
 class StandTask(Task):

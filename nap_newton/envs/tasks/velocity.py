@@ -28,7 +28,6 @@ class VelocityCfg(StartCfg):
     alpha3: float = ranged(0.25, ge=0.0)
     heading_eps: float = ranged(0.05, gt=0.0)  # lambda = e / (e + heading_eps)
     transition_frames: int = ranged(90, ge=0)  # frames left out of the velocity error
-    height_map: bool = False
 
 
 class VelocityTask(ControlTask):
