@@ -6,6 +6,9 @@
 seed: 1
 num_envs: 8
 max_iterations: 20000
+# rsl-rl has no value normalisation (rl_games, the paper's PPO, does): true divides rewards by the running std of
+# the discounted return (rl/vecenv.py). Which trains better is a GPU comparison still to run (docs/nap.md).
+reward_normalization: false
 action:
   name: nap
   chunk: 8  # k: 8 on flat ground, 4 for hand reaching and on terrain (paper)

@@ -127,3 +127,38 @@ def test_paper_ppo_settings_are_the_nap_defaults():
     assert cfg.runner.num_steps_per_env == 32
     assert cfg.actor.hidden_dims == [2048, 1024, 512] and cfg.actor.activation == "swish"
     assert cfg.actor.distribution_cfg.init_std == 0.37 and not cfg.actor.distribution_cfg.learn_std
+
+
+def test_return_normalizer_divides_by_the_std_of_every_return_seen():
+    """Two worlds, gamma 0.5, rewards (1, 3) then (1, 3) with world 1's episode ending at the first step:
+    returns step 1: (1, 3); step 2: (0.5 + 1, 0 + 3) = (1.5, 3). Population std of {1, 3, 1.5, 3} by hand:
+    mean 2.125, squared deviations 1.265625, 0.765625, 0.390625, 0.765625 -> var 0.796875, std 0.892679."""
+    import math
+
+    from nap_newton.rl.vecenv import ReturnNormalizer
+
+    norm = ReturnNormalizer(2, gamma=0.5, device="cpu", warmup=3)
+    first = norm(torch.tensor([1.0, 3.0]), torch.tensor([False, True]))
+    torch.testing.assert_close(first, torch.tensor([1.0, 3.0]))  # 2 returns seen < warmup: unscaled
+    second = norm(torch.tensor([1.0, 3.0]), torch.tensor([False, False]))
+    std = math.sqrt(0.796875)
+    assert norm.std == pytest.approx(std, rel=1e-9) and std == pytest.approx(0.892679, abs=1e-6)
+    torch.testing.assert_close(second, torch.tensor([1.0, 3.0]) / std)
+
+
+def test_reward_normalization_trains_and_its_statistics_resume(tmp_path):
+    from nap_newton.cli.train import main as train_main
+    from nap_newton.rl.runner import load_train_cfg
+
+    root = load_train_cfg.__globals__["CONFIG_DIR"]
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(f"base: {root / 'stand.yaml'}\nreward_normalization: true\nrunner:\n  num_steps_per_env: 4\n"
+                   "  save_interval: 1\n")  # fmt: skip
+    run = tmp_path / "run"
+    args = ["--task", "stand", "--config", str(cfg), "--num-envs", "2", "--run-dir", str(run)]
+    assert train_main([*args, "--max-iterations", "2"]) == 0
+    saved = torch.load(run / "model_1.pt", weights_only=False)["reward_normalizer"]
+    assert saved["count"] == 2 * 2 * 4  # worlds x iterations x steps: every return seen
+    assert train_main([*args, "--max-iterations", "1", "--resume", str(run)]) == 0
+    again = torch.load(run / "model_2.pt", weights_only=False)["reward_normalizer"]
+    assert again["count"] == 3 * 2 * 4  # continued, not restarted

@@ -89,6 +89,8 @@ class TrainCfg:
     # Scale of the actor's output layer at initialisation (None: rsl-rl's default). Small values start the
     # policy near action 0, which for PD targets is the standing pose rather than a random offset from it.
     actor_output_init_scale: float | None = ranged(None, gt=0.0)
+    # divide rewards by the running std of the discounted return at the rsl-rl boundary (rl/vecenv.py)
+    reward_normalization: bool = False
     env: EnvCfg = field(default_factory=EnvCfg)
     task: dict[str, Any] = field(default_factory=dict)  # validated against the task's own dataclass
     # the action layer: ``name`` (actions/registry.py), ``chunk`` (frames per MDP step) and the layer's own keys,

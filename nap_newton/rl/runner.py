@@ -71,6 +71,7 @@ def build_env(task: str, cfg: TrainCfg, task_cfg: Any, device: str) -> RslRlVecE
     return RslRlVecEnv(
         make_env(task, cfg, task_cfg, device),
         cfg={"task": task, "train": to_dict(cfg), "task_cfg": to_dict(task_cfg)},
+        normalize_rewards=cfg.reward_normalization,
     )
 
 
@@ -195,6 +196,9 @@ class Runner(OnPolicyRunner):
         data = self.alg.save()
         data["iter"] = self.current_learning_iteration
         data["infos"] = {**(infos or {}), "nap": self.meta()}
+        norm = getattr(self.env, "reward_normalizer", None)
+        if norm is not None:  # the return statistics continue on resume
+            data["reward_normalizer"] = {"count": norm.count, "mean": norm.mean, "m2": norm.m2}
         C.save(data, path)
         self.logger.save_model(path, self.current_learning_iteration)
 
@@ -274,6 +278,10 @@ def load_checkpoint(runner: Runner, path: str | Path) -> None:
     path = Path(path)
     data = C.read(path, map_location=runner.device)
     C.load_state(runner.alg, path, data, runner.meta())
+    norm = getattr(runner.env, "reward_normalizer", None)
+    if norm is not None and "reward_normalizer" in data:
+        st = data["reward_normalizer"]
+        norm.count, norm.mean, norm.m2 = int(st["count"]), float(st["mean"]), float(st["m2"])
     runner.current_learning_iteration = data["iter"] + 1
 
 
