@@ -53,18 +53,21 @@ def source_contacts(
     speed_m_s: float = 0.35,
     min_frames: int = 3,
     window_s: float = 2.0,
+    floor_m: float = 0.15,
 ) -> np.ndarray:
     """(T,) bool: the foot stands. A joint (ankle or toe, (T, 3) metres, Z up) is in contact when it is within
     ``height_m`` of its own lowest level in the surrounding ``window_s`` (so joint-to-sole offsets cancel and a
-    drifting mocap floor does not matter) and its horizontal speed is below ``speed_m_s``; the foot is in
-    contact when either joint is. Runs shorter than ``min_frames`` are removed and gaps shorter than it filled
+    drifting mocap floor does not matter), within ``floor_m`` of its lowest level in the whole clip (a foot on a
+    stool's rung stands on something the floor is not) and its horizontal speed is below ``speed_m_s``; the foot
+    is in contact when either joint is. Runs shorter than ``min_frames`` are removed and gaps shorter than it filled
     (at the source frame rate)."""
     feet = []
     half = max(round(fps * window_s / 2), 1)
     for p in (ankle, toe):
         z = np.pad(p[:, 2], half, mode="edge")
         floor = np.array([z[i : i + 2 * half + 1].min() for i in range(len(p))])  # the floor where it stands now
-        feet.append((p[:, 2] - floor < height_m) & (_speed(p, fps) < speed_m_s))
+        on_floor = p[:, 2] - np.percentile(p[:, 2], 2) < floor_m  # not on a stool's rung or a climbing frame
+        feet.append((p[:, 2] - floor < height_m) & (_speed(p, fps) < speed_m_s) & on_floor)
     return _clean(feet[0] | feet[1], max(round(min_frames * fps / 30.0), 1))
 
 

@@ -23,7 +23,9 @@ import torch
 from nap_newton.geometry.rotations import quat_conj, quat_mul, quat_rotate, quat_slerp, quat_to_axis_angle
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import humanoid_velocities
+from nap_newton.motion.categories import category
 from nap_newton.motion.retarget import HumanoidClip, clip_fk
+from nap_newton.motion.seats import SEAT_FIELDS, Seat, detect_seat
 
 FORMAT_VERSION = 2  # 2: body linear velocities of the centres of mass (1: of the body origins)
 FRAME_KEYS = ("root_pos", "root_rot", "dof_pos", "dof_vel", "body_pos", "body_rot", "body_lin_vel", "body_ang_vel")
@@ -81,6 +83,13 @@ def save_library(clips: list[HumanoidClip], path: str | Path) -> None:
         raise ValueError("no clips to save")
     frames = [clip_arrays(c) for c in clips]
     lengths = np.array([c.num_frames for c in clips])
+    seats = np.full((len(clips), SEAT_FIELDS), np.nan)
+    for i, (c, f) in enumerate(zip(clips, frames, strict=True)):
+        if category(c.description) != "sit":  # only takes that say they sit get a seat (no crouch gets one)
+            continue
+        seat = detect_seat(f["body_pos"].astype(np.float64), f["body_rot"].astype(np.float64), c.fps)
+        if seat is not None:
+            seats[i] = seat.to_array()
     data = {k: np.concatenate([f[k] for f in frames]).astype(np.float32) for k in FRAME_KEYS}
     data.update(
         clip_start=np.concatenate(([0], np.cumsum(lengths)[:-1])),
@@ -90,6 +99,7 @@ def save_library(clips: list[HumanoidClip], path: str | Path) -> None:
         clip_description=np.array([c.description for c in clips]),
         clip_mirrored=np.array([c.mirrored for c in clips]),
         clip_airborne_s=np.array([c.airborne_s for c in clips], dtype=np.float64),
+        clip_seat=seats,  # (clips, 5): a detected seat's centre x, y, top z, half-width, seconds; NaN: none
         format_version=np.array(FORMAT_VERSION),
     )
     path = Path(path)
@@ -136,6 +146,9 @@ class MotionLibrary:
                     "with scripts/build_motion_library.py"
                 )
             arrays = {k: z[k] for k in (*FRAME_KEYS, *CLIP_KEYS)}
+            seat_rows = (
+                z["clip_seat"] if "clip_seat" in z.files else np.full((len(z["clip_length"]), SEAT_FIELDS), np.nan)
+            )
         self.path = path
         self.device = torch.device(device)
         self.frames = {k: torch.as_tensor(arrays[k], device=self.device) for k in FRAME_KEYS}
@@ -147,6 +160,8 @@ class MotionLibrary:
         self.descriptions: list[str] = [str(s) for s in arrays["clip_description"]]
         self.mirrored: list[bool] = [bool(m) for m in arrays["clip_mirrored"]]
         self.airborne_s: list[float] = [float(a) for a in arrays["clip_airborne_s"]]
+        # the seat a sitting clip rests on (motion/seats.py), in the clip's own frame; None where it sits on nothing
+        self.seats: list[Seat | None] = [Seat.from_array(r) for r in seat_rows]
 
     @property
     def num_clips(self) -> int:

@@ -38,6 +38,8 @@ class ClipQuality:
     peak_joint_speed_rad_s: float
     longest_airborne_s: float
     max_abs_dof_rad: float
+    seat_top_m: float | None = None  # the detected seat's height (motion/seats.py); None: sits on nothing
+    seated_s: float = 0.0  # how long it sits on that seat
     flags: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
@@ -90,6 +92,8 @@ def clip_quality(lib: MotionLibrary, i: int, th: Thresholds) -> ClipQuality:
         peak_joint_speed_rad_s=float(np.abs(c["dof_vel"].numpy()).max()),
         longest_airborne_s=lib.airborne_s[i],
         max_abs_dof_rad=float(np.abs(c["dof_pos"].numpy()).max()),
+        seat_top_m=None if lib.seats[i] is None else lib.seats[i].top,
+        seated_s=0.0 if lib.seats[i] is None else lib.seats[i].seconds,
     )
     if q.penetration_m > th.penetration_m:
         q.flags.append(f"penetration {q.penetration_m:.3f} m > {th.penetration_m}")
@@ -97,7 +101,8 @@ def clip_quality(lib: MotionLibrary, i: int, th: Thresholds) -> ClipQuality:
         q.flags.append(f"foot skating {q.skating_m_s:.2f} m/s > {th.skating_m_s}")
     if q.peak_joint_speed_rad_s > th.joint_speed_rad_s:
         q.flags.append(f"joint speed {q.peak_joint_speed_rad_s:.1f} rad/s > {th.joint_speed_rad_s}")
-    if q.longest_airborne_s > th.airborne_s:
+    # a take whose time off the floor is its time on the seat rests on something the library provides
+    if q.longest_airborne_s > th.airborne_s and q.longest_airborne_s > q.seated_s + th.airborne_s:
         q.flags.append(f"off the ground plane {q.longest_airborne_s:.1f} s > {th.airborne_s} (needs objects)")
     if q.max_abs_dof_rad > np.pi:
         q.flags.append(f"hinge beyond +-180 deg ({q.max_abs_dof_rad:.2f} rad)")

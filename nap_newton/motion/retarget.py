@@ -429,7 +429,7 @@ def foot_heights(clip: HumanoidClip) -> np.ndarray:
     return low[:, FOOT_IDS].min(dim=1).values.numpy()
 
 
-def ground(clip: HumanoidClip, window_s: float = 1.0) -> HumanoidClip:
+def ground(clip: HumanoidClip, window_s: float = 1.0, max_correction_m: float = 0.1) -> HumanoidClip:
     """Place the root so that the feet touch the ground.
 
     First the whole clip is shifted so its lowest foot point is at z = 0 (this is what ``airborne_s`` is
@@ -437,7 +437,9 @@ def ground(clip: HumanoidClip, window_s: float = 1.0) -> HumanoidClip:
     because copying bone directions onto the humanoid's own leg proportions makes the stance foot drift up
     and down by a few centimetres with the gait, the root follows a smoothed running minimum of the foot
     height over ``window_s``: in every such window the lowest foot touches the floor, jumps shorter than the
-    window keep their flight, and no frame goes below the floor by more than the smoothing undershoot."""
+    window keep their flight, and no frame goes below the floor by more than the smoothing undershoot. The
+    per-window lowering is capped at ``max_correction_m``: a take sitting on a stool with its feet off the floor
+    keeps its height (and its seat, motion/seats.py, its top)."""
     raw = foot_heights(clip)
     h = raw - raw.min()
     airborne = _longest_true(h > 0.3) / clip.fps
@@ -447,6 +449,8 @@ def ground(clip: HumanoidClip, window_s: float = 1.0) -> HumanoidClip:
     sigma = max(1.0, half / 2)
     k = np.exp(-0.5 * (np.arange(-2 * half, 2 * half + 1) / sigma) ** 2)
     smooth = np.convolve(np.pad(run_min, 2 * half, mode="edge"), k / k.sum(), mode="valid")
+    # a gait's drift is centimetres; more is a take resting on something (a stool, a frame), kept at its height
+    smooth = np.minimum(smooth, max_correction_m)
     root = clip.root_pos.copy()
     root[:, 2] -= raw.min() + smooth
     out = replace(clip, root_pos=root)

@@ -1,0 +1,80 @@
+"""Seats for sitting clips: where a take sits on something the flat scene lacks (a stool, a chair), the library
+records a box under the pelvis at the seated height, so a tracking world can place it while the clip plays.
+
+Only takes whose description says they sit are searched (motion/categories.py: category "sit"), so a crouch
+never gets a seat. Such a clip sits where, for at least ``min_s`` without a break, the pelvis is low (its origin below
+``max_pelvis_frac`` of the standing height), still (slower than ``max_speed``) and resting above the floor (its
+geom's lowest point more than ``min_seat_m`` up: sitting on the floor needs no seat). The seat is a square box of
+``half_m`` half-width centred under the pelvis (the median over the sitting frames), from the floor to the
+median lowest point of the pelvis geom there: the buttocks rest on its top. One seat per clip (the longest
+sitting stretch); ``None`` when the clip never sits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from nap_newton.humanoid import spec
+from nap_newton.humanoid.features import lowest_points
+
+SEAT_FIELDS = 5  # centre x, centre y, top z, half-width, seconds seated (library array per clip; NaN: no seat)
+
+
+@dataclass(frozen=True)
+class Seat:
+    x: float
+    y: float
+    top: float
+    half: float
+    seconds: float  # the length of the sitting stretch it was detected on
+
+    def box(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(centre, half extents) of the seat as a box standing on the floor."""
+        return (self.x, self.y, self.top / 2), (self.half, self.half, self.top / 2)
+
+    def to_array(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.top, self.half, self.seconds], dtype=np.float64)
+
+    @staticmethod
+    def from_array(a: np.ndarray) -> Seat | None:
+        return None if not np.isfinite(a).all() else Seat(*(float(v) for v in a))
+
+
+def _longest_run(mask: np.ndarray) -> tuple[int, int]:
+    """(start, end) of the longest run of True (end exclusive); (0, 0) if none."""
+    best, start, cur = (0, 0), 0, 0
+    for t, m in enumerate(mask):
+        if m:
+            if cur == 0:
+                start = t
+            cur += 1
+            if cur > best[1] - best[0]:
+                best = (start, t + 1)
+        else:
+            cur = 0
+    return best
+
+
+def detect_seat(
+    body_pos: np.ndarray,
+    body_rot: np.ndarray,
+    fps: float,
+    min_s: float = 1.0,
+    max_pelvis_frac: float = 0.9,
+    max_speed: float = 0.3,
+    min_seat_m: float = 0.2,
+    half_m: float = 0.2,
+) -> Seat | None:
+    """The seat of a clip from its FK (body positions (T, 24, 3) and rotations (T, 24, 4)), or None."""
+    pelvis = body_pos[:, 0]
+    low = lowest_points(torch.from_numpy(body_pos), torch.from_numpy(body_rot))[:, 0].numpy()  # pelvis geom
+    speed = np.linalg.norm(np.gradient(pelvis, axis=0), axis=-1) * fps if len(pelvis) > 1 else np.zeros(1)
+    sitting = (pelvis[:, 2] < max_pelvis_frac * spec.PELVIS_HEIGHT) & (speed < max_speed) & (low > min_seat_m)
+    a, b = _longest_run(sitting)
+    if (b - a) < min_s * fps:
+        return None
+    x, y = np.median(pelvis[a:b, :2], axis=0)
+    return Seat(float(x), float(y), float(np.median(low[a:b])), half_m, (b - a) / fps)
