@@ -27,6 +27,8 @@ from nap_newton.motion.categories import category
 from nap_newton.motion.retarget import HumanoidClip, clip_fk
 from nap_newton.motion.seats import SEAT_FIELDS, Seat, detect_seat
 
+SEAT_SPOT_X = 200.0  # where the first seated take's seat goes (m); the next ones follow every SEAT_SPACING
+SEAT_SPACING = 25.0
 FORMAT_VERSION = 2  # 2: body linear velocities of the centres of mass (1: of the body origins)
 FRAME_KEYS = ("root_pos", "root_rot", "dof_pos", "dof_vel", "body_pos", "body_rot", "body_lin_vel", "body_ang_vel")
 CLIP_KEYS = (
@@ -88,8 +90,17 @@ def save_library(clips: list[HumanoidClip], path: str | Path) -> None:
         if category(c.description) != "sit":  # only takes that say they sit get a seat (no crouch gets one)
             continue
         seat = detect_seat(f["body_pos"].astype(np.float64), f["body_rot"].astype(np.float64), c.fps)
-        if seat is not None:
-            seats[i] = seat.to_array()
+        if seat is None:
+            continue
+        # Each seated take moves to a spot of its own, far from the others and from the origin where takes
+        # start, so every seat can be static geometry in every world and only its own clip ever reaches it.
+        k = int(np.isfinite(seats[:, 0]).sum())
+        shift = np.array([SEAT_SPOT_X + SEAT_SPACING * k, 0.0]) - np.array([seat.x, seat.y])
+        f["body_pos"][..., :2] += shift
+        if not np.shares_memory(f["root_pos"], f["body_pos"]):  # (root_pos is body 0's view of body_pos)
+            f["root_pos"][:, :2] += shift
+        seats[i] = seat.to_array()
+        seats[i, :2] += shift
     data = {k: np.concatenate([f[k] for f in frames]).astype(np.float32) for k in FRAME_KEYS}
     data.update(
         clip_start=np.concatenate(([0], np.cumsum(lengths)[:-1])),

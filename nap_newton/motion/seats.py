@@ -3,11 +3,11 @@ records a box under the pelvis at the seated height, so a tracking world can pla
 
 Only takes whose description says they sit are searched (motion/categories.py: category "sit"), so a crouch
 never gets a seat. Such a clip sits where, for at least ``min_s`` without a break, the pelvis is low (its origin below
-``max_pelvis_frac`` of the standing height), still (slower than ``max_speed``) and resting above the floor (its
-geom's lowest point more than ``min_seat_m`` up: sitting on the floor needs no seat). The seat is a square box of
+``max_pelvis_frac`` of the standing height), still (slower than ``max_speed``) and resting above the floor (its and
+the thighs' lowest point more than ``min_seat_m`` up: sitting on the floor needs no seat). The seat is a square box of
 ``half_m`` half-width centred under the pelvis (the median over the sitting frames), from the floor to the
-median lowest point of the pelvis geom there: the buttocks rest on its top. One seat per clip (the longest
-sitting stretch); ``None`` when the clip never sits.
+median lowest point of the pelvis and thigh geoms there: buttocks and thighs rest on its top. One seat per clip
+(the longest sitting stretch); ``None`` when the clip never sits.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import torch
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import lowest_points
 
+SITTING_BODIES = [spec.BODY_NAMES.index(n) for n in ("Pelvis", "L_Hip", "R_Hip")]  # pelvis and thighs
 SEAT_FIELDS = 5  # centre x, centre y, top z, half-width, seconds seated (library array per clip; NaN: no seat)
 
 
@@ -70,7 +71,8 @@ def detect_seat(
 ) -> Seat | None:
     """The seat of a clip from its FK (body positions (T, 24, 3) and rotations (T, 24, 4)), or None."""
     pelvis = body_pos[:, 0]
-    low = lowest_points(torch.from_numpy(body_pos), torch.from_numpy(body_rot))[:, 0].numpy()  # pelvis geom
+    lows = lowest_points(torch.from_numpy(body_pos), torch.from_numpy(body_rot))[:, SITTING_BODIES].numpy()
+    low = lows.min(axis=1)  # what rests on a seat: the pelvis and both thighs
     speed = np.linalg.norm(np.gradient(pelvis, axis=0), axis=-1) * fps if len(pelvis) > 1 else np.zeros(1)
     sitting = (pelvis[:, 2] < max_pelvis_frac * spec.PELVIS_HEIGHT) & (speed < max_speed) & (low > min_seat_m)
     a, b = _longest_run(sitting)

@@ -46,6 +46,7 @@ TASK_OBS_PER_FRAME = 72 + 144 + 72 + 72 + 72 + 144  # 576
 class TrackCfg:
     motion_library: str = "runs/motion/cmu.npz"  # build it with scripts/build_motion_library.py
     exclude_flags: list[str] = field(default_factory=lambda: ["off the ground plane"])  # report flags to skip
+    seats: bool = True  # the library's seats (sitting takes) as static boxes in every world
     future_frames: list[int] = ranged(ge=1, default_factory=lambda: [1])
     max_error: float = ranged(0.25, gt=0.0)  # mean body position error (m) that ends an episode
     # Actions as residuals on the reference's next-frame joint angles (action 0 = open-loop reference PD),
@@ -84,6 +85,28 @@ def _rel(state_pos, state_rot, root_pos, heading_inv):
 
 class TrackTask(Task):
     cfg: TrackCfg
+
+    @staticmethod
+    def seat_boxes(cfg: TrackCfg) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+        """(centre, half extents) of every seat in the library (motion/seats.py): each seated take has its own
+        spot far from the others, so all of them stand in every world and only their clip reaches them."""
+        path = project_path(cfg.motion_library)
+        if not cfg.seats or not path.is_file():
+            return []
+        return [seat.box() for seat in MotionLibrary(path).seats if seat is not None]
+
+    @classmethod
+    def add_static(cls, cfg: TrackCfg, builder, num_envs: int) -> None:
+        import newton
+        import warp as wp
+
+        shape = newton.ModelBuilder.ShapeConfig(mu=1.0, restitution=0.0)
+        for i, (centre, half) in enumerate(cls.seat_boxes(cfg)):
+            builder.add_shape_box(-1, xform=wp.transform(centre, wp.quat_identity()), hx=half[0], hy=half[1],
+                                  hz=half[2], cfg=shape, label=f"seat_{i}")  # fmt: skip
+
+    def scenery(self) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+        return self.seat_boxes(self.cfg)
 
     def __init__(self, cfg: TrackCfg, env) -> None:
         super().__init__(cfg, env)
