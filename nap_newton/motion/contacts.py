@@ -16,6 +16,7 @@ import torch
 
 from nap_newton.geometry.rotations import quat_rotate
 from nap_newton.humanoid import spec
+from nap_newton.motion.signal import gaussian_smooth, runs, window_max, window_min
 
 SIDES = ("L", "R")
 _SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
@@ -29,19 +30,13 @@ def _speed(p: np.ndarray, fps: float) -> np.ndarray:
 
 def _clean(mask: np.ndarray, min_frames: int) -> np.ndarray:
     """Fill gaps shorter than ``min_frames`` inside contact and drop contacts shorter than it."""
-    out = mask.copy()
-    for value in (False, True):  # first close short gaps, then remove short blips
-        t = 0
-        while t < len(out):
-            if out[t] == value:
-                e = t
-                while e < len(out) and out[e] == value:
-                    e += 1
-                if e - t < min_frames and t > 0 and e < len(out):
-                    out[t:e] = not value
-                t = e
-            else:
-                t += 1
+    out = np.asarray(mask, bool).copy()
+    for a, b in runs(~out):  # first close short gaps between contacts (not at the clip's ends)
+        if b - a < min_frames and a > 0 and b < len(out):
+            out[a:b] = True
+    for a, b in runs(out):  # then remove short blips
+        if b - a < min_frames and a > 0 and b < len(out):
+            out[a:b] = False
     return out
 
 
@@ -64,8 +59,7 @@ def source_contacts(
     feet = []
     half = max(round(fps * window_s / 2), 1)
     for p in (ankle, toe):
-        z = np.pad(p[:, 2], half, mode="edge")
-        floor = np.array([z[i : i + 2 * half + 1].min() for i in range(len(p))])  # the floor where it stands now
+        floor = window_min(p[:, 2], half)  # the floor where it stands now
         on_floor = p[:, 2] - np.percentile(p[:, 2], 2) < floor_m  # not on a stool's rung or a climbing frame
         feet.append((p[:, 2] - floor < height_m) & (_speed(p, fps) < speed_m_s) & on_floor)
     return _clean(feet[0] | feet[1], max(round(min_frames * fps / 30.0), 1))
@@ -77,19 +71,9 @@ def contact_weights(contacts: np.ndarray, blend_frames: int = 3) -> np.ndarray:
     c = contacts.astype(bool)
     w = np.zeros(c.shape)
     for f in range(c.shape[1]):
-        t = 0
-        while t < len(c):
-            if not c[t, f]:
-                t += 1
-                continue
-            e = t
-            while e < len(c) and c[e, f]:
-                e += 1
-            n = e - t
-            idx = np.arange(n)
-            ramp = np.minimum(np.minimum(idx + 1, n - idx) / max(blend_frames, 1), 1.0)
-            w[t:e, f] = ramp
-            t = e
+        for a, b in runs(c[:, f]):
+            idx = np.arange(b - a)
+            w[a:b, f] = np.minimum(np.minimum(idx + 1, b - a - idx) / max(blend_frames, 1), 1.0)
     return w
 
 
@@ -127,10 +111,7 @@ def ground_on_contacts(root_pos: np.ndarray, body_pos: np.ndarray, body_rot: np.
     h = np.where(c, now[..., 2], np.inf).min(1)
     known = np.isfinite(h)
     t = np.arange(len(h))
-    offset = np.interp(t, t[known], h[known])
-    r = max(int(3 * sigma_frames), 1)
-    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma_frames) ** 2)
-    offset = np.convolve(np.pad(offset, r, mode="edge"), k / k.sum(), mode="valid")
+    offset = gaussian_smooth(np.interp(t, t[known], h[known]), sigma_frames)
     out = root_pos.copy()
     out[:, 2] -= offset
     return out
@@ -144,11 +125,7 @@ def no_new_penetration(root_pos: np.ndarray, low_before: np.ndarray, low_after: 
     need = np.maximum(np.minimum(low_before, 0.0) - low_after, 0.0)
     if not need.any():
         return root_pos
-    r = max(int(3 * sigma_frames), 1)
-    pad = np.pad(need, r, mode="edge")
-    peak = np.array([pad[i : i + 2 * r + 1].max() for i in range(len(need))])
-    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma_frames) ** 2)
-    raise_ = np.convolve(np.pad(peak, r, mode="edge"), k / k.sum(), mode="valid")
+    raise_ = gaussian_smooth(window_max(need, max(int(3 * sigma_frames), 1)), sigma_frames)
     raise_ = np.maximum(raise_, need)  # the smoothing may undercut a lone peak
     out = root_pos.copy()
     out[:, 2] += raise_

@@ -38,6 +38,7 @@ from nap_newton.motion.contacts import (
     plant_feet,
     source_contacts,
 )
+from nap_newton.motion.signal import gaussian_smooth, longest_run, window_min
 from nap_newton.motion.skeleton import MotionFormatError, SkeletonMotion
 
 BONE_MAP_DIR = Path(__file__).parent / "bone_maps"
@@ -442,13 +443,10 @@ def ground(clip: HumanoidClip, window_s: float = 1.0, max_correction_m: float = 
     keeps its height (and its seat, motion/seats.py, its top)."""
     raw = foot_heights(clip)
     h = raw - raw.min()
-    airborne = _longest_true(h > 0.3) / clip.fps
+    a, b = longest_run(h > 0.3)
+    airborne = (b - a) / clip.fps
     half = max(1, round(window_s * clip.fps / 2))
-    pad = np.pad(h, half, mode="edge")
-    run_min = np.array([pad[i : i + 2 * half + 1].min() for i in range(len(h))])
-    sigma = max(1.0, half / 2)
-    k = np.exp(-0.5 * (np.arange(-2 * half, 2 * half + 1) / sigma) ** 2)
-    smooth = np.convolve(np.pad(run_min, 2 * half, mode="edge"), k / k.sum(), mode="valid")
+    smooth = gaussian_smooth(window_min(h, half), max(1.0, half / 2), radius=2 * half)
     # a gait's drift is centimetres; more is a take resting on something (a stool, a frame), kept at its height
     smooth = np.minimum(smooth, max_correction_m)
     root = clip.root_pos.copy()
@@ -456,14 +454,6 @@ def ground(clip: HumanoidClip, window_s: float = 1.0, max_correction_m: float = 
     out = replace(clip, root_pos=root)
     out.airborne_s = airborne
     return out
-
-
-def _longest_true(mask: np.ndarray) -> int:
-    best = cur = 0
-    for m in mask:
-        cur = cur + 1 if m else 0
-        best = max(best, cur)
-    return best
 
 
 def clip_fk(clip: HumanoidClip) -> tuple[np.ndarray, np.ndarray]:

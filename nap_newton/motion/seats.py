@@ -19,6 +19,7 @@ import torch
 
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import lowest_points
+from nap_newton.motion.signal import longest_run
 
 SITTING_BODIES = [spec.BODY_NAMES.index(n) for n in ("Pelvis", "L_Hip", "R_Hip")]  # pelvis and thighs
 SEAT_FIELDS = 5  # centre x, centre y, top z, half-width, seconds seated (library array per clip; NaN: no seat)
@@ -44,21 +45,6 @@ class Seat:
         return None if not np.isfinite(a).all() else Seat(*(float(v) for v in a))
 
 
-def _longest_run(mask: np.ndarray) -> tuple[int, int]:
-    """(start, end) of the longest run of True (end exclusive); (0, 0) if none."""
-    best, start, cur = (0, 0), 0, 0
-    for t, m in enumerate(mask):
-        if m:
-            if cur == 0:
-                start = t
-            cur += 1
-            if cur > best[1] - best[0]:
-                best = (start, t + 1)
-        else:
-            cur = 0
-    return best
-
-
 def detect_seat(
     body_pos: np.ndarray,
     body_rot: np.ndarray,
@@ -75,7 +61,7 @@ def detect_seat(
     low = lows.min(axis=1)  # what rests on a seat: the pelvis and both thighs
     speed = np.linalg.norm(np.gradient(pelvis, axis=0), axis=-1) * fps if len(pelvis) > 1 else np.zeros(1)
     sitting = (pelvis[:, 2] < max_pelvis_frac * spec.PELVIS_HEIGHT) & (speed < max_speed) & (low > min_seat_m)
-    a, b = _longest_run(sitting)
+    a, b = longest_run(sitting)
     if (b - a) < min_s * fps:
         return None
     x, y = np.median(pelvis[a:b, :2], axis=0)
