@@ -202,6 +202,14 @@ MUTATIONS: tuple[Mutation, ...] = (
       "lift = np.where(contacts.astype(bool), 0.0, np.maximum(clearance_m - low[..., 2], 0.0))",
       "lift = np.zeros_like(low[..., 2])",
       ("tests/test_contacts.py", "-k", "skimming")),
+    M("seat top at the pelvis alone, the thighs left out", "motion", "nap_newton/motion/seats.py",
+      'SITTING_BODIES = [spec.BODY_NAMES.index(n) for n in ("Pelvis", "L_Hip", "R_Hip")]',
+      'SITTING_BODIES = [spec.BODY_NAMES.index(n) for n in ("Pelvis",)]',
+      ("tests/test_seats.py", "-k", "thighs")),
+    M("seats never put in the tracking scene", "motion", "nap_newton/envs/tasks/track.py",
+      "for i, (centre, half) in enumerate(cls.seat_boxes(cfg)):",
+      "for i, (centre, half) in enumerate(cls.seat_boxes(cfg)[:0]):",
+      ("tests/test_seats.py", "-k", "tracking_world")),
 )  # fmt: skip
 
 
