@@ -346,3 +346,45 @@ def test_guidance_baseline_evaluates_with_the_zero_policy(prior_setup, tmp_path)
                       "--num-envs", "2", "--out", str(out)]) == 0  # fmt: skip
     r = json.loads(out.read_text())
     assert r["episodes"] == 2 and "velocity_error" in r["metrics"]
+
+
+def test_pose_from_the_compact_state_matches_the_humanoid_fk():
+    """Body positions rebuilt from a compact state's 6-D rotations (what guidance differentiates through) equal
+    humanoid_fk's for the same random pose, to float precision."""
+    from nap_newton.geometry.kinematics import forward_kinematics_matrices
+    from nap_newton.geometry.rotations import matrix_from_6d, quat_to_6d, quat_to_matrix
+    from nap_newton.humanoid import spec
+    from nap_newton.humanoid.features import humanoid_fk, local_rotations
+
+    g = torch.Generator().manual_seed(3)
+    dof = (torch.rand(5, 69, generator=g, dtype=torch.float64) * 2 - 1) * 1.5
+    root = torch.randn(5, 3, generator=g, dtype=torch.float64)
+    q = torch.randn(5, 4, generator=g, dtype=torch.float64)
+    q = q / q.norm(dim=-1, keepdim=True)
+    pos, _ = humanoid_fk(root, q, dof)
+    local = matrix_from_6d(quat_to_6d(local_rotations(dof)))
+    offsets = torch.as_tensor(spec.OFFSETS, dtype=torch.float64)
+    again = forward_kinematics_matrices(spec.PARENTS, offsets, root, matrix_from_6d(quat_to_6d(q)), local)
+    torch.testing.assert_close(again, pos, rtol=0, atol=1e-9)
+    torch.testing.assert_close(quat_to_matrix(q), matrix_from_6d(quat_to_6d(q)), rtol=0, atol=1e-12)
+
+
+def test_guidance_lowers_the_hand_reaching_cost(prior_setup):
+    from nap_newton.compose import make_env
+    from nap_newton.rl.runner import load_train_cfg
+
+    root = load_train_cfg.__globals__["CONFIG_DIR"]
+    costs = []
+    for scale in (0.0, 0.2):
+        cfg, tcfg = load_train_cfg("reach", root / "guidance_reach.yaml")
+        cfg.num_envs = 3
+        cfg.action.update(prior=str(prior_setup["prior"]), latent=str(prior_setup["latent"]), chunk=4, scale=scale)
+        torch.manual_seed(0)
+        env = make_env("reach", cfg, tcfg, "cpu")
+        env.step(torch.zeros(3, 0))
+        env.layer.begin_chunk(torch.zeros(3, 0), env.frame_env)
+        layer = env.layer
+        motion = layer.world_motion(layer.stats.normalise(layer.predicted), dict(layer.hist))
+        assert motion.body_pos.shape == (3, 4, 24, 3)
+        costs.append(env.task.guidance_cost(torch.arange(3), motion))
+    assert bool((costs[1] < costs[0]).all()), costs

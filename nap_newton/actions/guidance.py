@@ -16,13 +16,19 @@ import torch
 from nap_newton.actions.nap import NapLayer, NapLayerCfg
 from nap_newton.config import ranged
 from nap_newton.envs.base import FrameEnv, PredictedMotion
-from nap_newton.geometry.rotations import quat_conj, quat_rotate
+from nap_newton.geometry.kinematics import forward_kinematics_matrices
+from nap_newton.geometry.rotations import matrix_from_6d, quat_conj, quat_rotate, quat_to_matrix
+from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import canonical_frame
 from nap_newton.prior.guidance import best_of, guided_chunk
 from nap_newton.prior.tokens import TOKEN_DIM
 
-ROOT_POS = slice(32, 35)  # tokens: z (32), then the compact state's root position and linear velocity
+# tokens: z (32), then the compact state (docs/state_layouts.md): root position, root 6-D rotation, root linear
+# velocity, ..., the 23 joints' 6-D rotations
+ROOT_POS = slice(32, 35)
+ROOT_ROT6D = slice(35, 41)
 ROOT_LIN_VEL = slice(41, 44)
+JOINT_ROT6D = slice(47, 185)
 
 
 @dataclass
@@ -58,7 +64,11 @@ class GuidanceLayer(NapLayer):
         back = quat_conj(to_canon)[:, None].expand(-1, x.shape[1], 4)
         pos = origin[:, None] + quat_rotate(back, raw[..., ROOT_POS])
         vel = quat_rotate(back, raw[..., ROOT_LIN_VEL])
-        return PredictedMotion(pos, vel)
+        root_mat = quat_to_matrix(back) @ matrix_from_6d(raw[..., ROOT_ROT6D])
+        local = matrix_from_6d(raw[..., JOINT_ROT6D].unflatten(-1, (spec.NUM_JOINTS, 6)))
+        offsets = torch.as_tensor(spec.OFFSETS, dtype=pos.dtype, device=pos.device)
+        bodies = forward_kinematics_matrices(spec.PARENTS, offsets, pos, root_mat, local)
+        return PredictedMotion(pos, vel, bodies)
 
     def sample(self, ids, history, noise, past, env: FrameEnv) -> torch.Tensor:
         c, task = self.cfg, env.task

@@ -69,6 +69,7 @@ class PredictedMotion:
 
     root_pos: torch.Tensor  # (m, k, 3) pelvis positions
     root_lin_vel: torch.Tensor  # (m, k, 3) pelvis linear velocities
+    body_pos: torch.Tensor | None = None  # (m, k, 24, 3) every body's position, where the forecast has the pose
 
 
 class Task:

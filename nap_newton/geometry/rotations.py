@@ -84,6 +84,16 @@ def quat_to_6d(q: torch.Tensor) -> torch.Tensor:
     return torch.cat((m[..., :, 0], m[..., :, 1]), dim=-1)
 
 
+def matrix_from_6d(d6: torch.Tensor) -> torch.Tensor:
+    """(..., 6) -> (..., 3, 3): the inverse of ``quat_to_6d`` (its two columns, Gram-Schmidt, their cross
+    product); differentiable, so a cost on a predicted pose can reach its 6-D features."""
+    a, b = d6[..., :3], d6[..., 3:6]
+    x = a / a.norm(dim=-1, keepdim=True).clamp_min(1e-8)
+    b = b - (x * b).sum(-1, keepdim=True) * x
+    y = b / b.norm(dim=-1, keepdim=True).clamp_min(1e-8)
+    return torch.stack((x, y, torch.cross(x, y, dim=-1)), dim=-1)
+
+
 def heading_angle(q: torch.Tensor) -> torch.Tensor:
     """Yaw of the rotated x axis projected on the ground plane (Z up)."""
     fwd = quat_rotate(q, torch.tensor([1.0, 0.0, 0.0], device=q.device, dtype=q.dtype).expand(*q.shape[:-1], 3))

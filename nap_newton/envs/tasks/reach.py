@@ -104,6 +104,10 @@ class ReachTask(ControlTask):
             "success": c.sparse_reward * self.reached.float(),
         }
 
+    def guidance_cost(self, env_ids: torch.Tensor, motion) -> torch.Tensor:
+        """Mean right-hand-target distance over the forecast frames (the forecast's pose through FK)."""
+        return (motion.body_pos[..., HAND, :] - self.target[env_ids, None]).norm(dim=-1).mean(-1)
+
     def completed(self) -> torch.Tensor:
         return self.reached if self.cfg.one_target else torch.zeros_like(self.reached)
 
