@@ -101,6 +101,8 @@ def _run(*args: str) -> subprocess.CompletedProcess:
         "collect_latent_dataset.py",
         "train_prior.py",
         "mutation_check.py",
+        "eval_prior.py",
+        "results_table.py",
     ],
 )
 def test_scripts_have_help(script):

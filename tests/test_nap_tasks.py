@@ -255,6 +255,18 @@ def test_two_iterations_of_nap_training_then_evaluation(prior_setup, tmp_path, t
     stats = json.loads(out.read_text())
     assert stats["episodes"] == 3 and stats["task"] == task and stats["num_envs"] == 3
     assert [row["num_envs"] for row in stats["speed"]] == [1, 2]
+    assert stats["action"] == "nap" and stats["training"]["env_frames"] == 96
+    # the results table reads it as NaP's row for the task, with the device, checkpoint and training samples
+    from nap_newton.cli.results_table import main as table_main
+
+    results = tmp_path / "results"
+    results.mkdir()
+    (results / f"nap_{task}.json").write_text(out.read_text())
+    assert table_main(["--results", str(results), "--out", str(tmp_path / "results.md")]) == 0
+    lines = (tmp_path / "results.md").read_text().splitlines()
+    mine = next(line for line in lines if "| NaP |" in line and "not evaluated" not in line)
+    fps1 = stats["speed"][0]["frames_per_s"]
+    assert f"| {stats['success_rate']:.3f} |" in mine and f"| {fps1:.1f} | cpu | model_1.pt | 96 frames" in mine
 
 
 @pytest.mark.parametrize("method", ["raw", "latent"])

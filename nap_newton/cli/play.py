@@ -115,6 +115,9 @@ def main(argv: list[str] | None = None) -> int:
         "task": args.task,
         "checkpoint": str(ckpt) if ckpt is not None else None,
         "policy": args.policy,
+        "config": str(args.config) if args.config else None,
+        "overlays": [str(o) for o in args.overlay],
+        "action": cfg.action.get("name", "identity"),  # the method: nap, identity (raw PPO), latent, guidance
         "device": L.device_label(args.device),
         "num_envs": num_envs,
         "training": L.load_ledger(ckpt.parent) if ckpt is not None else None,
