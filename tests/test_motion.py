@@ -413,3 +413,40 @@ def test_library_velocities_are_the_simulators_on_the_cmu_walk(scene4):
     differences of the body origins were off by up to 1.22 m/s on the shins, 0.34 rad/s in rotation)."""
     lin, ang = _velocity_gap(load_motion(CMU / "asfamc" / "02" / "02_01.amc"), scene4)
     assert lin < 1e-3 and ang < 1e-3, (lin, ang)
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        # Y through +90 deg and on to 126 deg (the X-Y-Z chain's singularity), X and Z drifting
+        ((0.3, 1.2, -0.4), (0.2, 1.0, 0.3)),
+        # far from it, but where the per-frame smaller-|angle| triple flips to the other branch (X and Z jump by pi)
+        ((2.69, -0.11, 1.55), (-0.01, 0.06, 0.57)),
+    ],
+)
+def test_a_hinge_crossing_the_singularity_comes_out_continuous(path):
+    """Rotations made from smooth X-Y-Z angles over 30 frames decompose into angles that stay continuous (at most
+    0.1 rad per frame; the true rates are under 0.04) and reproduce every rotation."""
+    from nap_newton.geometry.rotations import euler_xyz_to_quat
+    from nap_newton.motion.retarget import euler_xyz_sequence
+
+    t = np.linspace(0.0, 1.0, 31)[:, None]
+    truth = np.array(path[0]) + np.array(path[1]) * t
+    q = euler_xyz_to_quat(torch.from_numpy(truth)).numpy()[:, None]
+    out = euler_xyz_sequence(q)[:, 0]
+    assert np.abs(np.diff(out, axis=0)).max() < 0.1
+    back = euler_xyz_to_quat(torch.from_numpy(out)).numpy()
+    assert np.abs(np.abs((back * q[:, 0]).sum(-1)) - 1.0).max() < 1e-8  # the same rotations (up to sign)
+
+
+def test_hinge_swings_and_rotation_jumps_are_told_apart():
+    """At Y = 90 deg, Rx(a) Ry(pi/2) Rz(c) = Rx(a + c) Ry(pi/2) (Ry(pi/2) turns z onto x): going from
+    (0, pi/2, 0) to (1.2, pi/2, -1.2) swings two hinges by 1.2 rad without turning the joint (a swing); then to
+    (2.5, pi/2, -1.2) the joint turns 1.3 rad about x (a jump)."""
+    from nap_newton.motion.quality import hinge_jumps
+
+    dof = torch.zeros(3, 69, dtype=torch.float64)
+    dof[:, 1] = np.pi / 2
+    dof[1, 0], dof[1, 2] = 1.2, -1.2
+    dof[2, 0], dof[2, 2] = 2.5, -1.2
+    assert hinge_jumps(dof) == (1, 1)

@@ -77,6 +77,12 @@ def main(argv: list[str] | None = None) -> int:
             f"  {Path(r.source).stem}{' (mirror)' if lib.mirrored[r.clip] else ''} [{r.description}]: "
             f"{'; '.join(r.flags)}"
         )
+    swinging = [r for r in rows if r.hinge_swings]
+    print(f"\nhinge swings (a hinge moves > 1 rad in a frame while its joint turns < 0.3 rad): "
+          f"{sum(r.hinge_swings for r in rows)} in {len(swinging)} clips; with the rotation jumping too (source): "
+          f"{sum(r.rotation_jumps for r in rows)} in {sum(1 for r in rows if r.rotation_jumps)} clips")  # fmt: skip
+    for r in sorted(swinging, key=lambda r: -r.hinge_swings)[:10]:
+        print(f"  {Path(r.source).stem}: {r.hinge_swings} swings, {r.rotation_jumps} jumps")
     tagged = added_take_descriptions(args.tags) if args.tags else {}
     cats = [category(tagged.get(Path(r.source).stem, r.description)) for r in rows]
     summary = category_summary(rows, cats)

@@ -210,6 +210,9 @@ MUTATIONS: tuple[Mutation, ...] = (
       "for i, (centre, half) in enumerate(cls.seat_boxes(cfg)):",
       "for i, (centre, half) in enumerate(cls.seat_boxes(cfg)[:0]):",
       ("tests/test_seats.py", "-k", "tracking_world")),
+    M("hinge decomposition without the branch nearer the previous frame", "motion", "nap_newton/motion/retarget.py",
+      "ang = np.where(d2 < d1, other, one)", "ang = one",
+      ("tests/test_motion.py", "-k", "singularity")),
 )  # fmt: skip
 
 

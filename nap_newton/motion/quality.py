@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 
-from nap_newton.geometry.rotations import quat_rotate
+from nap_newton.geometry.rotations import euler_xyz_to_quat, quat_rotate
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import lowest_points
 from nap_newton.motion.library import MotionLibrary
@@ -38,6 +38,10 @@ class ClipQuality:
     peak_joint_speed_rad_s: float
     longest_airborne_s: float
     max_abs_dof_rad: float
+    # frame-to-frame hinge changes over 1 rad, where the joint's rotation barely moves (under 0.3 rad: the X-Y-Z
+    # chain's singularity) and where it moves as much (the source jumps)
+    hinge_swings: int = 0
+    rotation_jumps: int = 0
     seat_top_m: float | None = None  # the detected seat's height (motion/seats.py); None: sits on nothing
     seated_s: float = 0.0  # how long it sits on that seat
     flags: list[str] = field(default_factory=list)
@@ -74,6 +78,21 @@ def foot_skating(body_pos: torch.Tensor, body_rot: torch.Tensor, fps: float, con
     return np.stack(speeds, axis=1)
 
 
+def hinge_jumps(dof_pos: torch.Tensor, hinge_rad: float = 1.0, rotation_rad: float = 0.3) -> tuple[int, int]:
+    """Joint-frames where a hinge changes by more than ``hinge_rad`` in one frame: (swings) while the joint's
+    rotation changes by less than ``rotation_rad`` (a decomposition artefact of the X-Y-Z chain near its
+    singularity), (jumps) while the rotation itself changes by ``rotation_rad`` or more (the source jumps)."""
+    t = len(dof_pos)
+    if t < 2:
+        return 0, 0
+    d = dof_pos.double().reshape(t, spec.NUM_JOINTS, 3)
+    q = euler_xyz_to_quat(d)
+    geo = 2 * torch.acos((q[1:] * q[:-1]).sum(-1).abs().clamp(max=1.0))
+    step = (d[1:] - d[:-1]).abs().amax(-1)
+    big = step > hinge_rad
+    return int((big & (geo < rotation_rad)).sum()), int((big & (geo >= rotation_rad)).sum())
+
+
 def clip_quality(lib: MotionLibrary, i: int, th: Thresholds) -> ClipQuality:
     c = {k: v.double().cpu() for k, v in lib.clip(i).items()}
     fps = float(lib.clip_fps[i])
@@ -81,6 +100,7 @@ def clip_quality(lib: MotionLibrary, i: int, th: Thresholds) -> ClipQuality:
     skate = foot_skating(c["body_pos"], c["body_rot"], fps, th.contact_height_m)
     skate = skate[~np.isnan(skate)]
     root_speed = np.linalg.norm(c["body_lin_vel"][:, 0, :2].numpy(), axis=-1)
+    swings, jumps = hinge_jumps(c["dof_pos"])
     q = ClipQuality(
         clip=i,
         source=lib.sources[i],
@@ -92,6 +112,8 @@ def clip_quality(lib: MotionLibrary, i: int, th: Thresholds) -> ClipQuality:
         peak_joint_speed_rad_s=float(np.abs(c["dof_vel"].numpy()).max()),
         longest_airborne_s=lib.airborne_s[i],
         max_abs_dof_rad=float(np.abs(c["dof_pos"].numpy()).max()),
+        hinge_swings=swings,
+        rotation_jumps=jumps,
         seat_top_m=None if lib.seats[i] is None else lib.seats[i].top,
         seated_s=0.0 if lib.seats[i] is None else lib.seats[i].seconds,
     )
