@@ -63,6 +63,9 @@ def test_goals_lie_on_the_terrain_surface():
         fe.reset(torch.arange(4))
         above = fe.task.goal[:, 2] - fe.ground_height(fe.task.goal[:, :2])
         assert bool(((above >= 0.9 - 1e-5) & (above <= 0.92 + 1e-5)).all()), above
+    sx, sy = fe.terrain.size  # a goal drawn beyond the field's edge is moved inside it
+    edge = fe.on_terrain(torch.tensor([[-3.0, 2.0], [sx + 5.0, sy + 1.0], [4.0, 4.0]]))
+    torch.testing.assert_close(edge, torch.tensor([[0.5, 2.0], [sx - 0.5, sy - 0.5], [4.0, 4.0]]))
     obs = fe.observations()
     assert obs["height_map"].shape == (4, 1024) and obs["task"].shape == (4, 3) and obs["proprio"].shape == (4, 358)
 

@@ -226,6 +226,16 @@ class FrameEnv:
             return torch.zeros(len(env_ids), 3, device=self.device)
         return self.curriculum.origins(env_ids)
 
+    def on_terrain(self, xy: torch.Tensor, margin: float = 0.5) -> torch.Tensor:
+        """Points (..., 2) moved inside the terrain's field (``margin`` from its edge), so a target drawn near an
+        edge tile stays on ground that exists; unchanged on the flat plane."""
+        if self.terrain is None:
+            return xy
+        sx, sy = self.terrain.size
+        lo = torch.tensor([margin, margin], device=xy.device)
+        hi = torch.tensor([sx - margin, sy - margin], device=xy.device)
+        return torch.maximum(torch.minimum(xy, hi), lo)
+
     def ground_height(self, xy: torch.Tensor) -> torch.Tensor:
         """Ground height under points (..., 2): the terrain's, or 0 on the plane."""
         if self.sensor is None:

@@ -83,7 +83,7 @@ class GoalTask(ControlTask):
         dist = torch.empty(n, device=dev).uniform_(*c.goal_distance)
         half = math.radians(c.goal_angle_deg)
         bearing = heading_angle(self.scene.root_rot[env_ids]) + torch.empty(n, device=dev).uniform_(-half, half)
-        self.goal[env_ids, :2] = start[:, :2] + dist[:, None] * unit_xy(bearing)
+        self.goal[env_ids, :2] = self.env.on_terrain(start[:, :2] + dist[:, None] * unit_xy(bearing))
         ground = self.env.ground_height(self.goal[env_ids, :2])
         self.goal[env_ids, 2] = ground + torch.empty(n, device=dev).uniform_(*c.goal_height)
         self.hold.reset(env_ids)

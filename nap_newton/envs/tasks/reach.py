@@ -60,7 +60,7 @@ class ReachTask(ControlTask):
         n, dev, c = len(env_ids), self.env.device, self.cfg
         r = c.target_radius * torch.rand(n, device=dev).sqrt()  # uniform over the disc
         angle = torch.empty(n, device=dev).uniform_(-math.pi, math.pi)
-        xy = self.scene.root_pos[env_ids, :2] + r[:, None] * unit_xy(angle)
+        xy = self.env.on_terrain(self.scene.root_pos[env_ids, :2] + r[:, None] * unit_xy(angle))
         self.target[env_ids, :2] = xy
         self.target[env_ids, 2] = self.env.ground_height(xy) + torch.empty(n, device=dev).uniform_(*c.target_height)
         lo, hi = c.target_interval_s
