@@ -70,7 +70,15 @@ class GuidanceLayer(NapLayer):
         bodies = forward_kinematics_matrices(spec.PARENTS, offsets, pos, root_mat, local)
         return PredictedMotion(pos, vel, bodies)
 
-    def sample(self, ids, history, noise, past, env: FrameEnv) -> torch.Tensor:
+    def sample(
+        self,
+        ids: torch.Tensor,
+        history: torch.Tensor,
+        noise: torch.Tensor,
+        past: dict[str, torch.Tensor],
+        env: FrameEnv,
+    ) -> torch.Tensor:
+        """The guided chunk: the task's cost on the forecast steers every DDIM step (best of the candidates)."""
         c, task = self.cfg, env.task
 
         def cost(x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import torch
 
 from nap_newton.config import ranged
+from nap_newton.envs.base import PredictedMotion
 from nap_newton.envs.tasks.common import (
     ControlTask,
     HoldTimer,
@@ -113,7 +114,7 @@ class GoalTask(ControlTask):
             "success": c.sparse_reward * self.reached.float(),
         }
 
-    def guidance_cost(self, env_ids: torch.Tensor, motion) -> torch.Tensor:
+    def guidance_cost(self, env_ids: torch.Tensor, motion: PredictedMotion) -> torch.Tensor:
         """Mean pelvis-goal distance over the forecast frames."""
         return (motion.root_pos - self.goal[env_ids, None]).norm(dim=-1).mean(-1)
 

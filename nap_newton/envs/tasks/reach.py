@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import torch
 
 from nap_newton.config import ranged
+from nap_newton.envs.base import PredictedMotion
 from nap_newton.envs.tasks.common import (
     ControlTask,
     HoldTimer,
@@ -104,7 +105,7 @@ class ReachTask(ControlTask):
             "success": c.sparse_reward * self.reached.float(),
         }
 
-    def guidance_cost(self, env_ids: torch.Tensor, motion) -> torch.Tensor:
+    def guidance_cost(self, env_ids: torch.Tensor, motion: PredictedMotion) -> torch.Tensor:
         """Mean right-hand-target distance over the forecast frames (the forecast's pose through FK)."""
         return (motion.body_pos[..., HAND, :] - self.target[env_ids, None]).norm(dim=-1).mean(-1)
 

@@ -23,6 +23,7 @@ import torch
 import warp as wp
 
 from nap_newton.config import ranged
+from nap_newton.envs.base import PredictedMotion
 from nap_newton.envs.tasks.common import (
     ControlTask,
     HoldTimer,
@@ -134,7 +135,7 @@ class SitTask(ControlTask):
         self.done |= self.hold.update(inside)
         return {"location": torch.exp(-c.alpha1 * off.norm(dim=-1))}
 
-    def guidance_cost(self, env_ids: torch.Tensor, motion) -> torch.Tensor:
+    def guidance_cost(self, env_ids: torch.Tensor, motion: PredictedMotion) -> torch.Tensor:
         """Mean pelvis-seat-target distance over the forecast frames."""
         return (motion.root_pos - self.target[env_ids, None]).norm(dim=-1).mean(-1)
 

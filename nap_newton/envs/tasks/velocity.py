@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import torch
 
 from nap_newton.config import ranged
+from nap_newton.envs.base import PredictedMotion
 from nap_newton.envs.tasks.common import ControlTask, StartCfg, heading, standing_start, to_heading_frame, unit_xy
 
 
@@ -79,7 +80,7 @@ class VelocityTask(ControlTask):
             "heading": lam * align,
         }
 
-    def guidance_cost(self, env_ids: torch.Tensor, motion) -> torch.Tensor:
+    def guidance_cost(self, env_ids: torch.Tensor, motion: PredictedMotion) -> torch.Tensor:
         """Mean squared horizontal velocity error over the forecast frames."""
         gap = motion.root_lin_vel[..., :2] - self.target_velocity[env_ids, None]
         return gap.square().sum(-1).mean(-1)
