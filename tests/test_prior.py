@@ -304,32 +304,6 @@ def test_guidance_moves_the_chunk_toward_a_lower_cost(prior_setup):
     assert bool((cost(guided) < cost(plain)).all()), (cost(guided), cost(plain))
 
 
-def test_guidance_layer_lowers_the_goal_cost_of_its_forecast(prior_setup):
-    """The guidance baseline on the far-goal task: from the same history and noise, a positive scale forecasts
-    the pelvis closer to the goal than the unguided prior does; the layer takes no policy action."""
-    from nap_newton.compose import make_env
-    from nap_newton.envs.base import PredictedMotion
-    from nap_newton.rl.runner import load_train_cfg
-
-    root = load_train_cfg.__globals__["CONFIG_DIR"]
-    costs = []
-    for scale in (0.0, 0.2):
-        cfg, tcfg = load_train_cfg("goal", root / "guidance_goal.yaml")
-        cfg.num_envs = 3
-        cfg.action.update(prior=str(prior_setup["prior"]), latent=str(prior_setup["latent"]), chunk=4, scale=scale)
-        torch.manual_seed(0)
-        env = make_env("goal", cfg, tcfg, "cpu")
-        assert env.num_actions == 0
-        env.step(torch.zeros(3, 0))  # fills the history
-        env.layer.begin_chunk(torch.zeros(3, 0), env.frame_env)
-        pred = env.layer.predicted
-        motion = env.layer.world_motion(env.layer.stats.normalise(pred), {
-            k: v for k, v in env.layer.hist.items()})  # fmt: skip
-        assert isinstance(motion, PredictedMotion)
-        costs.append(env.task.guidance_cost(torch.arange(3), motion))
-    assert bool((costs[1] < costs[0]).all()), costs
-
-
 def test_guidance_baseline_evaluates_with_the_zero_policy(prior_setup, tmp_path):
     """The guidance baseline needs no training: play.py runs it with ``--policy zero`` (an empty action)."""
     import json
@@ -369,22 +343,28 @@ def test_pose_from_the_compact_state_matches_the_humanoid_fk():
     torch.testing.assert_close(quat_to_matrix(q), matrix_from_6d(quat_to_6d(q)), rtol=0, atol=1e-12)
 
 
-def test_guidance_lowers_the_hand_reaching_cost(prior_setup):
+@pytest.mark.parametrize("task", ["goal", "reach"])
+def test_guidance_layer_lowers_the_task_cost_of_its_forecast(prior_setup, task):
+    """The guidance baseline on far goal (pelvis) and hand reaching (the hand, through FK from the forecast's
+    6-D rotations): from the same history and noise, a positive scale forecasts a motion the task scores lower
+    than the unguided prior's; the layer takes no policy action."""
     from nap_newton.compose import make_env
+    from nap_newton.envs.base import PredictedMotion
     from nap_newton.rl.runner import load_train_cfg
 
     root = load_train_cfg.__globals__["CONFIG_DIR"]
     costs = []
     for scale in (0.0, 0.2):
-        cfg, tcfg = load_train_cfg("reach", root / "guidance_reach.yaml")
+        cfg, tcfg = load_train_cfg(task, root / f"guidance_{task}.yaml")
         cfg.num_envs = 3
         cfg.action.update(prior=str(prior_setup["prior"]), latent=str(prior_setup["latent"]), chunk=4, scale=scale)
         torch.manual_seed(0)
-        env = make_env("reach", cfg, tcfg, "cpu")
-        env.step(torch.zeros(3, 0))
-        env.layer.begin_chunk(torch.zeros(3, 0), env.frame_env)
+        env = make_env(task, cfg, tcfg, "cpu")
+        assert env.num_actions == 0
+        env.step(torch.zeros(3, 0))  # fills the history
         layer = env.layer
+        layer.begin_chunk(torch.zeros(3, 0), env.frame_env)
         motion = layer.world_motion(layer.stats.normalise(layer.predicted), dict(layer.hist))
-        assert motion.body_pos.shape == (3, 4, 24, 3)
+        assert isinstance(motion, PredictedMotion) and motion.body_pos.shape == (3, 4, 24, 3)
         costs.append(env.task.guidance_cost(torch.arange(3), motion))
     assert bool((costs[1] < costs[0]).all()), costs

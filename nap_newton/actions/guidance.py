@@ -80,18 +80,18 @@ class GuidanceLayer(NapLayer):
     ) -> torch.Tensor:
         """The guided chunk: the task's cost on the forecast steers every DDIM step (best of the candidates)."""
         c, task = self.cfg, env.task
-
-        def cost(x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
-            return task.guidance_cost(rows, self.world_motion(x, {k: v.repeat_interleave(reps, 0)
-                                                                  for k, v in past.items()}))  # fmt: skip
-
         reps = c.candidates
-        rows = ids.repeat_interleave(reps)
+        rows = ids.repeat_interleave(reps)  # one row per (world, candidate), world-major
+        frames = {k: v.repeat_interleave(reps, 0) for k, v in past.items()}
+
+        def cost(x: torch.Tensor) -> torch.Tensor:
+            return task.guidance_cost(rows, self.world_motion(x, frames))
+
         hist = history.repeat_interleave(reps, 0)
         extra = self._noise(len(ids) * (reps - 1)).view(len(ids), reps - 1, *noise.shape[1:])
         starts = torch.cat((noise[:, None], extra), 1)
-        x = guided_chunk(self.prior, hist, starts.flatten(0, 1), lambda x: cost(x, rows), c.scale, c.ddim_steps)
+        x = guided_chunk(self.prior, hist, starts.flatten(0, 1), cost, c.scale, c.ddim_steps)
         if reps == 1:
             return x
-        final = cost(x, rows).view(len(ids), reps)
+        final = cost(x).view(len(ids), reps)
         return best_of(x.view(len(ids), reps, *x.shape[1:]), final)

@@ -140,6 +140,19 @@ class MotionState:
         return self.body_ang_vel[:, 0]
 
 
+def _seats(z) -> list[Seat | None]:
+    """Per clip its seat from an open library file (none in a file built before seats)."""
+    if "clip_seat" not in z.files:
+        return [None] * len(z["clip_length"])
+    return [Seat.from_array(r) for r in z["clip_seat"]]
+
+
+def read_seats(path: str | Path) -> list[Seat | None]:
+    """The library's seats alone (what a scene needs before any frame is loaded): reads one small array."""
+    with np.load(path, allow_pickle=False) as z:
+        return _seats(z)
+
+
 class MotionLibrary:
     """A loaded library on one torch device."""
 
@@ -157,9 +170,7 @@ class MotionLibrary:
                     "with scripts/build_motion_library.py"
                 )
             arrays = {k: z[k] for k in (*FRAME_KEYS, *CLIP_KEYS)}
-            seat_rows = (
-                z["clip_seat"] if "clip_seat" in z.files else np.full((len(z["clip_length"]), SEAT_FIELDS), np.nan)
-            )
+            seats = _seats(z)
         self.path = path
         self.device = torch.device(device)
         self.frames = {k: torch.as_tensor(arrays[k], device=self.device) for k in FRAME_KEYS}
@@ -172,7 +183,7 @@ class MotionLibrary:
         self.mirrored: list[bool] = [bool(m) for m in arrays["clip_mirrored"]]
         self.airborne_s: list[float] = [float(a) for a in arrays["clip_airborne_s"]]
         # the seat a sitting clip rests on (motion/seats.py), in the clip's own frame; None where it sits on nothing
-        self.seats: list[Seat | None] = [Seat.from_array(r) for r in seat_rows]
+        self.seats: list[Seat | None] = seats
 
     @property
     def num_clips(self) -> int:

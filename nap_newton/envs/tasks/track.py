@@ -36,7 +36,7 @@ from nap_newton.geometry.rotations import (
     yaw_quat,
 )
 from nap_newton.humanoid import spec
-from nap_newton.motion.library import MotionLibrary, MotionState
+from nap_newton.motion.library import MotionLibrary, MotionState, read_seats
 from nap_newton.paths import project_path
 
 TASK_OBS_PER_FRAME = 72 + 144 + 72 + 72 + 72 + 144  # 576
@@ -93,7 +93,7 @@ class TrackTask(Task):
         path = project_path(cfg.motion_library)
         if not cfg.seats or not path.is_file():
             return []
-        return [seat.box() for seat in MotionLibrary(path).seats if seat is not None]
+        return [seat.box() for seat in read_seats(path) if seat is not None]
 
     @classmethod
     def add_static(cls, cfg: TrackCfg, builder, num_envs: int) -> None:
@@ -106,7 +106,7 @@ class TrackTask(Task):
                                   hz=half[2], cfg=shape, label=f"seat_{i}")  # fmt: skip
 
     def scenery(self) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
-        return self.seat_boxes(self.cfg)
+        return [seat.box() for seat in self.lib.seats if seat is not None] if self.cfg.seats else []
 
     def __init__(self, cfg: TrackCfg, env) -> None:
         super().__init__(cfg, env)
