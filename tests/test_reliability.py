@@ -147,3 +147,23 @@ def test_random_actions_soak_keeps_every_observation_finite():
             if out.episodes is not None:
                 diverged += int(out.episodes.diverged.sum())
     print(f"diverged worlds in the soak: {diverged}")
+
+
+def test_a_world_reset_after_diverging_steps_cleanly_again():
+    """MuJoCo warm-starts each step from the last one's accelerations: a world reset after its hinges spun at
+    1000 rad/s must also lose that solver state, or it diverges again from its fresh pose (measured before the
+    fix: 2 of 40 seeded starting poses). Every one of 40 must step cleanly after its reset."""
+    cfg, tcfg = stand_cfg(num_envs=4)
+    vec = build_env("stand", cfg, tcfg, "cpu")
+    fe = vec.unwrapped.frame_env
+    failed = []
+    for seed in range(40):
+        torch.manual_seed(seed)
+        fe.reset(torch.arange(4))
+        fe.scene.joint_qd[2, 6:] = 1000.0
+        _, _, done, _ = vec.step(torch.zeros(4, 69))
+        assert done.tolist() == [0, 0, 1, 0]
+        _, rew, done, _ = vec.step(torch.zeros(4, 69))
+        if done.any() or not torch.isfinite(rew).all():
+            failed.append(seed)
+    assert failed == []

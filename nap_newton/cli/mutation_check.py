@@ -213,6 +213,9 @@ MUTATIONS: tuple[Mutation, ...] = (
     M("hinge decomposition without the branch nearer the previous frame", "motion", "nap_newton/motion/retarget.py",
       "ang = np.where(d2 < d1, other, one)", "ang = one",
       ("tests/test_motion.py", "-k", "singularity")),
+    M("a reset keeps the solver's warm start of a diverged world", "sim", "nap_newton/sim/scene.py",
+      "self.solver.reset(self.state, world_mask=self._solver_reset_mask, flags=0)", "pass",
+      ("tests/test_reliability.py", "-k", "cleanly")),
 )  # fmt: skip
 
 

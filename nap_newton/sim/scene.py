@@ -103,6 +103,9 @@ class Scene:
         self.joint_target = wp.to_torch(self.control.joint_target_q).view(n, self.coords_per_world)
         self._reset_mask = wp.zeros(n, dtype=bool, device=self.device)
         self._reset_mask_t = wp.to_torch(self._reset_mask)
+        # the solver's own per-world reset takes one more entry (Newton's global world -1, a no-op here)
+        self._solver_reset_mask = wp.zeros(n + 1, dtype=bool, device=self.device)
+        self._solver_reset_mask_t = wp.to_torch(self._solver_reset_mask)
 
         # a fixed-base humanoid (cfg.humanoid.fixed_base, for joint tests) has no root coordinates at all
         self.fixed_base = cfg.humanoid.fixed_base
@@ -263,9 +266,15 @@ class Scene:
         self._apply_reset(env_ids)
 
     def _apply_reset(self, env_ids: torch.Tensor) -> None:
-        """Body transforms of the reset worlds from their new joint coordinates (masked forward kinematics)."""
+        """Body transforms of the reset worlds from their new joint coordinates (masked forward kinematics), and
+        the solver's carried state of those worlds cleared: MuJoCo warm-starts every step from the last one's
+        accelerations, so a world that diverged (NaN, or hinges at 1000 rad/s) would diverge again from a clean
+        pose. ``flags=0``: the joint state just written is kept."""
         self._reset_mask_t.zero_()
         self._reset_mask_t[env_ids] = True
+        self._solver_reset_mask_t.zero_()
+        self._solver_reset_mask_t[env_ids] = True
         self._torch_to_warp()
+        self.solver.reset(self.state, world_mask=self._solver_reset_mask, flags=0)
         newton.eval_fk(self.model, self.state.joint_q, self.state.joint_qd, self.state, mask=self._reset_mask)
         self._warp_to_torch()
