@@ -97,3 +97,25 @@ def test_a_skimming_swing_foot_is_lifted_and_the_stance_foot_stays():
     after, _ = contact_points(pos, rot)
     assert after[:, 1, 2].min() > 0.025 - 2e-3
     np.testing.assert_allclose(after[:, 0], before[:, 0], atol=2e-3)
+
+
+def test_skating_counts_steps_between_two_frames_on_the_floor():
+    """The left ankle box's lowest corner 1 cm above the floor, sliding 1 cm per frame at 30 fps (0.3 m/s) in
+    frames 0-4, then lifted 10 cm while moving 10 cm in frame 5: frames 1-4 read 0.3 m/s, frame 0 (no step yet)
+    and frame 5 (lift-off) nothing; the right foot is up all along. The old central difference read frame 4 as
+    (0.11 m / 2 frames) * 30 = 1.65 m/s."""
+    from nap_newton.motion.quality import foot_skating
+
+    t = 6
+    pos = torch.zeros(t, spec.NUM_BODIES, 3, dtype=torch.float64)
+    pos[..., 2] = 1.0
+    rot = torch.zeros(t, spec.NUM_BODIES, 4, dtype=torch.float64)
+    rot[..., 3] = 1.0
+    ankle = spec.BODY_NAMES.index("L_Ankle")
+    g = spec.BODIES[ankle].geom
+    pos[:, ankle, 2] = 0.01 - (g.center[2] - g.half[2])
+    pos[:5, ankle, 0] = 0.01 * torch.arange(5)
+    pos[5, ankle, 0], pos[5, ankle, 2] = 0.14, pos[4, ankle, 2] + 0.1
+    s = foot_skating(pos, rot, 30.0, 0.02)
+    np.testing.assert_allclose(s[1:5, 0], 0.3, atol=1e-9)
+    assert np.isnan(s[0, 0]) and np.isnan(s[5, 0]) and np.isnan(s[:, 1]).all()

@@ -263,8 +263,8 @@ def test_cmu_walk_duration_and_speed():
     x, z = (10.4194, -30.1003) and (11.0237, 29.4538) ASF units of 1/0.45 inch (Y up): 59.557 units = 3.362 m,
     1.18 m/s. The humanoid's shorter legs walk it a little shorter (retargeting scales the root path to the
     humanoid's leg length): within 10 percent. Planting the stance feet (motion/contacts.py) makes the humanoid
-    walk at its own stride, slower still (measured 1.06 m/s), and takes the foot skating from 0.36 m/s (the
-    report's measure) to at most 0.1 m/s."""
+    walk at its own stride, slower still (measured 1.06 m/s), and takes the foot skating (the report's measure:
+    the contact point's slip between two frames on the floor) from 0.29 m/s to at most 0.1 m/s (measured 0.015)."""
     from nap_newton.motion.quality import foot_skating
     from nap_newton.motion.retarget import clip_fk
 
@@ -279,7 +279,7 @@ def test_cmu_walk_duration_and_speed():
         skating.append(float(np.nanmean(s)))
     assert speeds[0] == pytest.approx(1.18, rel=0.10), speeds
     assert 0.8 * speeds[0] < speeds[1] < speeds[0]
-    assert skating[0] > 0.3 and skating[1] <= 0.1, skating
+    assert skating[0] > 0.25 and skating[1] <= 0.1, skating
 
 
 def test_library_file_and_sampler(tmp_path):
@@ -437,6 +437,21 @@ def test_a_hinge_crossing_the_singularity_comes_out_continuous(path):
     assert np.abs(np.diff(out, axis=0)).max() < 0.1
     back = euler_xyz_to_quat(torch.from_numpy(out)).numpy()
     assert np.abs(np.abs((back * q[:, 0]).sum(-1)) - 1.0).max() < 1e-8  # the same rotations (up to sign)
+
+
+def test_a_hinge_passing_180_degrees_takes_the_other_branch_inside_the_limits():
+    """The hinges stop at +-pi. X going 2.9 -> 3.4 rad (past pi) with Y = 0.3, Z = 0.2 is the same rotation as
+    X - pi (-0.24 -> 0.26), Y = pi - 0.3, Z = 0.2 - pi: continuous and inside the limits all along, so that is
+    the decomposition (unwrapping the first branch would leave the limits; wrapping it would jump 2 pi)."""
+    from nap_newton.geometry.rotations import euler_xyz_to_quat
+    from nap_newton.motion.retarget import euler_xyz_sequence
+
+    a = np.linspace(2.9, 3.4, 26)
+    truth = np.stack((a, np.full_like(a, 0.3), np.full_like(a, 0.2)), -1)
+    q = euler_xyz_to_quat(torch.from_numpy(truth)).numpy()[:, None]
+    out = euler_xyz_sequence(q)[:, 0]
+    expected = np.stack((a - np.pi, np.full_like(a, np.pi - 0.3), np.full_like(a, 0.2 - np.pi)), -1)
+    np.testing.assert_allclose(out, expected, atol=1e-9)
 
 
 def test_hinge_swings_and_rotation_jumps_are_told_apart():

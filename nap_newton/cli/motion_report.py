@@ -38,6 +38,37 @@ def category_summary(rows: list, cats: list[str]) -> dict[str, dict]:
     return out
 
 
+WALKING = ("walk", "run", "turn", "start/stop")  # the categories whose clips must not skate (issue 19)
+
+
+def markdown_table(summary: dict[str, dict], clips: list[dict], before: dict | None, skating_m_s: float) -> str:
+    """The per-category table of docs/motion_library.md, "before -> after" where a report of the same takes
+    without the clean-up (``--before``) is given, then the walking and running clips that skate above
+    ``skating_m_s``."""
+    b = (before or {}).get("categories", {})
+
+    def pair(name: str, key: str, fmt: str) -> str:
+        now = format(summary[name][key], fmt)
+        return f"{format(b[name][key], fmt)} -> {now}" if name in b else now
+
+    head = "| category | clips | minutes | usable min | mean skating m/s | worst skating | flagged min, by reason |"
+    rows = [head, "|---|---|---|---|---|---|---|"]
+    for name, c in summary.items():
+        why = ", ".join(f"{k} {v:.1f}" for k, v in c["flagged_min_by_reason"].items()) or "-"
+        rows.append(f"| {name} | {c['clips']} | {c['minutes']:.1f} | {pair(name, 'usable_min', '.1f')} | "
+                    f"{pair(name, 'mean_skating_m_s', '.3f')} | {c['max_skating_m_s']:.3f} | {why} |")  # fmt: skip
+    flagged = sum(1 for c in clips if c["flags"])
+    was = f"{sum(1 for c in before['clips'] if c['flags'])} -> " if before else ""
+    usable = sum(c["usable_min"] for c in summary.values())
+    was_usable = f"{sum(c['usable_min'] for c in b.values()):.1f} -> " if b else ""
+    rows.append(f"| **all** | {len(clips)} | {sum(c['minutes'] for c in summary.values()):.1f} | "
+                f"{was_usable}{usable:.1f} | | | {was}{flagged} clips flagged |")  # fmt: skip
+    over = [c for c in clips if c["category"] in WALKING and c["skating_m_s"] > skating_m_s]
+    listed = ", ".join(f"{Path(c['source']).name} ({c['category']}, {c['skating_m_s']:.3f})" for c in over)
+    rows.append(f"\nWalking and running clips ({', '.join(WALKING)}) above {skating_m_s} m/s: {listed or 'none'}.")
+    return "\n".join(rows) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     from nap_newton.motion.quality import Thresholds, library_quality
 
@@ -47,6 +78,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tags", default=None,
                    help="a CSV with take and description columns whose descriptions carry '[category: X]' tags "
                         "(../shared/motions/cmu/added_takes.csv); other clips are categorised by keywords")  # fmt: skip
+    p.add_argument("--markdown", default=None, help="also write the per-category table (markdown) here")
+    p.add_argument(
+        "--before",
+        default=None,
+        help="a --json report of the same takes built with --no-plant: the table shows before -> after",
+    )
     for f in fields(Thresholds):
         p.add_argument(f"--{f.name.replace('_', '-')}", type=nonneg_float, default=f.default, help="threshold")
     args = p.parse_args(argv)
@@ -91,11 +128,15 @@ def main(argv: list[str] | None = None) -> int:
         why = ", ".join(f"{k} {v:.1f}" for k, v in c["flagged_min_by_reason"].items())
         print(f"{name:<11} {c['clips']:5d} {c['minutes']:6.1f} {c['usable_min']:7.1f} {c['flagged_min']:8.1f} "
               f"{c['mean_skating_m_s']:8.3f}  {why}")  # fmt: skip
+    clips = [{**r.to_dict(), "category": c} for r, c in zip(rows, cats, strict=True)]
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        clips = [{**r.to_dict(), "category": c} for r, c in zip(rows, cats, strict=True)]
         out = {"library": str(args.library), "thresholds": th.__dict__, "categories": summary, "clips": clips}
         Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
+    if args.markdown:
+        before = json.loads(Path(args.before).read_text()) if args.before else None
+        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.markdown).write_text(markdown_table(summary, clips, before, 0.1))
     return 0
 
 

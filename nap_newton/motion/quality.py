@@ -20,7 +20,7 @@ from nap_newton.motion.library import MotionLibrary
 @dataclass
 class Thresholds:
     penetration_m: float = 0.03  # deepest geom point below the floor
-    skating_m_s: float = 0.3  # mean horizontal speed of a foot's contact point while it touches the floor
+    skating_m_s: float = 0.3  # mean horizontal speed of a foot's contact point between two frames on the floor
     contact_height_m: float = 0.02  # a foot geom this close to the floor counts as in contact
     joint_speed_rad_s: float = 30.0  # peak hinge speed
     airborne_s: float = 1.0  # all feet above 0.3 m for longer: the take rests on something that is not there
@@ -54,10 +54,14 @@ _SIGNS = torch.tensor([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz i
 
 
 def foot_skating(body_pos: torch.Tensor, body_rot: torch.Tensor, fps: float, contact_height: float) -> np.ndarray:
-    """Per frame, the horizontal speed of the contact point of each foot (left, right) that touches the floor,
-    NaN where it does not. The contact point is a foot box's lowest corner; its speed is that same corner's
-    central difference, so a foot rolling from heel to toe is not counted as sliding."""
+    """Per frame t >= 1, the horizontal speed of the contact point of each foot (left, right) that touches the
+    floor in frames t - 1 and t, NaN where it does not (frame 0 is always NaN). The contact point is a foot box's
+    lowest corner at t and its speed that same corner's displacement since t - 1 (the slip ``plant_feet``
+    removes), so a foot rolling from heel to toe is not counted as sliding, nor is a foot lifting off or landing:
+    as in the usual skating measure, both frames of a step must be in contact (a central difference would count
+    half of the lift-off step at the last stance frame)."""
     speeds = []
+    t = torch.arange(len(body_pos))
     for side in ("L", "R"):
         per_geom = []
         for name in (f"{side}_Ankle", f"{side}_Toe"):
@@ -67,12 +71,11 @@ def foot_skating(body_pos: torch.Tensor, body_rot: torch.Tensor, fps: float, con
             rot = body_rot[:, b : b + 1].expand(-1, 8, 4)
             corners = body_pos[:, b : b + 1] + quat_rotate(rot, local.expand(len(body_pos), 8, 3))  # (T, 8, 3)
             k = corners[..., 2].argmin(dim=1)
-            t = torch.arange(len(corners))
-            nxt, prv = corners[(t + 1).clamp(max=len(t) - 1), k], corners[(t - 1).clamp(min=0), k]
-            span = ((t + 1).clamp(max=len(t) - 1) - (t - 1).clamp(min=0)).clamp(min=1).double() / fps
-            v = ((nxt - prv)[:, :2].norm(dim=-1) / span).numpy()
-            low = corners[t, k, 2].numpy()
-            per_geom.append(np.where(low < contact_height, v, np.nan))
+            prv = corners[(t - 1).clamp(min=0), k]
+            v = ((corners[t, k] - prv)[:, :2].norm(dim=-1) * fps).numpy()
+            low = (corners[..., 2].amin(dim=1) < contact_height).numpy()
+            both = low & np.concatenate(([False], low[:-1]))
+            per_geom.append(np.where(both, v, np.nan))
         both = np.stack(per_geom)
         speeds.append(np.where(np.isnan(both).all(0), np.nan, np.nanmin(np.where(np.isnan(both), np.inf, both), 0)))
     return np.stack(speeds, axis=1)

@@ -166,42 +166,59 @@ def _other_branch(one: np.ndarray) -> np.ndarray:
 
 
 def euler_xyz_sequence(q: np.ndarray, lock: float = 0.1) -> np.ndarray:
-    """Hinge angles (T, ..., 3) for a time series of rotations (T, ..., 4), continuous in time.
+    """Hinge angles (T, ..., 3) in [-pi, pi] for a time series of rotations (T, ..., 4), as continuous as the
+    X-Y-Z chain allows.
 
-    Per frame, of the two XYZ triples the one nearer the previous frame is kept; near gimbal lock
-    (|cos Y| < ``lock``, e.g. a hip flexed 90 degrees) X and Z are ill-conditioned, so X is held at its
-    previous value and Y, Z are solved for it where that still reproduces the rotation (to 1e-4). Every triple
-    reproduces its rotation; angles are unwrapped in
-    time, so they may leave [-pi, pi] (the quality report flags clips that do)."""
+    The simulator's hinges stop at +-180 degrees, so a hinge may not be unwrapped past it; instead, per joint,
+    the sequence of decomposition branches ((a, b, c) or (a + pi, pi - b, c + pi), both wrapped) with the least
+    total hinge travel is chosen over the whole clip (a Viterbi pass: a greedy per-frame choice can walk into a
+    branch that must later cross +-pi). Near gimbal lock (|cos Y| < ``lock``, e.g. a hip flexed 90 degrees) X and
+    Z are ill-conditioned, so a third candidate holds X at the previous frame's value and solves Y, Z for it where
+    that still reproduces the rotation (to 1e-4). Every returned triple reproduces its rotation; the jumps that
+    remain (a hinge that must pass +-pi) are what the quality report counts."""
     q = np.asarray(q, dtype=np.float64)
-    first = quat_to_euler_xyz(q[0])
-    out = np.empty((*q.shape[:-1], 3))
-    out[0] = first
     m = quat_to_matrix(torch.from_numpy(q)).numpy()
-    for t in range(1, len(q)):
-        one = quat_to_euler_xyz(q[t])
-        other = _other_branch(one)
-        prev = out[t - 1]
-        d1 = np.abs(_wrap(one - prev)).sum(-1, keepdims=True)
-        d2 = np.abs(_wrap(other - prev)).sum(-1, keepdims=True)
-        ang = np.where(d2 < d1, other, one)
-        near = np.abs(np.cos(ang[..., 1])) < lock
+    one = quat_to_euler_xyz(q)
+    other = _other_branch(one)
+    t_len = len(q)
+    # states per frame: the two branches and the held-X triple (inf cost where it does not apply)
+    cands = np.empty((t_len, 3, *q.shape[1:-1], 3))
+    cands[:, 0], cands[:, 1], cands[:, 2] = one, other, one
+    usable = np.ones((t_len, 3, *q.shape[1:-1]), bool)
+    usable[:, 2] = False
+    # a tiny preference for the smaller-|angle| triple decides ties (a clip that never moves)
+    cost = 1e-9 * np.abs(cands[0]).sum(-1)
+    cost[2] = np.inf
+    back = np.zeros((t_len, 3, *q.shape[1:-1]), np.int64)
+    for t in range(1, t_len):
+        near = np.abs(np.cos(one[t][..., 1])) < lock
         if near.any():
-            a = prev[..., 0]
-            ca, sa = np.cos(a)[..., None], np.sin(a)[..., None]
-            r = m[t]
-            # R' = Rx(a)^T R = Ry(b) Rz(c): b from (R'02, R'22), c from (R'10, R'11)
-            r1 = ca * r[..., 1, :] + sa * r[..., 2, :]
-            r2 = -sa * r[..., 1, :] + ca * r[..., 2, :]
-            b = np.arctan2(r[..., 0, 2], r2[..., 2])
-            c = np.arctan2(r1[..., 0], r1[..., 1])
-            held = np.stack((a, b, c), -1)
-            # keep the held triple only where it reproduces the rotation (continuous motion near the lock)
-            err = np.abs(quat_to_matrix(euler_xyz_to_quat(torch.from_numpy(held))).numpy() - r).max(axis=(-1, -2))
-            ang = np.where((near & (err < 1e-4))[..., None], held, ang)
-        out[t] = ang
-    # Unwrap in time: a hinge passing +-pi continues past it instead of jumping by 2 pi.
-    return np.unwrap(out, axis=0)
+            best = np.take_along_axis(cands[t - 1], cost.argmin(0)[None, ..., None], 0)[0]
+            held, ok = _held_x(best, m[t])
+            cands[t, 2] = np.where((near & ok)[..., None], held, one[t])
+            usable[t, 2] = near & ok
+        step = np.abs(cands[t][None] - cands[t - 1][:, None]).sum(-1)  # (from, to, ...)
+        total = cost[:, None] + step
+        back[t] = total.argmin(0)
+        cost = np.where(usable[t], total.min(0), np.inf)
+    state = cost.argmin(0)
+    out = np.empty((t_len, *q.shape[1:-1], 3))
+    for t in range(t_len - 1, -1, -1):
+        out[t] = np.take_along_axis(cands[t], state[None, ..., None], 0)[0]
+        state = np.take_along_axis(back[t], state[None], 0)[0]
+    return out
+
+
+def _held_x(prev: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The triple (a, b, c) with a from ``prev`` (..., 3) and b, c solved from R' = Rx(a)^T R = Ry(b) Rz(c)
+    (b from R'02, R'22; c from R'10, R'11), and where it reproduces the rotation ``r`` (..., 3, 3) to 1e-4."""
+    a = prev[..., 0]
+    ca, sa = np.cos(a)[..., None], np.sin(a)[..., None]
+    r1 = ca * r[..., 1, :] + sa * r[..., 2, :]
+    r2 = -sa * r[..., 1, :] + ca * r[..., 2, :]
+    held = np.stack((a, np.arctan2(r[..., 0, 2], r2[..., 2]), np.arctan2(r1[..., 0], r1[..., 1])), -1)
+    err = np.abs(quat_to_matrix(euler_xyz_to_quat(torch.from_numpy(held))).numpy() - r).max(axis=(-1, -2))
+    return held, err < 1e-4
 
 
 # ----- humanoid keypoints in the zero pose -----
