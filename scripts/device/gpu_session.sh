@@ -43,9 +43,23 @@ export PYTHONPATH="$PWD/.dev/site:$PWD" WARP_CACHE_PATH="$PWD/.dev/wcache" PYTHO
 if [ -f .dev/wcache.tgz ] && [ ! -d .dev/wcache ]; then tar xzf .dev/wcache.tgz -C .dev; fi
 keep_run() {  # STAGE FILES...: the compact newest checkpoint and one archive of the small files
   local name=$1 run=runs/$1/gpu; shift
+  [ -n "$watcher" ] && { kill "$watcher" 2>/dev/null || true; wait "$watcher" 2>/dev/null || true; }
+  rm -f "$out/${name}_model.partial"
   python3 scripts/export_checkpoint.py "$run" --out "$out/${name}_model.pt"
   tar czf "$out/$name.tgz" "$@" "$run"/training.json "$run"/events.out.tfevents.* || true
 }
+# a safety net for a command stopped at its time limit (what is under $OUT still comes back): every 90 s the
+# newest checkpoint of the stage is exported there (quietly; the last export at the end replaces it)
+watcher=""
+watch_run() {
+  ( while sleep 90; do
+      [ -d "runs/$1/gpu" ] && python3 scripts/export_checkpoint.py "runs/$1/gpu" --out "$out/$1_model.partial" \
+        >/dev/null 2>&1 && mv "$out/$1_model.partial" "$out/$1_model.pt"
+    done ) &
+  watcher=$!
+  trap 'kill $watcher 2>/dev/null || true' EXIT
+}
+case "$stage" in stand|track) watch_run "$stage" ;; esac
 case "$stage" in
   bench)
     keep() { cp docs/results/sim_throughput.json docs/results/heightmap_cost.json docs/benchmarks.md "$out/" 2>/dev/null || true; }
