@@ -282,6 +282,23 @@ def test_cmu_walk_duration_and_speed():
     assert skating[0] > 0.25 and skating[1] <= 0.1, skating
 
 
+def test_a_library_of_an_older_format_is_refused_with_the_rebuild_command(tmp_path):
+    """Format 2 held unwrapped hinge angles (past the hinges' +-pi) and format 1 body-origin velocities: loading
+    either must stop with the command that rebuilds it, not track targets the simulator cannot reach."""
+    from nap_newton.motion.library import FORMAT_VERSION
+
+    assert FORMAT_VERSION == 3
+    path = tmp_path / "lib.npz"
+    save_library([_walk(tmp_path)], path)
+    with np.load(path) as z:
+        arrays = dict(z)
+    arrays["format_version"] = np.array(2)
+    old = tmp_path / "old.npz"
+    np.savez(old, **arrays)
+    with pytest.raises(ValueError, match="library format 2, this code reads 3; rebuild it with scripts/build_motion"):
+        MotionLibrary(old)
+
+
 def test_library_file_and_sampler(tmp_path):
     clip = _walk(tmp_path)
     path = tmp_path / "lib.npz"

@@ -29,7 +29,9 @@ from nap_newton.motion.seats import SEAT_FIELDS, Seat, detect_seat
 
 SEAT_SPOT_X = 200.0  # where the first seated take's seat goes (m); the next ones follow every SEAT_SPACING
 SEAT_SPACING = 25.0
-FORMAT_VERSION = 2  # 2: body linear velocities of the centres of mass (1: of the body origins)
+# 3: hinge angles inside the hinges' +-pi (2: unwrapped, could leave them); 2: body linear velocities of the
+# centres of mass (1: of the body origins)
+FORMAT_VERSION = 3
 FRAME_KEYS = ("root_pos", "root_rot", "dof_pos", "dof_vel", "body_pos", "body_rot", "body_lin_vel", "body_ang_vel")
 CLIP_KEYS = (
     "clip_start",
