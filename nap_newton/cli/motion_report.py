@@ -38,7 +38,8 @@ def category_summary(rows: list, cats: list[str]) -> dict[str, dict]:
     return out
 
 
-WALKING = ("walk", "run", "turn", "start/stop")  # the categories whose clips must not skate (issue 19)
+WALKING = ("walk", "run", "turn", "start/stop")  # the categories whose clips must not skate (issue 19)...
+WALKING_SKATING_M_S = 0.1  # ...faster than this (the table lists the ones that do)
 
 
 def markdown_table(summary: dict[str, dict], clips: list[dict], before: dict | None, skating_m_s: float) -> str:
@@ -136,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.markdown:
         before = json.loads(Path(args.before).read_text()) if args.before else None
         Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.markdown).write_text(markdown_table(summary, clips, before, 0.1))
+        Path(args.markdown).write_text(markdown_table(summary, clips, before, WALKING_SKATING_M_S))
     return 0
 
 

@@ -76,8 +76,8 @@ def foot_skating(body_pos: torch.Tensor, body_rot: torch.Tensor, fps: float, con
             low = (corners[..., 2].amin(dim=1) < contact_height).numpy()
             both = low & np.concatenate(([False], low[:-1]))
             per_geom.append(np.where(both, v, np.nan))
-        both = np.stack(per_geom)
-        speeds.append(np.where(np.isnan(both).all(0), np.nan, np.nanmin(np.where(np.isnan(both), np.inf, both), 0)))
+        geoms = np.stack(per_geom)  # (2, T): ankle, toe
+        speeds.append(np.where(np.isnan(geoms).all(0), np.nan, np.nanmin(np.where(np.isnan(geoms), np.inf, geoms), 0)))
     return np.stack(speeds, axis=1)
 
 
