@@ -13,7 +13,7 @@ runner:
     critic: [proprio, task, height_map]
 task:
   height_map: true
-  alpha1: 4.0  # uneven (flat: 2.0)
+  alpha1: 2.0  # uneven (flat: 4.0)
   lambda1: 0.35  # uneven (flat: 0.05)
 actor:
   class_name: nap_newton.rl.models:TaskEncoderMLPModel

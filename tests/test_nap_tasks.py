@@ -60,9 +60,10 @@ def test_goal_reward_terms_by_hand(goal_env):
         ]
     )
     r = task.reward()
-    # location (1 - 0.05 - 0.35) exp(-2 d); orientation 0.05 x (1 within 0.3 m, else exp(2 (cos - 1)));
+    # location (1 - 0.05 - 0.35) exp(-4 d) (alpha1 4.0, flat ground);
+    # orientation 0.05 x (1 within 0.3 m, else exp(2 (cos - 1)));
     # stability -0.35 beta (0.05 v [v > 0.6] + 0.15 w [w > 0.5]), beta 2 inside 1.2 m, 1 inside 6 m
-    expected_loc = [0.6, 0.6 * math.exp(-14.0), 0.6 * math.exp(-4.0), 0.6 * math.exp(-2.0)]
+    expected_loc = [0.6, 0.6 * math.exp(-28.0), 0.6 * math.exp(-8.0), 0.6 * math.exp(-4.0)]
     expected_ori = [0.05, 0.05, 0.05 * math.exp(-4.0), 0.05 * math.exp(-2.0)]
     expected_stab = [0.0, 0.0, -0.35 * 1.0 * 0.05 * 1.0, -0.35 * 2.0 * 0.15 * 2.0]
     assert r["location"].tolist() == pytest.approx(expected_loc, abs=1e-6)

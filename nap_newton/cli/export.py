@@ -1,5 +1,6 @@
-"""Write a compact copy of a checkpoint (actor and critic, fp16 weights, no optimizer state): the form that is
-committed as a later stage's teacher and carried between machines to resume training (Adam restarts)."""
+"""Write a compact copy of a checkpoint (the networks in fp16, no optimizer state): the form that is committed
+as a later stage's input and carried between machines to resume training (Adam restarts). Takes rsl-rl
+checkpoints (tracker, latent model, policies) and diffusion-prior checkpoints (scripts/train_prior.py)."""
 
 from __future__ import annotations
 
@@ -17,12 +18,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from nap_newton.prior.load import export_compact_prior, is_prior_checkpoint
     from nap_newton.rl import checkpoints as C
 
     try:
         src = C.latest_checkpoint(args.checkpoint)
-        dst = C.export_compact(src, args.out)
-    except (FileNotFoundError, C.CheckpointError) as e:
+        dst = export_compact_prior(src, args.out) if is_prior_checkpoint(src) else C.export_compact(src, args.out)
+    except (FileNotFoundError, ValueError, C.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(f"wrote {dst} ({dst.stat().st_size / 1e6:.1f} MB) from {src} ({Path(src).stat().st_size / 1e6:.1f} MB)")

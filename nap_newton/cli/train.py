@@ -29,6 +29,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--max-minutes", type=positive_float, default=None, help="stop (after a checkpoint) before this wall time"
     )
+    p.add_argument(
+        "--stop-by", type=positive_float, default=None,
+        help="also stop (after a checkpoint) by this Unix time: a deadline set before the scene is built",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--run-dir", default=None, help="where to write (default runs/<task>/<timestamp>)")
     p.add_argument(
@@ -113,7 +117,10 @@ def main(argv: list[str] | None = None) -> int:
             world=world,
         )
     t0 = time.monotonic()
-    done = R.train(runner, iterations, cfg.runner.save_interval, args.max_minutes, run_dir, ledger)
+    minutes = args.max_minutes
+    if args.stop_by is not None:  # what the scene build and kernel compilation took is off the training budget
+        minutes = min(minutes if minutes is not None else float("inf"), max((args.stop_by - time.time()) / 60, 0.01))
+    done = R.train(runner, iterations, cfg.runner.save_interval, minutes, run_dir, ledger)
     if world > 1:
         same = runner.parameters_in_sync()
         print(f"[train] rank {rank}: parameters identical across {world} ranks: {same}")

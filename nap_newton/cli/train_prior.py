@@ -51,6 +51,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--device", default="cpu")
     p.add_argument("--steps", type=positive_int, default=None, help="steps to run now (default: to max_steps)")
     p.add_argument("--max-minutes", type=positive_float, default=None, help="stop (after a checkpoint) by then")
+    p.add_argument(
+        "--stop-by", type=positive_float, default=None, help="also stop by this Unix time (scripts/chain.py's deadline)"
+    )
     p.add_argument("--run-dir", default=None, help="where to write (default runs/prior/<timestamp>)")
     p.add_argument("--resume", default=None, help="run folder or checkpoint to continue")
     return p.parse_args(argv)
@@ -91,7 +94,10 @@ def main(argv: list[str] | None = None) -> int:
             ckpt = C.latest_checkpoint(args.resume)
             state = torch.load(ckpt, map_location=args.device, weights_only=False)
             model.load_state_dict(state["model"])
-            opt.load_state_dict(state["optimizer"])
+            if state.get("optimizer") is not None:  # a compact checkpoint (export_checkpoint.py) has none
+                opt.load_state_dict(state["optimizer"])
+            else:
+                print(f"[prior] {ckpt} has no optimizer state (compact): AdamW restarts", flush=True)
             if ema is not None and state.get("ema") is not None:
                 ema.load_state_dict(state["ema"])
         except (FileNotFoundError, RuntimeError, KeyError) as e:
@@ -146,6 +152,9 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.monotonic()
     last_save = time.monotonic()
+    limit = args.max_minutes
+    if args.stop_by is not None:
+        limit = min(limit if limit is not None else math.inf, (args.stop_by - time.time()) / 60)
     model.train()
     while step < end:
         for group in opt.param_groups:
@@ -178,8 +187,8 @@ def main(argv: list[str] | None = None) -> int:
             )
             per_save = time.monotonic() - last_save
             last_save = time.monotonic()
-            if args.max_minutes is not None and step < end and elapsed + per_save / 60 > args.max_minutes:
-                print(f"[prior] stopping at step {step} ({elapsed:.1f} of {args.max_minutes} min). "
+            if limit is not None and step < end and elapsed + per_save / 60 > limit:
+                print(f"[prior] stopping at step {step} ({elapsed:.1f} of {limit:.1f} min). "
                       f"Resume with --resume {run}", flush=True)  # fmt: skip
                 break
     writer.close()

@@ -29,3 +29,37 @@ def load_prior(
     model.load_state_dict(weights)
     stats = TokenStats(data["stats"]["mean"], data["stats"]["std"])
     return model.to(device).eval().requires_grad_(False), stats.to(device)
+
+
+def export_compact_prior(src: str | Path, dst: str | Path) -> Path:
+    """A prior checkpoint small enough to commit and carry: the weights that ``load_prior`` would use (EMA when
+    present) as fp16 matrices, no optimizer state; config, step, token statistics and dataset record kept.
+    ``scripts/train_prior.py --resume`` continues from it with fresh AdamW moments."""
+    src, dst = Path(src), Path(dst)
+    try:
+        data = torch.load(str(src), map_location="cpu", weights_only=False)
+    except Exception as e:
+        raise ValueError(f"cannot read prior checkpoint {src}: {str(e).splitlines()[0]}") from e
+    if not isinstance(data, dict) or "model_cfg" not in data or "stats" not in data:
+        raise ValueError(f"{src} is not a prior checkpoint (scripts/train_prior.py): no model_cfg or stats")
+    weights = data["ema"] if data.get("ema") is not None else data["model"]
+    out = {
+        **{k: v for k, v in data.items() if k not in ("model", "ema", "optimizer")},
+        "model": {k: v.half() if v.is_floating_point() and v.dim() >= 2 else v for k, v in weights.items()},
+        "ema": None,
+        "compact_from": src.name,
+    }
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(dst.name + ".tmp")
+    torch.save(out, tmp)
+    tmp.replace(dst)
+    return dst
+
+
+def is_prior_checkpoint(path: str | Path) -> bool:
+    """True for a scripts/train_prior.py checkpoint (it has ``model_cfg`` and ``stats``; rsl-rl's have neither)."""
+    try:
+        data = torch.load(str(path), map_location="cpu", weights_only=False)
+    except Exception:
+        return False
+    return isinstance(data, dict) and "model_cfg" in data and "stats" in data

@@ -42,7 +42,7 @@ class GoalCfg(StartCfg):
     goal_height: tuple[float, float] = ranged((0.9, 0.92), ge=0.0)
     success_radius: float = ranged(0.3, gt=0.0)
     hold_s: float = ranged(0.5, gt=0.0)
-    alpha1: float = ranged(2.0, ge=0.0)  # 4.0 on uneven terrain
+    alpha1: float = ranged(4.0, ge=0.0)  # 2.0 on uneven terrain (paper's table: "4.0 / 2.0 (uneven)")
     alpha2: float = ranged(2.0, ge=0.0)
     lambda1: float = ranged(0.05, ge=0.0, le=1.0)  # orientation weight (0.35 uneven)
     lambda2: float = ranged(0.35, ge=0.0, le=1.0)  # stability weight

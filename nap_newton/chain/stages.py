@@ -1,0 +1,456 @@
+"""The stage runner: trains the chain tracker -> latent model -> prior -> NaP policies one stage at a time, each
+from the committed checkpoints of the stages it needs, and leaves each result where it is committed.
+
+Per stage, ``checkpoints/<stage>/`` holds ``model.pt`` (compact: fp16 weights, no optimizer state), the
+``config.yaml`` that trained it (self-contained, no ``base``), ``training.json`` (the ledger: device, samples and
+wall-clock per training session), ``stage.json`` (the identities of the inputs it was made from, the sessions of
+this runner, the evaluation against the targets) and ``train.log``; its evaluation JSON goes to docs/results/.
+A stage whose inputs changed since it was made is stale and trains afresh; a present, fresh stage below its
+target resumes from its committed checkpoint. The runner works from subprocesses (the repository's own scripts),
+so every stage is the command a user would type, and a crash in one names itself.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import re
+import shutil
+import subprocess
+import sys
+import tarfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from nap_newton.chain.config import ChainCfg, StageCfg
+from nap_newton.config import load_yaml, merge
+
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+# what the committed train.log keeps of a stage's output (rsl-rl prints ~40 lines per iteration)
+_LOG_KEEP = re.compile(r"^\[|rror|Mean reward|Mean episode length|/track/|Traceback|wrote ")
+TRAIN_TASK = {"track": "track", "distill": "distill"}
+
+
+def file_id(path: Path) -> str:
+    """A checkpoint's identity: the first 16 hex digits of its SHA-256 (what later stages record as inputs)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:16]
+
+
+def git_commit(root: Path) -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True)
+    except OSError:
+        return None
+    return out.stdout.strip() or None
+
+
+class StageError(RuntimeError):
+    """A stage cannot run (an input is missing) or one of its commands failed; the message says which."""
+
+
+@dataclass
+class Status:
+    """Where a stage stands: ``missing``, ``stale``, ``unevaluated``, ``below`` (its target) or ``met``."""
+
+    state: str
+    detail: str = ""
+
+    @property
+    def needs_work(self) -> bool:
+        return self.state != "met"
+
+
+class Chain:
+    """The stages of ``cfg`` over the repository at ``root`` (paths in the config are relative to it)."""
+
+    def __init__(self, cfg: ChainCfg, root: Path, device: str = "cpu", out: Path | None = None) -> None:
+        self.cfg, self.root, self.device, self.out = cfg, Path(root), device, out
+        self.python = sys.executable
+
+    # --- where things are ---------------------------------------------------------------------------------
+    def ckpt_dir(self, name: str) -> Path:
+        return self.root / self.cfg.checkpoints / name
+
+    def model(self, name: str) -> Path:
+        return self.ckpt_dir(name) / "model.pt"
+
+    def work(self, name: str) -> Path:
+        return self.root / self.cfg.work / name
+
+    def dataset(self) -> Path:
+        return self.root / self.cfg.work / "dataset"
+
+    def rel(self, path: Path) -> str:
+        """``path`` relative to the repository when it lies inside it (how configs and records name files)."""
+        p = Path(path).resolve()
+        return str(p.relative_to(self.root.resolve())) if p.is_relative_to(self.root.resolve()) else str(p)
+
+    def record(self, name: str) -> dict[str, Any] | None:
+        path = self.ckpt_dir(name) / "stage.json"
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def inputs(self, name: str) -> dict[str, str | None]:
+        """The identity of each needed stage's committed model (None: not there)."""
+        return {n: file_id(self.model(n)) if self.model(n).is_file() else None for n in self.cfg.stages[name].needs}
+
+    # --- judging --------------------------------------------------------------------------------------------
+    def status(self, name: str) -> Status:
+        rec = self.record(name)
+        if rec is None or not self.model(name).is_file():
+            return Status("missing")
+        now = self.inputs(name)
+        changed = [n for n, i in now.items() if i != rec.get("inputs", {}).get(n)]
+        if changed:
+            return Status("stale", f"made from another {', '.join(changed)}")
+        ev = rec.get("eval")
+        if not ev or ev.get("model") != file_id(self.model(name)):
+            return Status("unevaluated", "no evaluation of this checkpoint")
+        below = [t["target"] + f" (is {t['value']})" for t in ev["targets"] if not t["met"]]
+        return Status("below", "; ".join(below)) if below else Status("met")
+
+    def next_stage(self, only: list[str] | None = None) -> str | None:
+        """The first stage that is missing or stale (a complete chain first), else the first that is not
+        evaluated or below its target; None when every stage meets its target. ``only``: among these."""
+        states = {n: self.status(n) for n in self.cfg.stages if only is None or n in only}
+        for wanted in (("missing", "stale"), ("unevaluated", "below")):
+            for n, s in states.items():
+                if s.state in wanted:
+                    return n
+        return None
+
+    # --- running ----------------------------------------------------------------------------------------------
+    def run(self, name: str, deadline: float, train: bool = True) -> dict[str, Any]:
+        """Train stage ``name`` (resuming from its committed checkpoint when that is fresh) until its minutes are
+        used or ``deadline`` (Unix time) minus its reserve, export, evaluate, write its record; returns it."""
+        st = self.cfg.stages[name]
+        inputs = self.inputs(name)
+        absent = [n for n, i in inputs.items() if i is None]
+        if absent:
+            where = f"{self.cfg.checkpoints}/{absent[0]}/model.pt"
+            raise StageError(f"stage {name} needs the committed checkpoint of {', '.join(absent)} ({where}): "
+                             "run that stage first")  # fmt: skip
+        status = self.status(name)
+        resume = status.state in ("unevaluated", "below")
+        work, ck = self.work(name), self.ckpt_dir(name)
+        shutil.rmtree(work, ignore_errors=True)  # a run folder belongs to one lineage: start it clean
+        run_dir = work / "run"
+        run_dir.mkdir(parents=True)
+        ck.mkdir(parents=True, exist_ok=True)
+        how = f"resuming from {self.rel(self.model(name))}" if resume else "training afresh"
+        why = f" ({status.detail})" if status.detail else ""
+        print(f"[chain] {name}: {status.state}{why}; {how}", flush=True)
+        config = self.write_config(name, work / "config.yaml")
+        if resume and (ck / "training.json").is_file():
+            shutil.copy(ck / "training.json", run_dir / "training.json")  # the ledger goes on
+        rec = self.record(name) if resume else None
+        sessions = list(rec.get("sessions", [])) if rec else []
+        log = work / "stage.log"
+        t0 = t_train = time.time()
+        watcher = _Watcher(self, name, run_dir, inputs, sessions) if self.out is not None else None
+        try:
+            if train:
+                if watcher is not None:
+                    watcher.start()
+                train_by = deadline - st.reserve_minutes * 60
+                if st.kind == "prior":
+                    self.ensure_dataset(log)
+                    t_train = time.time()
+                    self.train_prior(st, config, run_dir, resume, train_by, log)
+                    t_train = time.time() - t_train
+                else:
+                    self.train_policy(name, st, config, run_dir, resume, train_by, log)
+        finally:
+            if watcher is not None:
+                watcher.stop()
+        if train:
+            self.export(name, run_dir)
+            shutil.copy(config, ck / "config.yaml")
+            sessions.append({"date": time.strftime("%Y-%m-%d %H:%M", time.gmtime()), "device": self.device_label(),
+                             "commit": git_commit(self.root), "resumed": resume, "minutes": st.minutes,
+                             "wall_s": round(time.time() - t0, 1)})  # fmt: skip
+            self.write_ledger(name, st, run_dir, t_train if st.kind == "prior" else 0.0, resume)
+            _keep_log(log, ck / "train.log", append=resume)
+        record = {"stage": name, "kind": st.kind, "inputs": inputs, "model": file_id(self.model(name)),
+                  "sessions": sessions, "eval": None}  # fmt: skip
+        (ck / "stage.json").write_text(json.dumps(record, indent=2) + "\n")
+        record["eval"] = self.evaluate(name, log)
+        (ck / "stage.json").write_text(json.dumps(record, indent=2) + "\n")
+        if self.out is not None:
+            self.pack(name)
+        return record
+
+    def write_config(self, name: str, path: Path) -> Path:
+        """The stage's config, self-contained: the named rsl_configs/ file with its bases resolved, the chain's
+        overrides and the committed inputs it reads. Written beside the run and committed with the checkpoint."""
+        st = self.cfg.stages[name]
+        data = load_yaml(self.root / "rsl_configs" / st.config)
+        fixed: dict[str, Any] = {}
+        if st.kind in ("track", "distill", "policy") and "task" in data and "motion_library" in (data["task"] or {}):
+            fixed["task"] = {"motion_library": self.cfg.library}
+        if st.kind == "distill":
+            fixed["distill"] = {"teacher": self.rel(self.model("track"))}
+        if st.kind == "policy":
+            act = {k: self.rel(self.model(n)) for k, n in (("prior", "prior"), ("latent", "distill")) if n in st.needs}
+            if act:
+                fixed["action"] = act
+        if st.kind != "prior":
+            fixed["num_envs"] = st.num_envs
+        data = merge(merge(data, st.overrides), fixed)
+        path.write_text(f"# stage '{name}' of rsl_configs/chain.yaml (base {st.config}); written by scripts/chain.py\n"
+                        + yaml.safe_dump(data, sort_keys=False))  # fmt: skip
+        return path
+
+    def train_policy(self, name, st: StageCfg, config: Path, run_dir: Path, resume: bool, by: float, log: Path):
+        task = TRAIN_TASK.get(st.kind, st.task)
+        cmd = ["scripts/train.py", "--task", task, "--config", str(config), "--device", self.device,
+               "--max-iterations", str(st.iterations or 1_000_000), "--max-minutes", f"{st.minutes:g}",
+               "--stop-by", f"{by:.0f}", "--run-dir", str(run_dir)]  # fmt: skip
+        if resume:
+            cmd += ["--resume", str(self.model(name))]
+        self.call(cmd, log)
+
+    def ensure_dataset(self, log: Path) -> None:
+        """Collect the prior's dataset with the committed latent model, unless this machine already holds one
+        collected by that very model (the dataset is not committed: it is remade in two minutes)."""
+        data, latent = self.dataset(), self.model("distill")
+        summary = data / "summary.json"
+        if summary.is_file() and json.loads(summary.read_text()).get("latent_id") == file_id(latent):
+            print(f"[chain] dataset {self.rel(data)} was collected by this latent model: kept", flush=True)
+            return
+        shutil.rmtree(data, ignore_errors=True)
+        self.call(["scripts/collect_latent_dataset.py", "--latent", str(latent), "--config",
+                   str(self.ckpt_dir("distill") / "config.yaml"), "--library", self.cfg.library, "--out", str(data),
+                   "--device", self.device], log)  # fmt: skip
+        s = json.loads(summary.read_text())
+        s["latent_id"] = file_id(latent)
+        summary.write_text(json.dumps(s, indent=2) + "\n")
+
+    def train_prior(self, st: StageCfg, config: Path, run_dir: Path, resume: bool, by: float, log: Path) -> None:
+        cmd = ["scripts/train_prior.py", "--data", str(self.dataset()), "--config", str(config),
+               "--device", self.device, "--max-minutes", f"{st.minutes:g}", "--stop-by", f"{by:.0f}",
+               "--run-dir", str(run_dir)]  # fmt: skip
+        if st.iterations is not None:
+            cmd += ["--steps", str(st.iterations)]
+        if resume:
+            cmd += ["--resume", str(self.model("prior"))]
+        self.call(cmd, log)
+
+    def export(self, name: str, run_dir: Path) -> None:
+        from nap_newton.rl import checkpoints as C
+
+        src = C.latest_checkpoint(run_dir)
+        _export(src, self.model(name))
+        print(f"[chain] {name}: {self.rel(self.model(name))} ({self.model(name).stat().st_size / 1e6:.1f} MB) "
+              f"from {src.name}", flush=True)  # fmt: skip
+
+    def write_ledger(self, name: str, st: StageCfg, run_dir: Path, wall_s: float, resume: bool) -> None:
+        """training.json beside the checkpoint: train.py's ledger, or for the prior one made here (steps, training
+        windows seen, wall-clock per session)."""
+        ck = self.ckpt_dir(name)
+        if st.kind != "prior":
+            shutil.copy(run_dir / "training.json", ck / "training.json")
+            return
+        import torch
+
+        from nap_newton.rl.ledger import device_label
+
+        old = {"sessions": [], "steps": 0}
+        if resume and (ck / "training.json").is_file():
+            old = json.loads((ck / "training.json").read_text())
+        made = torch.load(str(self.model(name)), map_location="cpu", weights_only=False)
+        start = int(old["steps"])
+        batch = int(made["train_cfg"]["batch_size"])
+        steps = int(made["step"]) - start
+        sessions = [*old["sessions"], {"device": device_label(self.device), "start_step": start, "steps": steps,
+                                       "windows": steps * batch, "wall_s": round(wall_s, 1)}]  # fmt: skip
+        data = {"sessions": sessions, "steps": int(made["step"]), "windows": sum(s["windows"] for s in sessions),
+                "wall_s": round(sum(s["wall_s"] for s in sessions), 1),
+                "devices": sorted({s["device"] for s in sessions})}  # fmt: skip
+        (ck / "training.json").write_text(json.dumps(data, indent=2) + "\n")
+
+    def evaluate(self, name: str, log: Path) -> dict[str, Any]:
+        """Run the stage's evaluation of its committed model; returns the record of it against the targets."""
+        st, ck = self.cfg.stages[name], self.ckpt_dir(name)
+        out = self.root / st.eval_out
+        model, config = str(self.model(name)), str(ck / "config.yaml")
+        if st.kind == "track":
+            cmd = ["scripts/eval_track.py", "--checkpoint", model, "--config", config]
+        elif st.kind == "distill":
+            cmd = ["scripts/eval_latent.py", model, "--config", config]
+        elif st.kind == "prior":
+            cmd = ["scripts/eval_prior.py", model, "--latent", str(self.model("distill"))]
+            if self.dataset().is_dir():
+                cmd += ["--data", str(self.dataset())]
+        else:
+            cmd = ["scripts/play.py", "--task", st.task, "--config", config, "--checkpoint", model]
+        cmd += [*_flags(st.eval), "--device", self.device, "--out", str(out)]
+        t0 = time.time()
+        self.call(cmd, log)
+        result = json.loads(out.read_text())
+        targets = [{"target": t.describe(), "value": _round(t.value(result)), "met": t.met(result)} for t in st.targets]
+        for t in targets:
+            print(f"[chain] {name}: {t['target']}: {t['value']} -> {'met' if t['met'] else 'not met'}", flush=True)
+        return {"file": self.rel(out), "model": file_id(self.model(name)), "device": self.device_label(),
+                "wall_s": round(time.time() - t0, 1), "targets": targets}  # fmt: skip
+
+    def call(self, cmd: list[str], log: Path) -> None:
+        """Run one of the repository's scripts; its full output goes to ``log``, the progress lines to stdout."""
+        cmd = [self.python, *cmd]
+        shown = " ".join(cmd[1:])
+        print(f"[chain] $ {shown}", flush=True)
+        with open(log, "a") as f:
+            f.write(f"$ {shown}\n")
+            proc = subprocess.Popen(cmd, cwd=self.root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                    bufsize=1)  # fmt: skip
+            assert proc.stdout is not None
+            for line in proc.stdout:
+                f.write(line)
+                if _LOG_KEEP.search(line) and "Mean" not in line:
+                    print(line, end="", flush=True)
+            rc = proc.wait()
+        if rc != 0:
+            raise StageError(f"{shown} exited with {rc} (its output: {self.rel(log)})")
+
+    def device_label(self) -> str:
+        from nap_newton.rl.ledger import device_label
+
+        return device_label(self.device)
+
+    # --- what comes back from a device ------------------------------------------------------------------------
+    def pack(self, name: str, model: Path | None = None, partial: bool = False) -> Path:
+        """``<out>/<name>.tgz``: the stage's committed files (and its evaluation) at their repository paths, so that
+        ``scripts/chain.py land`` puts them in place. ``model``: a newer checkpoint than the committed one (the
+        safety export of a command still training)."""
+        assert self.out is not None
+        ck = self.ckpt_dir(name)
+        files = {self.rel(p): p for p in sorted(ck.iterdir()) if p.is_file()}
+        if model is not None:
+            files[self.rel(self.model(name))] = model
+        ev = self.root / self.cfg.stages[name].eval_out
+        if not partial and ev.is_file():
+            files[self.rel(ev)] = ev
+        self.out.mkdir(parents=True, exist_ok=True)
+        tmp = self.out / f"{name}.tgz.partial"
+        with tarfile.open(tmp, "w:gz") as tar:
+            for arc, path in files.items():
+                tar.add(path, arcname=arc)
+        dst = self.out / f"{name}.tgz"
+        tmp.replace(dst)
+        return dst
+
+
+class _Watcher:
+    """Every ``export_every_s`` seconds, the newest checkpoint of a stage still training is exported (compact) and
+    packed into the output folder with a record that says so, so that a command stopped at its time limit still
+    brings back what it trained."""
+
+    def __init__(self, chain: Chain, name: str, run_dir: Path, inputs: dict, sessions: list) -> None:
+        self.chain, self.name, self.run_dir, self.inputs, self.sessions = chain, name, run_dir, inputs, sessions
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self.loop, daemon=True)
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def stop(self) -> None:
+        self.done.set()
+        self.thread.join(timeout=60)
+
+    def loop(self) -> None:
+        last = None
+        while not self.done.wait(self.chain.cfg.export_every_s):
+            try:
+                from nap_newton.rl import checkpoints as C
+
+                src = C.latest_checkpoint(self.run_dir)
+                if src == last:
+                    continue
+                tmp = self.run_dir.parent / "safety" / "model.pt"
+                _export(src, tmp)
+                self.write_partial_record(tmp)
+                self.chain.pack(self.name, model=tmp, partial=True)
+                last = src
+            except Exception as e:  # a checkpoint being written, none yet: try again next time
+                print(f"[chain] (safety export skipped: {str(e).splitlines()[0] if str(e) else type(e).__name__})",
+                      flush=True)  # fmt: skip
+
+    def write_partial_record(self, model: Path) -> None:
+        ck = self.chain.ckpt_dir(self.name)
+        rec = {"stage": self.name, "kind": self.chain.cfg.stages[self.name].kind, "inputs": self.inputs,
+               "model": file_id(model), "sessions": self.sessions, "eval": None,
+               "partial": "exported while training; the command ended before its evaluation"}  # fmt: skip
+        (ck / "stage.json").write_text(json.dumps(rec, indent=2) + "\n")
+        ledger = self.run_dir / "training.json"
+        if ledger.is_file():
+            shutil.copy(ledger, ck / "training.json")
+
+
+def _export(src: Path, dst: Path) -> None:
+    from nap_newton.prior.load import export_compact_prior, is_prior_checkpoint
+    from nap_newton.rl import checkpoints as C
+
+    if is_prior_checkpoint(src):
+        export_compact_prior(src, dst)
+    else:
+        C.export_compact(src, dst)
+
+
+def _keep_log(full: Path, dst: Path, append: bool) -> None:
+    lines = [ln for ln in full.read_text().splitlines(keepends=True) if _LOG_KEEP.search(ln) or ln.startswith("$")]
+    with open(dst, "a" if append else "w") as f:
+        f.write("".join(lines))
+
+
+def _flags(options: dict[str, Any]) -> list[str]:
+    """``{"episodes": 1000, "overlay": ["a.yaml"], "skip_teacher": true}`` -> ``--episodes 1000 --overlay a.yaml
+    --skip-teacher``."""
+    out: list[str] = []
+    for key, value in options.items():
+        flag = "--" + key.replace("_", "-")
+        if value is True:
+            out.append(flag)
+        elif value is False or value is None:
+            continue
+        elif isinstance(value, list):
+            for v in value:
+                out += [flag, str(v)]
+        else:
+            out += [flag, str(value)]
+    return out
+
+
+def _round(v: float | None) -> float | None:
+    return None if v is None else round(v, 4)
+
+
+def land(folder: Path, root: Path, checkpoints: str = "checkpoints") -> list[str]:
+    """Unpack every ``<stage>.tgz`` a device command brought back into the repository at ``root``; only paths
+    under ``checkpoints/`` and ``docs/results/`` are accepted. Returns the files written."""
+    written: list[str] = []
+    for tgz in sorted(Path(folder).glob("*.tgz")):
+        if tgz.name == "wcache.tgz":
+            continue
+        with tarfile.open(tgz) as tar:
+            for m in tar.getmembers():
+                p = Path(m.name)
+                if not m.isfile() or p.is_absolute() or ".." in p.parts or p.parts[0] not in (checkpoints, "docs"):
+                    raise ValueError(f"{tgz}: refusing member '{m.name}' (outside {checkpoints}/ and docs/results/)")
+                if p.parts[0] == "docs" and p.parts[:2] != ("docs", "results"):
+                    raise ValueError(f"{tgz}: refusing member '{m.name}' (outside docs/results/)")
+                dst = Path(root) / p
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                src = tar.extractfile(m)
+                assert src is not None
+                dst.write_bytes(io.BytesIO(src.read()).getvalue())
+                written.append(str(p))
+    return written

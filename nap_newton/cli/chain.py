@@ -1,0 +1,105 @@
+"""The trained chain, stage by stage (rsl_configs/chain.yaml; docs/chain.md): tracker -> latent model -> prior ->
+NaP policies and baselines, each stage from the committed checkpoints of the stages it needs.
+
+  status                       where every stage stands (missing, stale, unevaluated, below target, met)
+  next --minutes M             run what is next (the first missing or stale stage, else the first below its
+                               target), then the stages after it while their planned minutes still fit in M
+  run STAGE --minutes M        run one stage (train, export, evaluate)
+  eval STAGE                   evaluate a stage's committed checkpoint again (e.g. on the CPU) and record it
+  land FOLDER                  put the <stage>.tgz files a device command brought back into the repository
+
+On a device, --out names the folder that comes back: each stage leaves <stage>.tgz there (and refreshes it every
+export_every_s seconds while it trains, so a command stopped at its limit still returns its newest checkpoint)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from nap_newton.cli.args import positive_float
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("command", choices=["status", "next", "run", "eval", "land"])
+    p.add_argument("stage", nargs="?", default=None, help="run/eval: the stage; land: the folder")
+    p.add_argument("--config", default=None, help="the chain YAML (default rsl_configs/chain.yaml)")
+    p.add_argument("--minutes", type=positive_float, default=9.5, help="wall-clock this command may take")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--out", default=None, help="folder for what a device command brings back")
+    p.add_argument("--only", default=None, help="next: consider only these stages (comma-separated)")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from nap_newton.chain.config import load_chain
+    from nap_newton.chain.stages import Chain, StageError, land
+    from nap_newton.config import ConfigError
+    from nap_newton.paths import CONFIG_DIR, REPO_ROOT
+
+    start = time.time()
+    deadline = start + args.minutes * 60
+    try:
+        cfg = load_chain(Path(args.config) if args.config else CONFIG_DIR / "chain.yaml")
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if args.command == "land":
+        if not args.stage or not Path(args.stage).is_dir():
+            print(f"error: land needs the folder a device command brought back, got {args.stage!r}", file=sys.stderr)
+            return 2
+        try:
+            written = land(Path(args.stage), REPO_ROOT, cfg.checkpoints)
+        except (ValueError, OSError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print("\n".join(f"landed {w}" for w in written) or f"nothing to land in {args.stage}")
+        return 0
+    chain = Chain(cfg, REPO_ROOT, args.device, Path(args.out) if args.out else None)
+    if args.command in ("run", "eval") and args.stage not in cfg.stages:
+        print(f"error: {args.command} needs a stage: one of {', '.join(cfg.stages)}", file=sys.stderr)
+        return 2
+    only = [s for s in (args.only or "").split(",") if s]
+    unknown = [s for s in only if s not in cfg.stages]
+    if unknown:
+        print(f"error: --only: unknown stage(s) {', '.join(unknown)}; stages: {', '.join(cfg.stages)}", file=sys.stderr)
+        return 2
+    try:
+        if args.command == "status":
+            for name in cfg.stages:
+                s = chain.status(name)
+                print(f"{name:14s} {s.state:12s} {s.detail}")
+            nxt = chain.next_stage()
+            print(f"next: {nxt or 'nothing (every stage meets its target)'}")
+        elif args.command == "run":
+            chain.run(args.stage, deadline)
+        elif args.command == "eval":
+            chain.run(args.stage, deadline, train=False)
+        else:
+            return _next(chain, cfg, deadline, only)
+    except StageError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _next(chain, cfg, deadline: float, only: list[str]) -> int:
+    """Stages in order of need while each one's planned minutes (training and reserve) fit before ``deadline``."""
+    ran = 0
+    while True:
+        name = chain.next_stage(only or None)
+        if name is None:
+            print("[chain] every stage meets its target" if not ran else "[chain] nothing left to run", flush=True)
+            return 0
+        st = cfg.stages[name]
+        left = (deadline - time.time()) / 60
+        plan = st.minutes + st.reserve_minutes
+        # the first stage of a command takes what there is (its training shrinks to fit); later ones need their plan
+        if left < (st.reserve_minutes + 1.0 if ran == 0 else plan):
+            print(f"[chain] next is {name} ({plan:g} min planned), {left:.1f} min left: stopping here", flush=True)
+            return 0
+        chain.run(name, deadline)
+        ran += 1

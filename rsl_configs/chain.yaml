@@ -1,0 +1,151 @@
+# The trained chain, one stage at a time (scripts/chain.py; the plan and its numbers: docs/chain.md).
+# Each stage reads only the committed checkpoints of the stages it needs (checkpoints/<stage>/model.pt), trains
+# for `minutes` of one device command (resuming from its own committed checkpoint when that is fresh), keeps
+# `reserve_minutes` for its scene build, export and evaluation, and is judged by `targets` on its evaluation.
+#   python scripts/chain.py status
+#   python scripts/chain.py next --minutes 9.5 --device cuda:0 --out $OUT     # on a device: whatever is next
+library: runs/motion/cmu.npz
+checkpoints: checkpoints
+work: runs/chain
+export_every_s: 90.0
+stages:
+  track:
+    kind: track
+    config: track.yaml
+    num_envs: 4096
+    minutes: 8.0  # 2026-12-17 H200: 450 iterations (59 M frames) in 639 s reached success 0.616
+    reserve_minutes: 1.0  # per-clip evaluation of the 203 usable clips: ~20 s on a GPU
+    overrides:
+      runner: {save_interval: 25}  # ~35 s a chunk at 4096 worlds (H200): a stop wastes little
+    eval_out: docs/results/tracker_eval.json
+    targets:
+      - {key: library.success_rate, min: 0.95}
+      - {key: library.mpjpe_mm, max: 60.0}
+  distill:
+    kind: distill
+    config: distill.yaml
+    needs: [track]
+    num_envs: 4096
+    minutes: 4.5
+    reserve_minutes: 2.0  # student and teacher over every clip, 100 learned-prior rollouts
+    overrides:
+      runner: {save_interval: 25}
+      distill:
+        # between the CPU preset (small) and PULSE's (reference: 17 M parameters, 34 MB in fp16): 2 M parameters,
+        # a 7 MB compact checkpoint with the teacher, for a 31-minute library
+        model: {encoder_dims: [512, 256], prior_dims: [512, 256], decoder_dims: [1024, 512]}
+    eval: {episodes: 100}
+    eval_out: docs/results/latent_eval.json
+    targets:
+      - {key: tracking.student.success_rate, over: tracking.teacher.success_rate, min: 0.9}
+      - {key: prior_rollouts.stay_up_fraction, min: 0.8}
+  prior:
+    kind: prior
+    config: prior.yaml
+    needs: [distill]
+    minutes: 3.0
+    reserve_minutes: 2.5  # collecting the dataset (three passes over the clips, ~1 min) and evaluating
+    overrides:
+      warmup_steps: 1000  # prior.yaml's 10 000 would never finish warming up in one window
+      save_every: 1000
+    eval: {episodes: 1000, batches: "1"}  # the loop at 4096 worlds is what the goal stage trains at
+    eval_out: docs/results/prior_eval.json
+    targets:
+      - {key: closed_loop.stay_up_fraction, min: 0.9}
+  goal:
+    kind: policy
+    task: goal
+    config: nap_goal.yaml
+    needs: [prior, distill]
+    num_envs: 4096
+    minutes: 5.0
+    reserve_minutes: 1.5  # 1000 evaluation episodes on 1000 worlds
+    overrides:
+      runner: {save_interval: 10}
+    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 1000}
+    eval_out: docs/results/nap_goal.json
+    targets:
+      - {key: success_rate, min: 0.9}
+  reach:
+    kind: policy
+    task: reach
+    config: nap_reach.yaml
+    needs: [prior, distill]
+    num_envs: 4096
+    minutes: 6.0
+    reserve_minutes: 1.5
+    overrides:
+      runner: {save_interval: 10}
+    eval: {overlay: [rsl_configs/eval_reach.yaml], episodes: 1000, num_envs: 1000}
+    eval_out: docs/results/nap_reach.json
+    targets:
+      - {key: success_rate, min: 0.9}
+  velocity:
+    kind: policy
+    task: velocity
+    config: nap_velocity.yaml
+    needs: [prior, distill]
+    num_envs: 4096
+    minutes: 6.0
+    reserve_minutes: 1.5
+    overrides:
+      runner: {save_interval: 10}
+    eval: {episodes: 1000, num_envs: 1000}
+    eval_out: docs/results/nap_velocity.json
+    targets:
+      - {key: success_rate, min: 0.9}
+  sit:
+    kind: policy
+    task: sit
+    config: nap_sit.yaml
+    needs: [prior, distill]
+    num_envs: 4096
+    minutes: 6.0
+    reserve_minutes: 1.5
+    overrides:
+      runner: {save_interval: 10}
+    eval: {episodes: 1000, num_envs: 1000}
+    eval_out: docs/results/nap_sit.json
+    targets:
+      - {key: success_rate, min: 0.9}
+  terrain_goal:
+    kind: policy
+    task: goal
+    config: nap_terrain_goal.yaml
+    needs: [prior, distill]
+    num_envs: 4096
+    minutes: 6.0
+    reserve_minutes: 1.5
+    overrides:
+      runner: {save_interval: 10}
+    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 1000}
+    eval_out: docs/results/nap_terrain_goal.json
+    targets:
+      - {key: success_rate, min: 0.9}
+  latent_goal:
+    kind: policy
+    task: goal
+    config: latent_goal.yaml
+    needs: [distill]
+    num_envs: 4096
+    minutes: 6.0
+    reserve_minutes: 1.5
+    overrides:
+      runner: {save_interval: 10}
+    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 1000}
+    eval_out: docs/results/latent_goal.json
+    targets:
+      - {key: success_rate, min: 0.9}
+  raw_goal:
+    kind: policy
+    task: goal
+    config: raw_goal.yaml
+    num_envs: 4096
+    minutes: 6.0
+    reserve_minutes: 1.5
+    overrides:
+      runner: {save_interval: 10}
+    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 1000}
+    eval_out: docs/results/raw_goal.json
+    targets:
+      - {key: success_rate, min: 0.9}
