@@ -1,11 +1,30 @@
 #!/usr/bin/env bash
-# Install and run the main job on its embedded default: a short CPU training run of the `stand` task
-# (16 worlds, 50 PPO iterations, a few minutes), then 20 evaluation episodes of the result.
+# Install and run the main job on its embedded default, on the CPU:
+#  1. when the repository ships a trained far-goal NaP policy (checkpoints/goal, with the prior and latent model it
+#     was trained with), play it: 20 evaluation episodes of the paper's protocol and a GIF of the character
+#     walking through waypoints (runs/quickstart/goal.gif); until then, say plainly that none ships yet;
+#  2. show training working: a short run of the `stand` task (16 worlds, 50 PPO iterations, a few minutes) and
+#     20 evaluation episodes of it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 python3 -m pip install -q torch==2.13.0
-python3 -m pip install -q -e .
-run="runs/stand/quickstart"
+python3 -m pip install -q -e ".[render]"
+out="runs/quickstart"
+mkdir -p "$out"
+if [ -f checkpoints/goal/model.pt ] && [ -f checkpoints/prior/model.pt ] && [ -f checkpoints/distill/model.pt ]; then
+  echo "== the committed far-goal NaP policy (checkpoints/goal; how it was trained: checkpoints/goal/stage.json)"
+  python3 scripts/play.py --task goal --config checkpoints/goal/config.yaml --checkpoint checkpoints/goal/model.pt \
+    --overlay rsl_configs/eval_goal.yaml --episodes 20 --num-envs 20 --out "$out/goal_eval.json" \
+    | grep -E '"(success_rate|episodes|mean_length_s|jerk)"'
+  python3 scripts/play.py --task goal --config checkpoints/goal/config.yaml --checkpoint checkpoints/goal/model.pt \
+    --waypoints "3,0 3,3 0,3" --episodes 1 --num-envs 1 --record "$out/goal_walk.npz" --record-seconds 12 >/dev/null
+  python3 scripts/render.py --trajectory "$out/goal_walk.npz" --out "$out/goal.gif"
+  echo "== wrote $out/goal.gif (the character walking through three waypoints)"
+else
+  echo "== no trained NaP checkpoint ships yet (checkpoints/goal is made by scripts/chain.py on a GPU: docs/chain.md)"
+fi
+run="$out/stand"
 rm -rf "$run"  # the quickstart owns this folder; every run starts it afresh
+echo "== training works: 'stand' on 16 CPU worlds"
 python3 scripts/train.py --task stand --run-dir "$run" --max-minutes 15
 python3 scripts/play.py --task stand --checkpoint "$run" --episodes 20

@@ -380,7 +380,9 @@ class _Watcher:
                 self.write_partial_record(tmp)
                 self.chain.pack(self.name, model=tmp, partial=True)
                 last = src
-            except Exception as e:  # a checkpoint being written, none yet: try again next time
+            except FileNotFoundError:  # no checkpoint yet
+                continue
+            except Exception as e:  # a checkpoint being written: try again next time
                 print(f"[chain] (safety export skipped: {str(e).splitlines()[0] if str(e) else type(e).__name__})",
                       flush=True)  # fmt: skip
 

@@ -1,15 +1,15 @@
 #!/usr/bin/env bash
 # The GPU work, one command per device call (../shared/gpu/README.md; the plan for one window: docs/chain.md).
 #   bash scripts/device/gpu_session.sh STAGE [MINUTES]
-# STAGE: unpack  -> join what travelled in parts (make_bundle.sh): the Python packages the machine lacks
-#                   (.dev/s1-s3, xz) into .dev/site; the motion files (.dev/m1/cmu.tar.xz) into .dev/motions, or a
-#                   built library (.dev/l1, .dev/l2) into runs/motion/cmu.npz; any of them may come alone
+# STAGE: unpack  -> join the bundle that travelled in parts (make_bundle.sh, .dev/b1 .. .dev/bN): the Python
+#                   packages the machine lacks into .dev/site, the motion files into .dev/motions
 #        warm    -> unpack, build the motion library from .dev/motions on every core while timing the simulator
 #                   at 4096 and 8192 worlds, default and cheapest solver settings (compiles the kernels the
 #                   stages use; docs/benchmarks.md); about 4 minutes
 #        next    -> scripts/chain.py next: whatever stage of rsl_configs/chain.yaml is next, then the ones after it
 #                   while they fit, within MINUTES (default 9.5); <stage>.tgz of each comes back in $OUT
 #        run:S   -> scripts/chain.py run S within MINUTES (e.g. run:goal)
+#                   (CHAIN=other.yaml for another plan, DEVICE=cpu for a smoke test on the CPU)
 #        bench   -> sim throughput 1024/4096/8192, the height-map cost at 4096, solver-setting variants at 4096
 #                   (about 8 min with cold kernels; SIZES="4096" and VARIANTS="--iterations 10" shorten it)
 #        stand   -> train `stand` for MINUTES (default 8), resuming runs/stand/gpu if it exists, then evaluate
@@ -25,27 +25,21 @@ mkdir -p "$out"
 case "$stage" in unpack|warm|next|run:?*|bench|stand) ;;
   *) echo "unknown stage '$stage' (unpack | warm | next | run:STAGE | bench | stand)" >&2; exit 2 ;; esac
 unpack() {
-  # whatever has arrived: the packages (.dev/s1-s3: spart_*) and/or the motion library (.dev/l*: lpart_*)
-  join() { ls .dev/"$1"[0-9]*/"$2"_* 2>/dev/null | awk -F/ '{print $NF, $0}' | sort | cut -d' ' -f2; }
-  if [ -n "$(join s spart)" ]; then
-    join s spart | xargs cat | python3 -c "import sys, tarfile; tarfile.open(fileobj=sys.stdin.buffer, mode='r|xz').extractall('.dev')"
-    rm -rf .dev/s[0-9]*
-  fi
-  if [ -n "$(join l lpart)" ]; then
-    mkdir -p runs/motion && join l lpart | xargs cat > runs/motion/cmu.npz && rm -rf .dev/l[0-9]*
-  fi
-  if [ -f .dev/m1/cmu.tar.xz ]; then
-    mkdir -p .dev/motions && tar xJf .dev/m1/cmu.tar.xz -C .dev/motions && rm -rf .dev/m1
+  # whatever has arrived of the bundle (make_bundle.sh: .dev/b1 .. .dev/bN, one xz stream in parts): the packages
+  # into .dev/site, the motion files into .dev/motions
+  local parts
+  parts=$( (ls .dev/b[0-9]*/bpart_* 2>/dev/null || true) | awk -F/ '{print $NF, $0}' | sort | cut -d' ' -f2)
+  if [ -n "$parts" ]; then
+    # shellcheck disable=SC2086
+    cat $parts | python3 -c "import sys, tarfile; tarfile.open(fileobj=sys.stdin.buffer, mode='r|xz').extractall('.dev')"
+    rm -rf .dev/b[0-9]*
   fi
   echo "unpacked: packages $(du -sh .dev/site 2>/dev/null | cut -f1); motion files" \
     "$(du -sh .dev/motions 2>/dev/null | cut -f1); motion library $(du -h runs/motion/cmu.npz 2>/dev/null | cut -f1)"
 }
 if [ "$stage" = unpack ]; then unpack; exit 0; fi
-[ "$stage" = warm ] && unpack
+case "$stage" in warm|next|run:*) unpack ;; esac
 dev=${DEVICE:-cuda:0}; envs=${NUM_ENVS:-4096}; episodes=${EPISODES:-1000}  # overridable for a CPU smoke test
-if ! python3 -c "import warp, newton, rsl_rl" 2>/dev/null && [ ! -d .dev/site/warp ]; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --target .dev/site .dev/warp_lang-*.whl .dev/whl/*.whl
-fi
 export PYTHONPATH="$PWD/.dev/site:$PWD" WARP_CACHE_PATH="$PWD/.dev/wcache" PYTHONUNBUFFERED=1
 # a kernel cache brought along (tar of .dev/wcache) saves most of the ~140 s first compile
 if [ -f .dev/wcache.tgz ] && [ ! -d .dev/wcache ]; then tar xzf .dev/wcache.tgz -C .dev; fi
@@ -83,7 +77,8 @@ case "$stage" in
   next|run:*)
     library
     what=(next); [ "$stage" != next ] && what=(run "${stage#run:}")
-    python3 scripts/chain.py "${what[@]}" --minutes "${minutes:-9.5}" --device "$dev" --out "$out" 2>&1 \
+    python3 scripts/chain.py "${what[@]}" --config "${CHAIN:-rsl_configs/chain.yaml}" --minutes "${minutes:-9.5}" \
+      --device "$dev" --out "$out" 2>&1 \
       | tee "$out/chain.log" ;;
   bench)
     keep() { cp docs/results/sim_throughput.json docs/results/heightmap_cost.json docs/benchmarks.md "$out/" 2>/dev/null || true; }

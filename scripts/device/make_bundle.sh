@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# Pack what the offline GPU machine lacks into parts that each fit one device call (64 MiB with the tree):
-#   .dev/s1-s3       the Python packages that ../shared/gpu/fetch_device_wheels.sh downloaded, unzipped (warp's
-#                    tests and examples dropped) and xz-compressed: 187 MB of wheels -> 123 MB, in three parts
-#                    (two no longer fit once the tree passed ~3 MB)
-#   .dev/l1 .dev/l2  the motion library runs/motion/cmu.npz (94 MB for ../shared/motions/cmu), if present
-#   bash ../shared/gpu/fetch_device_wheels.sh && bash scripts/device/make_bundle.sh
-# Then, back to back on one held machine, one part per call (carry [".dev/s1"] with command `true`, ...), the
+# Pack what the offline GPU machine lacks into as few parts as fit one device call each (64 MiB with the tree):
+# the Python packages that ../shared/gpu/fetch_device_wheels.sh downloaded, unzipped, without what no run here
+# imports (warp's tests and examples, newton's tests and examples, mujoco's experimental studio: 490 -> ~400 MB),
+# and, when MOTIONS names a folder, the raw motion files (the device builds the library from them on 16 cores:
+# a 94 MB library travels as 45 MB of motion files). One xz stream, split into .dev/b1 .. .dev/bN, each part as
+# large as the working tree leaves room for (the tree grows with the committed checkpoints; N follows).
+#   bash ../shared/gpu/fetch_device_wheels.sh && MOTIONS=../shared/motions/cmu bash scripts/device/make_bundle.sh
+# Then, back to back on one held machine, one part per call (carry [".dev/b1"] with command `true`, ...), the
 # last call starting with `bash scripts/device/gpu_session.sh unpack && ...` (see gpu_session.sh).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -13,17 +14,22 @@ cd "$(dirname "$0")/../.."
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
 whl="$tmp/$(cat .dev/wp1/NAME)"
 cat .dev/wp1/part_00 .dev/wp2/part_01 .dev/wp3/part_02 > "$whl"
-mkdir -p "$tmp/site"
-for w in "$whl" .dev/whl/*.whl; do unzip -q -o "$w" -d "$tmp/site"; done
-rm -rf "$tmp/site/warp/examples" "$tmp/site/warp/tests"
-find "$tmp/site" -name __pycache__ -prune -exec rm -rf {} +
-echo "compressing $(du -sh "$tmp/site" | cut -f1) of packages (a few minutes)"
-tar cf - -C "$tmp" site | xz -T0 -6 > "$tmp/site.tar.xz"
-rm -rf .dev/s[0-9]* .dev/l[0-9]*
-mkdir -p .dev/s1 .dev/s2 .dev/s3
-split -n 3 -d "$tmp/site.tar.xz" "$tmp/spart_" && mv "$tmp/spart_00" .dev/s1/ && mv "$tmp/spart_01" .dev/s2/ && mv "$tmp/spart_02" .dev/s3/
-if [ -f runs/motion/cmu.npz ]; then
-  mkdir -p .dev/l1 .dev/l2
-  split -n 2 -d runs/motion/cmu.npz "$tmp/lpart_" && mv "$tmp/lpart_00" .dev/l1/ && mv "$tmp/lpart_01" .dev/l2/
+mkdir -p "$tmp/pack/site"
+for w in "$whl" .dev/whl/*.whl; do unzip -q -o "$w" -d "$tmp/pack/site"; done
+rm -rf "$tmp"/pack/site/warp/{examples,tests} "$tmp"/pack/site/newton/{examples,tests} "$tmp/pack/site/mujoco/experimental"
+find "$tmp/pack/site" -name __pycache__ -prune -exec rm -rf {} +
+if [ -n "${MOTIONS:-}" ]; then
+  mkdir -p "$tmp/pack/motions" && cp -r "$MOTIONS" "$tmp/pack/motions/"
 fi
-du -sh .dev/s[0-9]* .dev/l[0-9]* 2>/dev/null
+echo "compressing $(du -sh "$tmp/pack" | cut -f1) (packages$([ -n "${MOTIONS:-}" ] && echo ", motion files"); a few minutes)"
+tar cf - -C "$tmp/pack" . | xz -T0 -6 > "$tmp/bundle.tar.xz"
+# room per call: 64 MiB less the tree that travels with it (tracked and untracked, not ignored) and 1 MiB spare
+tree=$( (git ls-files; git ls-files --others --exclude-standard) | tr '\n' '\0' | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1)
+room=$(( 64 * 1048576 - tree - 1048576 ))
+size=$(stat -c %s "$tmp/bundle.tar.xz")
+parts=$(( (size + room - 1) / room ))
+rm -rf .dev/b[0-9]* .dev/s[0-9]* .dev/l[0-9]*
+split -n "$parts" -d "$tmp/bundle.tar.xz" "$tmp/bpart_"
+i=1; for p in "$tmp"/bpart_*; do mkdir -p ".dev/b$i"; mv "$p" ".dev/b$i/"; i=$((i + 1)); done
+echo "bundle $((size / 1048576)) MiB in $parts parts (tree $((tree / 1048576)) MiB, room $((room / 1048576)) MiB a call):"
+du -sh .dev/b[0-9]*

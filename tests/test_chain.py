@@ -1,0 +1,177 @@
+"""The stage runner's rules (scripts/chain.py, docs/chain.md) on hand-made checkpoint folders: which stage is next,
+when a stage is stale, how targets are judged, what `land` accepts; and the compact prior checkpoint."""
+
+from __future__ import annotations
+
+import io
+import json
+import tarfile
+from pathlib import Path
+
+import pytest
+import torch
+
+from nap_newton.chain.config import ChainCfg, StageCfg, Target, dig, load_chain
+from nap_newton.chain.stages import Chain, _flags, file_id, land
+from nap_newton.config import ConfigError, from_dict
+from nap_newton.paths import CONFIG_DIR
+
+
+def _chain(tmp: Path) -> Chain:
+    stages = {
+        "track": StageCfg(kind="track", config="track.yaml", eval_out="r/track.json",
+                          targets=[Target(key="library.success_rate", min=0.95)]),
+        "distill": StageCfg(kind="distill", config="distill.yaml", needs=["track"], eval_out="r/latent.json",
+                            targets=[Target(key="s", over="t", min=0.9)]),
+        "prior": StageCfg(kind="prior", config="prior.yaml", needs=["distill"], eval_out="r/prior.json"),
+    }  # fmt: skip
+    return Chain(ChainCfg(checkpoints=str(tmp / "ck"), work=str(tmp / "work"), stages=stages), tmp)
+
+
+def _commit(chain: Chain, name: str, weights: bytes, inputs: dict, targets: list | None) -> None:
+    """A stage folder as the runner leaves it: a model file, and a record of its inputs and evaluation."""
+    ck = chain.ckpt_dir(name)
+    ck.mkdir(parents=True, exist_ok=True)
+    (ck / "model.pt").write_bytes(weights)
+    ev = None if targets is None else {"model": file_id(ck / "model.pt"), "targets": targets}
+    (ck / "stage.json").write_text(json.dumps({"stage": name, "inputs": inputs, "eval": ev}))
+
+
+def test_next_completes_the_chain_before_improving_it(tmp_path):
+    ch = _chain(tmp_path)
+    assert [ch.status(n).state for n in ch.cfg.stages] == ["missing"] * 3
+    assert ch.next_stage() == "track"
+    below = [{"target": "library.success_rate >= 0.95", "value": 0.616, "met": False}]
+    _commit(ch, "track", b"tracker v1", {}, below)
+    # the tracker is below its target, but the missing latent model comes first
+    assert ch.status("track").state == "below" and "0.616" in ch.status("track").detail
+    assert ch.next_stage() == "distill"
+    met = [{"target": "x", "value": 1, "met": True}]
+    _commit(ch, "distill", b"latent v1", {"track": file_id(ch.model("track"))}, met)
+    assert ch.status("distill").state == "met"
+    assert ch.next_stage() == "prior"
+    _commit(ch, "prior", b"prior v1", {"distill": file_id(ch.model("distill"))}, [])
+    assert ch.next_stage() == "track"  # chain complete: now the first stage below its target
+    assert ch.next_stage(only=["distill", "prior"]) is None
+    # the tracker trained further: the latent model distilled from the old one is stale, the prior is not (yet)
+    (ch.model("track")).write_bytes(b"tracker v2")
+    assert ch.status("track").state == "unevaluated"  # its evaluation was of v1
+    assert ch.status("distill").state == "stale" and "track" in ch.status("distill").detail
+    assert ch.status("prior").state == "met"
+    assert ch.next_stage() == "distill"
+
+
+def test_a_stage_cannot_run_without_its_inputs(tmp_path):
+    from nap_newton.chain.stages import StageError
+
+    ch = _chain(tmp_path)
+    with pytest.raises(StageError, match=r"distill needs the committed checkpoint of track \(.*track/model.pt\)"):
+        ch.run("distill", deadline=0.0)
+
+
+def test_targets_by_hand():
+    result = {"tracking": {"student": {"success_rate": 0.45}, "teacher": {"success_rate": 0.5}}, "rows": [{"ms": 4.0}]}
+    ratio = Target(key="tracking.student.success_rate", over="tracking.teacher.success_rate", min=0.9)
+    assert ratio.value(result) == pytest.approx(0.9)
+    assert ratio.met(result)
+    assert not Target(key="tracking.student.success_rate", over="tracking.teacher.success_rate", min=0.91).met(result)
+    assert Target(key="rows.0.ms", max=5.0).met(result) and not Target(key="rows.0.ms", max=3.9).met(result)
+    assert Target(key="missing.key", min=0.0).value(result) is None
+    assert not Target(key="missing.key", min=0.0).met(result)  # no measurement is never a met target
+    assert dig({"a": True}, "a") is None  # a flag is not a number
+    assert ratio.describe() == "tracking.student.success_rate / tracking.teacher.success_rate >= 0.9"
+
+
+def test_chain_config_errors_are_named(tmp_path):
+    with pytest.raises(ConfigError, match="give 'min' or 'max'"):
+        from_dict(Target, {"key": "a"})
+    bad = {"stages": {"goal": {"kind": "policy", "task": "goal", "config": "nap_goal.yaml", "needs": ["prior"],
+                               "eval_out": "x.json"}}}  # fmt: skip
+    with pytest.raises(ConfigError, match=r"stages\.goal\.needs: unknown stage 'prior'"):
+        from_dict(ChainCfg, bad)
+    with pytest.raises(ConfigError, match=r"unknown config key 'stages\.goal\.minuets'"):
+        from_dict(ChainCfg, {"stages": {"goal": {"minuets": 3}}})
+    with pytest.raises(ConfigError, match=r"stages.goal.minutes: 0.0 is out of range \(must be > 0\)"):
+        from_dict(ChainCfg, {"stages": {"goal": {"minutes": 0}}})
+
+
+def test_the_shipped_plan_loads_and_orders_its_needs():
+    cfg = load_chain(CONFIG_DIR / "chain.yaml")
+    names = list(cfg.stages)
+    assert names[:4] == ["track", "distill", "prior", "goal"]
+    assert cfg.stages["goal"].needs == ["prior", "distill"]
+    # one window's stages after the transfers: distill, prior, goal (docs/chain.md's plan, about 18 minutes)
+    plan = sum(cfg.stages[n].minutes + cfg.stages[n].reserve_minutes for n in ("distill", "prior", "goal"))
+    assert plan == pytest.approx(6.5 + 5.5 + 6.5)
+
+
+def test_stage_config_is_self_contained_and_names_committed_inputs(tmp_path):
+    cfg = load_chain(CONFIG_DIR / "chain.yaml")
+    ch = Chain(cfg, CONFIG_DIR.parent)
+    import yaml
+
+    goal = yaml.safe_load(ch.write_config("goal", tmp_path / "goal.yaml").read_text())
+    assert "base" not in goal
+    assert goal["action"]["prior"] == "checkpoints/prior/model.pt"
+    assert goal["action"]["latent"] == "checkpoints/distill/model.pt"
+    assert goal["num_envs"] == 4096 and goal["runner"]["save_interval"] == 10
+    distill = yaml.safe_load(ch.write_config("distill", tmp_path / "distill.yaml").read_text())
+    assert distill["distill"]["teacher"] == "checkpoints/track/model.pt"
+    assert distill["distill"]["model"]["decoder_dims"] == [1024, 512]
+    assert distill["task"]["motion_library"] == "runs/motion/cmu.npz"
+    assert distill["distill"]["loss"]["ar1_weight"] == 0.005  # distill.yaml's own keys survive the merge
+
+
+def test_eval_flags():
+    assert _flags({"episodes": 1000, "overlay": ["a.yaml", "b.yaml"], "skip_teacher": True, "record": None}) == [
+        "--episodes", "1000", "--overlay", "a.yaml", "--overlay", "b.yaml", "--skip-teacher"]  # fmt: skip
+
+
+def _tgz(path: Path, members: dict[str, bytes]) -> None:
+    with tarfile.open(path, "w:gz") as tar:
+        for name, data in members.items():
+            info = tarfile.TarInfo(name)
+            info.size = len(data)
+            tar.addfile(info, io.BytesIO(data))
+
+
+def test_land_puts_files_in_place_and_refuses_others(tmp_path):
+    back = tmp_path / "back"
+    back.mkdir()
+    _tgz(back / "goal.tgz", {"checkpoints/goal/model.pt": b"w", "docs/results/nap_goal.json": b"{}"})
+    _tgz(back / "wcache.tgz", {"wcache/x": b"kernel"})  # the kernel cache is not a stage's
+    root = tmp_path / "repo"
+    assert land(back, root) == ["checkpoints/goal/model.pt", "docs/results/nap_goal.json"]
+    assert (root / "checkpoints/goal/model.pt").read_bytes() == b"w"
+    for bad in ("../evil", "docs/media/x.gif", "README.md"):
+        _tgz(back / "goal.tgz", {bad: b"x"})
+        with pytest.raises(ValueError, match="refusing member"):
+            land(back, root)
+
+
+def test_compact_prior_loads_as_the_original_and_resumes(tmp_path):
+    from nap_newton.prior.diffusion import DENOISER_PRESETS, CausalDenoiser
+    from nap_newton.prior.load import export_compact_prior, is_prior_checkpoint, load_prior
+    from nap_newton.prior.tokens import TOKEN_DIM
+
+    torch.manual_seed(0)
+    cfg = DENOISER_PRESETS["tiny"]
+    model = CausalDenoiser(cfg)
+    opt = torch.optim.AdamW(model.parameters())
+    stats = {"mean": torch.randn(TOKEN_DIM), "std": torch.rand(TOKEN_DIM) + 0.5}
+    import dataclasses
+
+    full = {"model": model.state_dict(), "ema": None, "optimizer": opt.state_dict(), "step": 7, "stats": stats,
+            "model_cfg": dataclasses.asdict(cfg), "train_cfg": {"batch_size": 8}, "data": {}}  # fmt: skip
+    torch.save(full, tmp_path / "model_7.pt")
+    small = export_compact_prior(tmp_path / "model_7.pt", tmp_path / "model.pt")
+    data = torch.load(small, weights_only=False)
+    assert "optimizer" not in data and data["step"] == 7
+    assert all(v.dtype == torch.float16 for v in data["model"].values() if v.dim() >= 2)
+    assert is_prior_checkpoint(small) and not is_prior_checkpoint(tmp_path / "nothing.pt")
+    a, _ = load_prior(tmp_path / "model_7.pt")
+    b, st = load_prior(small)
+    assert torch.equal(st.mean, stats["mean"])
+    for (k, pa), pb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
+        assert pb.dtype == torch.float32, k
+        assert torch.allclose(pa, pb, atol=2e-3, rtol=1e-3), k  # fp16 rounding of the weights only
