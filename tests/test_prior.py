@@ -173,17 +173,25 @@ def _nap_env(prior_setup, **action):
 
 
 def test_nap_layer_decodes_the_priors_latents_and_keeps_a_history(prior_setup):
-    """First chunk: no history, so every world executes the normalised-zero latent (the dataset's mean z); the
-    PD targets are the decoder's output for it times the action scale. Four frames later the history holds 4
-    real frames, the prior proposes the latents, and the same noise from the same state gives the same chunk."""
+    """First chunk: no real frame yet, so the prior denoises the policy's noise after a history of h mean tokens
+    (zero once z-scored: the paper's buffer initialised from the dataset's statistics), and the first action
+    matters; the PD targets are the decoder's output times the action scale. Four frames later the history holds
+    4 real frames, and the same noise from the same state gives the same chunk."""
     from nap_newton.actions.base import action_scale
+    from nap_newton.prior.diffusion import sample_chunk
 
     env = _nap_env(prior_setup)
     layer, fe = env.layer, env.frame_env
     assert env.num_actions == TOKEN_DIM and env.chunk == 4
     w = torch.rand(3, TOKEN_DIM) * 2 - 1
     layer.begin_chunk(w, fe)
-    torch.testing.assert_close(layer.latents, layer.stats.mean[:32].expand(3, 4, 32))
+    zero_history = torch.zeros(3, 4, TOKEN_DIM)  # h = 4 mean tokens, normalised
+    x = sample_chunk(layer.prior, zero_history, w[:, None].expand(-1, 4, -1), 5, "full_sequence")
+    torch.testing.assert_close(layer.latents, x[..., :32] * layer.stats.std[:32] + layer.stats.mean[:32])
+    opening = layer.latents.clone()
+    layer.begin_chunk(-w, fe)
+    assert not torch.allclose(layer.latents, opening)  # the first action has an effect
+    layer.begin_chunk(w, fe)
     targets = layer.frame_targets(0, fe)
     torch.testing.assert_close(
         targets, layer.decoder.decode(fe.proprioception(), layer.latents[:, 0]) * action_scale("cpu")
@@ -194,7 +202,7 @@ def test_nap_layer_decodes_the_priors_latents_and_keeps_a_history(prior_setup):
     first = layer.latents.clone()
     layer.begin_chunk(w, fe)
     torch.testing.assert_close(layer.latents, first, rtol=0, atol=0)
-    assert not torch.allclose(first, layer.stats.mean[:32].expand(3, 4, 32))  # the prior's, not the warm-up
+    assert not torch.allclose(first, opening)  # real history now, not the mean tokens
     layer.begin_chunk(w * 0.5, fe)
     assert not torch.allclose(layer.latents, first)
     env.frame_env.reset(torch.tensor([1]))

@@ -4,7 +4,8 @@ the predicted clean chunk (``prior/guidance.py``) instead of by a trained policy
 empty (0 actions; run it with ``play.py --policy zero``).
 
 The task supplies the cost (``Task.guidance_cost``) on world-frame quantities; this layer turns the prior's
-canonical prediction into them (the canonical frame is the first history frame's, as in the prior's tokens).
+canonical prediction into them (the canonical frame is the first real history frame's, as in the prior's tokens;
+at an episode's first chunk, with no real frame yet, the character's pose after the reset).
 """
 
 from __future__ import annotations
@@ -81,6 +82,9 @@ class GuidanceLayer(NapLayer):
         """The guided chunk: the task's cost on the forecast steers every DDIM step (best of the candidates)."""
         c, task = self.cfg, env.task
         reps = c.candidates
+        if past["root_pos"].shape[1] == 0:  # an episode's first chunk: the forecast is anchored at the live root
+            sc = env.scene
+            past = {"root_pos": sc.root_pos[ids, None], "root_rot": sc.root_rot[ids, None]}
         rows = ids.repeat_interleave(reps)  # one row per (world, candidate), world-major
         frames = {k: v.repeat_interleave(reps, 0) for k, v in past.items()}
 

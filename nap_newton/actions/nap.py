@@ -2,11 +2,12 @@
 
 Per chunk (../shared/specs/prior_design.md section 4): the action w (254 numbers, state and latent parts; or 32
 with ``noise: latent_only``) is clamped to +-1 and repeated k times as the chunk's initial noise; the prior
-denoises it (DDIM, ``ddim_steps``) given each world's last h real frames; the k latents are de-normalised and go
+denoises it (DDIM, ``ddim_steps``) given each world's history of h frames; the k latents are de-normalised and go
 through the frozen decoder one per frame, from the simulator's real proprioception; the k frames run open loop
-and enter the history. A world with fewer than 2 real frames behind it (an episode's first frames) executes the
-normalised-zero latent (the dataset's mean z) instead. Prior and decoder run without gradients, batched over
-all worlds on the simulation device.
+and enter the history. The prior acts from an episode's first chunk: the paper's history buffer is "initialized
+using the mean and standard deviation of the training dataset" (supplementary symbol table), so the slots no
+real frame has filled yet hold the dataset's mean token (zero once z-scored; docs/nap.md). Prior and decoder run
+without gradients, batched over all worlds on the simulation device.
 """
 
 from __future__ import annotations
@@ -35,7 +36,6 @@ class NapLayerCfg(ActionCfg):
     schedule: str = one_of("full_sequence", ("full_sequence", "autoregressive"))
     history: int = ranged(4, ge=1)  # h real frames of context
     noise: str = one_of("state_latent", ("state_latent", "latent_only"))  # latent_only: the paper's ablation
-    min_history: int = ranged(2, ge=1)  # fewer real frames: execute the normalised-zero latent
 
 
 class NapLayer:
@@ -74,7 +74,6 @@ class NapLayer:
         self.hist["root_rot"][..., 3] = 1.0
         self.count = torch.zeros(n, dtype=torch.long, device=device)  # real frames in the history (<= h)
         self.latents = torch.zeros(n, cfg.chunk, LATENT_DIM, device=device)
-        self.zero_latent = self.stats.mean[Z]  # the normalised-zero latent, de-normalised
         self._frame = 0
         self.predicted: torch.Tensor | None = None  # the last chunk's de-normalised tokens (predicted states)
 
@@ -89,17 +88,20 @@ class NapLayer:
     def begin_chunk(self, actions: torch.Tensor, env: FrameEnv) -> None:
         noise = self.noise_of(actions.to(self.device))
         n, k = noise.shape[:2]
-        lat = self.zero_latent.expand(n, k, LATENT_DIM).clone()
-        pred = torch.zeros(n, k, TOKEN_DIM, device=self.device)
+        lat = torch.empty(n, k, LATENT_DIM, device=self.device)
+        pred = torch.empty(n, k, TOKEN_DIM, device=self.device)
         h = self.cfg.history
         have = self.count.clamp(max=h)
-        for length in range(self.cfg.min_history, h + 1):  # one batched call per history length present
+        for length in range(h + 1):  # one batched call per number of real frames present
             ids = (have == length).nonzero(as_tuple=False).squeeze(-1)
             if ids.numel() == 0:
                 continue
             past = {key: v[ids, h - length :] for key, v in self.hist.items()}
-            raw = tokens(past["z"], RawFrames(*(past[f] for f in list(past)[1:])))
-            x = self.sample(ids, self.stats.normalise(raw), noise[ids], past, env)
+            mean = torch.zeros(len(ids), h - length, TOKEN_DIM, device=self.device)  # the dataset's mean token
+            real = mean[:, :0]
+            if length:  # canonical to the first real frame (the window's first token in training)
+                real = self.stats.normalise(tokens(past["z"], RawFrames(*(past[f] for f in list(past)[1:]))))
+            x = self.sample(ids, torch.cat((mean, real), 1), noise[ids], past, env)
             out = self.stats.denormalise(x)
             lat[ids], pred[ids] = out[..., Z], out
         self.latents, self.predicted, self._frame = lat, pred, 0

@@ -67,7 +67,7 @@ class PredictionMeter:
         self.origin, self.to_canon = canonical_frame(
             layer.hist["root_pos"][idx, first], layer.hist["root_rot"][idx, first]
         )
-        self.from_prior = have >= layer.cfg.min_history
+        self.from_prior = have >= h  # a full real history: the forecast's frame is a real one
         self.frames = []
 
     def _observe(self, fe: FrameEnv, alive: torch.Tensor) -> None:
