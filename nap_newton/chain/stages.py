@@ -73,9 +73,26 @@ class Status:
 class Chain:
     """The stages of ``cfg`` over the repository at ``root`` (paths in the config are relative to it)."""
 
-    def __init__(self, cfg: ChainCfg, root: Path, device: str = "cpu", out: Path | None = None) -> None:
+    def __init__(
+        self,
+        cfg: ChainCfg,
+        root: Path,
+        device: str = "cpu",
+        out: Path | None = None,
+        scale: float = 1.0,
+        evaluate: bool = True,
+    ) -> None:
         self.cfg, self.root, self.device, self.out = cfg, Path(root), device, out
+        self.scale = scale  # a short window: every stage's training minutes times this
+        self.evaluate_here = evaluate  # False: leave the evaluation to another machine (chain.py eval)
         self.python = sys.executable
+
+    def minutes(self, st: StageCfg) -> float:
+        return st.minutes * self.scale
+
+    def reserve(self, st: StageCfg) -> float:
+        """Minutes kept after training: export and packing (half a minute), and the evaluation when it runs here."""
+        return st.reserve_minutes if self.evaluate_here else 0.5
 
     # --- where things are ---------------------------------------------------------------------------------
     def ckpt_dir(self, name: str) -> Path:
@@ -161,7 +178,7 @@ class Chain:
             if train:
                 if watcher is not None:
                     watcher.start()
-                train_by = deadline - st.reserve_minutes * 60
+                train_by = deadline - self.reserve(st) * 60
                 if st.kind == "prior":
                     self.ensure_dataset(log)
                     t_train = time.time()
@@ -176,15 +193,16 @@ class Chain:
             self.export(name, run_dir)
             shutil.copy(config, ck / "config.yaml")
             sessions.append({"date": time.strftime("%Y-%m-%d %H:%M", time.gmtime()), "device": self.device_label(),
-                             "commit": git_commit(self.root), "resumed": resume, "minutes": st.minutes,
+                             "commit": git_commit(self.root), "resumed": resume, "minutes": round(self.minutes(st), 2),
                              "wall_s": round(time.time() - t0, 1)})  # fmt: skip
             self.write_ledger(name, st, run_dir, t_train if st.kind == "prior" else 0.0, resume)
             _keep_log(log, ck / "train.log", append=resume)
         record = {"stage": name, "kind": st.kind, "inputs": inputs, "model": file_id(self.model(name)),
                   "sessions": sessions, "eval": None}  # fmt: skip
         (ck / "stage.json").write_text(json.dumps(record, indent=2) + "\n")
-        record["eval"] = self.evaluate(name, log)
-        (ck / "stage.json").write_text(json.dumps(record, indent=2) + "\n")
+        if self.evaluate_here or not train:
+            record["eval"] = self.evaluate(name, log)
+            (ck / "stage.json").write_text(json.dumps(record, indent=2) + "\n")
         if self.out is not None:
             self.pack(name)
         return record
@@ -213,7 +231,7 @@ class Chain:
     def train_policy(self, name, st: StageCfg, config: Path, run_dir: Path, resume: bool, by: float, log: Path):
         task = TRAIN_TASK.get(st.kind, st.task)
         cmd = ["scripts/train.py", "--task", task, "--config", str(config), "--device", self.device,
-               "--max-iterations", str(st.iterations or 1_000_000), "--max-minutes", f"{st.minutes:g}",
+               "--max-iterations", str(st.iterations or 1_000_000), "--max-minutes", f"{self.minutes(st):.2f}",
                "--stop-by", f"{by:.0f}", "--run-dir", str(run_dir)]  # fmt: skip
         if resume:
             cmd += ["--resume", str(self.model(name))]
@@ -237,7 +255,7 @@ class Chain:
 
     def train_prior(self, st: StageCfg, config: Path, run_dir: Path, resume: bool, by: float, log: Path) -> None:
         cmd = ["scripts/train_prior.py", "--data", str(self.dataset()), "--config", str(config),
-               "--device", self.device, "--max-minutes", f"{st.minutes:g}", "--stop-by", f"{by:.0f}",
+               "--device", self.device, "--max-minutes", f"{self.minutes(st):.2f}", "--stop-by", f"{by:.0f}",
                "--run-dir", str(run_dir)]  # fmt: skip
         if st.iterations is not None:
             cmd += ["--steps", str(st.iterations)]

@@ -30,6 +30,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--device", default="cpu")
     p.add_argument("--out", default=None, help="folder for what a device command brings back")
     p.add_argument("--only", default=None, help="next: consider only these stages (comma-separated)")
+    p.add_argument(
+        "--scale", type=positive_float, default=1.0, help="a short window: every stage's training minutes times this"
+    )
+    p.add_argument(
+        "--no-eval", action="store_true",
+        help="train and export only; evaluate later elsewhere (`chain.py eval STAGE --device cpu`)",
+    )  # fmt: skip
     return p.parse_args(argv)
 
 
@@ -58,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         print("\n".join(f"landed {w}" for w in written) or f"nothing to land in {args.stage}")
         return 0
-    chain = Chain(cfg, REPO_ROOT, args.device, Path(args.out) if args.out else None)
+    chain = Chain(cfg, REPO_ROOT, args.device, Path(args.out) if args.out else None, args.scale, not args.no_eval)
     if args.command in ("run", "eval") and args.stage not in cfg.stages:
         print(f"error: {args.command} needs a stage: one of {', '.join(cfg.stages)}", file=sys.stderr)
         return 2
@@ -96,9 +103,9 @@ def _next(chain, cfg, deadline: float, only: list[str]) -> int:
             return 0
         st = cfg.stages[name]
         left = (deadline - time.time()) / 60
-        plan = st.minutes + st.reserve_minutes
+        plan = chain.minutes(st) + chain.reserve(st)
         # the first stage of a command takes what there is (its training shrinks to fit); later ones need their plan
-        if left < (st.reserve_minutes + 1.0 if ran == 0 else plan):
+        if left < (chain.reserve(st) + 1.0 if ran == 0 else plan):
             print(f"[chain] next is {name} ({plan:g} min planned), {left:.1f} min left: stopping here", flush=True)
             return 0
         chain.run(name, deadline)

@@ -77,8 +77,10 @@ case "$stage" in
   next|run:*)
     library
     what=(next); [ "$stage" != next ] && what=(run "${stage#run:}")
+    # CHAIN_ARGS: e.g. "--scale 0.6 --no-eval" for a short window (docs/chain.md)
+    # shellcheck disable=SC2086
     python3 scripts/chain.py "${what[@]}" --config "${CHAIN:-rsl_configs/chain.yaml}" --minutes "${minutes:-9.5}" \
-      --device "$dev" --out "$out" 2>&1 \
+      --device "$dev" --out "$out" ${CHAIN_ARGS:-} 2>&1 \
       | tee "$out/chain.log" ;;
   bench)
     keep() { cp docs/results/sim_throughput.json docs/results/heightmap_cost.json docs/benchmarks.md "$out/" 2>/dev/null || true; }
