@@ -167,3 +167,50 @@ def test_a_world_reset_after_diverging_steps_cleanly_again():
         if done.any() or not torch.isfinite(rew).all():
             failed.append(seed)
     assert failed == []
+
+
+def test_a_fresh_run_into_a_folder_holding_a_run_is_refused(run, tmp_path, capsys):
+    """Issue 28.1: a fresh training into a folder that holds a run would mix two lineages (and `play DIR` would
+    later evaluate the old run's newest checkpoint): refused, naming the folder and --resume; nothing written."""
+    before = sorted(p.name for p in run.iterdir())
+    assert (
+        train_main([*ARGS, "--config", str(run / "config.yaml"), "--max-iterations", "2", "--run-dir", str(run)]) == 2
+    )
+    err = capsys.readouterr().err
+    assert f"{run} already holds a run (newest: model_3.pt)" in err and f"--resume {run}" in err
+    assert sorted(p.name for p in run.iterdir()) == before
+    # resuming another run's checkpoint into it is refused too; into an empty folder it is fine (scripts/chain.py)
+    other = tmp_path / "other"
+    assert (
+        train_main([*ARGS, "--resume", str(run / "model_1.pt"), "--run-dir", str(other), "--max-iterations", "1"]) == 0
+    )
+    assert (
+        train_main([*ARGS, "--resume", str(run / "model_1.pt"), "--run-dir", str(other), "--max-iterations", "1"]) == 2
+    )
+    assert "would mix two lineages" in capsys.readouterr().err
+
+
+def test_a_folder_being_written_is_locked_and_a_stale_lock_taken_over(tmp_path, capsys):
+    """Issue 28.2: a second training into a folder another process is writing is refused by name; a lock whose
+    process is gone (a killed run) is taken over."""
+    import socket
+
+    from nap_newton.rl.rundir import RunDirError, RunLock
+
+    folder = tmp_path / "r"
+    folder.mkdir()
+    writer = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        (folder / ".lock").write_text(f"{socket.gethostname()} {writer.pid}\n")
+        with pytest.raises(RunDirError, match=rf"being written by another training \(process {writer.pid}"):
+            RunLock(folder).__enter__()
+        assert train_main([*ARGS, "--max-iterations", "1", "--run-dir", str(folder)]) == 2
+        assert "being written by another training" in capsys.readouterr().err
+    finally:
+        writer.kill()
+        writer.wait()
+    assert train_main([*ARGS, "--max-iterations", "1", "--run-dir", str(folder)]) == 0  # the writer is gone
+    assert (
+        f"taking over the stale lock {folder / '.lock'} (its process {writer.pid} is gone)" in capsys.readouterr().out
+    )
+    assert not (folder / ".lock").exists()  # released at the end

@@ -7,8 +7,10 @@ rank 0 alone writes logs and checkpoints. With --device cpu the ranks use gloo (
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
+from pathlib import Path
 
 from nap_newton.cli.args import positive_float, positive_int
 from nap_newton.config import ConfigError
@@ -43,10 +45,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from pathlib import Path
-
     from nap_newton.rl import checkpoints as C
-    from nap_newton.rl import ledger as L
     from nap_newton.rl import runner as R
 
     try:
@@ -72,6 +71,25 @@ def main(argv: list[str] | None = None) -> int:
     device = args.device
     if world > 1 and device.startswith("cuda"):
         device = f"cuda:{local_rank}"
+    from nap_newton.rl.rundir import RunDirError, RunLock, claim_run_dir
+
+    with contextlib.ExitStack() as stack:
+        if rank == 0:  # rank 0 alone writes the folder
+            try:
+                claim_run_dir(run_dir, args.resume)
+                stack.enter_context(RunLock(run_dir))
+            except RunDirError as e:
+                print(f"error: {e}", file=sys.stderr)
+                return 2
+        return _session(args, cfg, task_cfg, iterations, run_dir, rank, world, device)
+
+
+def _session(args, cfg, task_cfg, iterations: int, run_dir: Path, rank: int, world: int, device: str) -> int:
+    """Build, train and report, with the run folder claimed and locked."""
+    from nap_newton.rl import checkpoints as C
+    from nap_newton.rl import ledger as L
+    from nap_newton.rl import runner as R
+
     cfg.seed += rank  # different experience per rank, the same initial parameters (rank 0's, broadcast)
     R.seed_everything(cfg.seed)
     print(

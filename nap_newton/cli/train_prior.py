@@ -62,15 +62,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     import torch
-    from torch.utils.tensorboard import SummaryWriter
 
     from nap_newton.config import ConfigError, from_dict, load, to_dict
     from nap_newton.paths import CONFIG_DIR, RUNS_DIR
     from nap_newton.prior.dataset import LatentDataset
-    from nap_newton.prior.diffusion import DENOISER_PRESETS, CausalDenoiser, DenoiserCfg, diffusion_forcing_loss
+    from nap_newton.prior.diffusion import DENOISER_PRESETS, CausalDenoiser, DenoiserCfg
     from nap_newton.prior.tokens import TokenStats
     from nap_newton.rl import checkpoints as C
-    from nap_newton.rl.ledger import device_label
 
     try:
         cfg = load(PriorTrainCfg, Path(args.config) if args.config else CONFIG_DIR / "prior.yaml")
@@ -108,7 +106,30 @@ def main(argv: list[str] | None = None) -> int:
     else:
         stats = data.statistics()
         run = Path(args.run_dir) if args.run_dir else RUNS_DIR / "prior" / time.strftime("%Y-%m-%d_%H-%M-%S")
-    run.mkdir(parents=True, exist_ok=True)
+    from nap_newton.rl.rundir import RunDirError, RunLock, claim_run_dir
+
+    try:
+        claim_run_dir(run, args.resume)
+        lock = RunLock(run).__enter__()
+    except RunDirError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    try:
+        return _train(args, cfg, mcfg, data, model, opt, ema, step, stats, run)
+    finally:
+        lock.__exit__()
+
+
+def _train(args, cfg, mcfg, data, model, opt, ema, step: int, stats, run: Path) -> int:
+    """The training loop, with the run folder claimed and locked."""
+    import torch
+    from torch.utils.tensorboard import SummaryWriter
+
+    from nap_newton.config import to_dict
+    from nap_newton.prior.diffusion import diffusion_forcing_loss
+    from nap_newton.rl import checkpoints as C
+    from nap_newton.rl.ledger import device_label
+
     writer = SummaryWriter(str(run), purge_step=step if args.resume else None)
     end = cfg.max_steps if args.steps is None else min(cfg.max_steps, step + args.steps)
     print(
