@@ -164,6 +164,8 @@ class Chain:
         run_dir.mkdir(parents=True)
         ck.mkdir(parents=True, exist_ok=True)
         how = f"resuming from {self.rel(self.model(name))}" if resume else "training afresh"
+        if not train:
+            how = f"evaluating {self.rel(self.model(name))} on {self.device}"
         why = f" ({status.detail})" if status.detail else ""
         print(f"[chain] {name}: {status.state}{why}; {how}", flush=True)
         config = self.write_config(name, work / "config.yaml")
@@ -230,11 +232,11 @@ class Chain:
 
     def train_policy(self, name, st: StageCfg, config: Path, run_dir: Path, resume: bool, by: float, log: Path):
         task = TRAIN_TASK.get(st.kind, st.task)
-        cmd = ["scripts/train.py", "--task", task, "--config", str(config), "--device", self.device,
+        cmd = ["scripts/train.py", "--task", task, "--config", self.rel(config), "--device", self.device,
                "--max-iterations", str(st.iterations or 1_000_000), "--max-minutes", f"{self.minutes(st):.2f}",
-               "--stop-by", f"{by:.0f}", "--run-dir", str(run_dir)]  # fmt: skip
+               "--stop-by", f"{by:.0f}", "--run-dir", self.rel(run_dir)]  # fmt: skip
         if resume:
-            cmd += ["--resume", str(self.model(name))]
+            cmd += ["--resume", self.rel(self.model(name))]
         self.call(cmd, log)
 
     def ensure_dataset(self, log: Path) -> None:
@@ -246,21 +248,21 @@ class Chain:
             print(f"[chain] dataset {self.rel(data)} was collected by this latent model: kept", flush=True)
             return
         shutil.rmtree(data, ignore_errors=True)
-        self.call(["scripts/collect_latent_dataset.py", "--latent", str(latent), "--config",
-                   str(self.ckpt_dir("distill") / "config.yaml"), "--library", self.cfg.library, "--out", str(data),
-                   "--device", self.device], log)  # fmt: skip
+        config = self.rel(self.ckpt_dir("distill") / "config.yaml")
+        self.call(["scripts/collect_latent_dataset.py", "--latent", self.rel(latent), "--config", config,
+                   "--library", self.cfg.library, "--out", self.rel(data), "--device", self.device], log)  # fmt: skip
         s = json.loads(summary.read_text())
         s["latent_id"] = file_id(latent)
         summary.write_text(json.dumps(s, indent=2) + "\n")
 
     def train_prior(self, st: StageCfg, config: Path, run_dir: Path, resume: bool, by: float, log: Path) -> None:
-        cmd = ["scripts/train_prior.py", "--data", str(self.dataset()), "--config", str(config),
+        cmd = ["scripts/train_prior.py", "--data", self.rel(self.dataset()), "--config", self.rel(config),
                "--device", self.device, "--max-minutes", f"{self.minutes(st):.2f}", "--stop-by", f"{by:.0f}",
-               "--run-dir", str(run_dir)]  # fmt: skip
+               "--run-dir", self.rel(run_dir)]  # fmt: skip
         if st.iterations is not None:
             cmd += ["--steps", str(st.iterations)]
         if resume:
-            cmd += ["--resume", str(self.model("prior"))]
+            cmd += ["--resume", self.rel(self.model("prior"))]
         self.call(cmd, log)
 
     def export(self, name: str, run_dir: Path) -> None:
@@ -300,18 +302,18 @@ class Chain:
         """Run the stage's evaluation of its committed model; returns the record of it against the targets."""
         st, ck = self.cfg.stages[name], self.ckpt_dir(name)
         out = self.root / st.eval_out
-        model, config = str(self.model(name)), str(ck / "config.yaml")
+        model, config = self.rel(self.model(name)), self.rel(ck / "config.yaml")
         if st.kind == "track":
             cmd = ["scripts/eval_track.py", "--checkpoint", model, "--config", config]
         elif st.kind == "distill":
             cmd = ["scripts/eval_latent.py", model, "--config", config]
         elif st.kind == "prior":
-            cmd = ["scripts/eval_prior.py", model, "--latent", str(self.model("distill"))]
+            cmd = ["scripts/eval_prior.py", model, "--latent", self.rel(self.model("distill"))]
             if self.dataset().is_dir():
-                cmd += ["--data", str(self.dataset())]
+                cmd += ["--data", self.rel(self.dataset())]
         else:
             cmd = ["scripts/play.py", "--task", st.task, "--config", config, "--checkpoint", model]
-        cmd += [*_flags(st.eval), "--device", self.device, "--out", str(out)]
+        cmd += [*_flags(st.eval), "--device", self.device, "--out", self.rel(out)]
         t0 = time.time()
         self.call(cmd, log)
         result = json.loads(out.read_text())
