@@ -23,8 +23,12 @@ if TYPE_CHECKING:
 def make_env(task: str, cfg: TrainCfg, task_cfg: Any, device: str) -> ChunkedEnv:
     """``cfg.num_envs`` worlds of ``task`` on ``device`` with the config's action layer (``action.name``); frames
     inside a chunk are discounted with PPO's ``algorithm.gamma`` (envs/chunked.py states how)."""
+    import torch
+
+    action_cfg = layer_config(cfg.action)
+    # the layer first: its checkpoints (prior, latent model) are read and checked before the scene is built, so
+    # a wrong file is named in seconds rather than after a scene build of a minute
+    layer = get_layer(action_cfg.name).layer_cls(action_cfg, cfg.num_envs, torch.device(device))
     scene_cfg = dataclasses.replace(cfg.env.scene, num_envs=cfg.num_envs, device=device)
     frame_env = FrameEnv(dataclasses.replace(cfg.env, scene=scene_cfg), get_task(task).task_cls, task_cfg)
-    action_cfg = layer_config(cfg.action)
-    layer = get_layer(action_cfg.name).layer_cls(action_cfg, cfg.num_envs, frame_env.device)
     return ChunkedEnv(frame_env, layer, gamma=cfg.algorithm.gamma)

@@ -17,3 +17,14 @@ def project_path(path: str | Path) -> Path:
     """``path`` as given when it exists or is absolute, else relative to the repository root."""
     p = Path(path)
     return p if p.is_absolute() or p.exists() else REPO_ROOT / p
+
+
+def file_id(path: str | Path) -> str:
+    """A file's identity: the first 16 hex digits of its SHA-256 (what checkpoints and stage records cite)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:16]

@@ -12,9 +12,9 @@ import pytest
 import torch
 
 from nap_newton.chain.config import ChainCfg, StageCfg, Target, dig, load_chain
-from nap_newton.chain.stages import Chain, _flags, file_id, land
+from nap_newton.chain.stages import Chain, _flags, land
 from nap_newton.config import ConfigError, from_dict
-from nap_newton.paths import CONFIG_DIR
+from nap_newton.paths import CONFIG_DIR, file_id
 
 
 def _chain(tmp: Path) -> Chain:

@@ -482,3 +482,24 @@ def test_hinge_swings_and_rotation_jumps_are_told_apart():
     dof[1, 0], dof[1, 2] = 1.2, -1.2
     dof[2, 0], dof[2, 2] = 2.5, -1.2
     assert hinge_jumps(dof) == (1, 1)
+
+
+@pytest.mark.parametrize("x", ["1e30", "2000"])  # a corrupt value; 2000 inches in 1/120 s is 6096 m/s
+def test_an_absurd_root_translation_is_refused_by_name(tmp_path, x):
+    """Issue 28.8: a body faster than 50 m/s between two frames is not motion capture: refused, naming the file,
+    the frames and the speed, before retargeting (it would otherwise reach the report as "foot skating")."""
+    from nap_newton.motion.loaders import load_motion
+
+    (tmp_path / "s.asf").write_text(_ASF)
+    rows = ["1", "root 0 20 0 0 0 0", "upper 0 0 0", "lower 0", "2", f"root {x} 20 0 0 0 0", "upper 0 0 0", "lower 0"]
+    (tmp_path / "s_01.amc").write_text(_amc(rows))
+    with pytest.raises(MotionFormatError, match=r"s_01\.amc: root translation: moves at .* m/s from frame 0 "
+                       r"to 1 \(over 50 m/s: not human motion"):  # fmt: skip
+        load_motion(tmp_path / "s_01.amc", asf=tmp_path / "s.asf")
+    # a walk at 1.5 m/s passes the same check: 1.5 m/s x (1/120 s) = 0.0125 m = 0.49 inch per frame
+    rows[5] = "root 0.49 20 0 0 0 0"
+    (tmp_path / "s_01.amc").write_text(_amc(rows))
+    from nap_newton.motion.skeleton import check_speed
+
+    m = load_amc(tmp_path / "s_01.amc", tmp_path / "s.asf", up="+y", forward="+z", fps=120)
+    check_speed("s_01.amc", m.positions, m.fps, "root")  # no error

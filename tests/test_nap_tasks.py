@@ -344,3 +344,94 @@ def test_velocity_commands_follow_their_times():
     torch.testing.assert_close(task.target_velocity, torch.tensor([[1.0, 0.0], [0.0, 2.0], [0.0, 2.0], [0.0, 2.0]]))
     with pytest.raises(ValueError, match="increasing"):
         parse_velocities("1:0,0 0:1,1")
+
+
+def _tiny_prior_for_latents_of(size: int, path):
+    """A prior checkpoint in train_prior.py's format whose tokens carry latents of ``size`` numbers."""
+    import dataclasses
+
+    from nap_newton.humanoid.features import COMPACT_STATE_DIM
+    from nap_newton.prior.diffusion import DENOISER_PRESETS, CausalDenoiser
+
+    cfg = dataclasses.replace(DENOISER_PRESETS["tiny"], token_dim=size + COMPACT_STATE_DIM)
+    dim = cfg.token_dim
+    torch.save({"model": CausalDenoiser(cfg).state_dict(), "ema": None, "step": 0, "model_cfg": dataclasses.asdict(cfg),
+                "stats": {"mean": torch.zeros(dim), "std": torch.ones(dim)}}, path)  # fmt: skip
+    return path
+
+
+@pytest.mark.parametrize("case", ["garbage", "policy as prior", "swapped", "latent size", "chunk too long"])
+def test_nap_inputs_are_refused_by_name_before_the_scene_is_built(
+    prior_setup, latent_setup, tmp_path, monkeypatch, case
+):
+    """Issue 28.3: every wrong NaP input names its file and what does not match, before any scene exists."""
+    import nap_newton.compose as compose
+    from nap_newton.rl.runner import load_train_cfg
+
+    def no_scene(*a, **k):
+        raise AssertionError("the scene was built before the NaP inputs were checked")
+
+    monkeypatch.setattr(compose, "FrameEnv", no_scene)
+    prior, latent, chunk = str(prior_setup["prior"]), str(prior_setup["latent"]), 4
+    if case == "garbage":
+        (tmp_path / "model_1.pt").write_bytes(b"not a checkpoint")
+        prior, want = str(tmp_path / "model_1.pt"), f"cannot read prior checkpoint {tmp_path / 'model_1.pt'}"
+    elif case == "policy as prior":
+        prior, want = str(latent_setup["teacher"]), "is not a prior checkpoint"
+    elif case == "swapped":
+        prior, latent, want = latent, prior, "is not a prior checkpoint"
+    elif case == "latent size":
+        prior = str(_tiny_prior_for_latents_of(16, tmp_path / "model_0.pt"))
+        want = f"the prior {prior} was built for latents of 16 numbers and the latent model"
+    else:
+        chunk, want = 61, "history 4 + chunk 61 exceed the 64 frames the prior"
+    cfg, tcfg = load_train_cfg("goal")
+    cfg.num_envs = 2
+    cfg.action = {"name": "nap", "prior": prior, "latent": latent, "chunk": chunk}
+    with pytest.raises((ValueError, FileNotFoundError)) as err:
+        compose.make_env("goal", cfg, tcfg, "cpu")
+    assert want in str(err.value)
+
+
+def test_a_nap_policy_is_refused_with_another_chunk_or_prior(prior_setup, tmp_path, capsys):
+    """Issue 28.7: the checkpoint's stamp carries the chunk and the prior and latent model by content; playing it
+    with another one is refused, naming what differs; the evaluation JSON records what it played with."""
+    import json
+
+    from nap_newton.cli.play import main as play_main
+    from nap_newton.cli.train import main as train_main
+    from nap_newton.paths import file_id
+    from nap_newton.rl.checkpoints import latest_checkpoint
+    from nap_newton.rl.runner import load_train_cfg
+
+    root = load_train_cfg.__globals__["CONFIG_DIR"]
+    prior = latest_checkpoint(prior_setup["prior"])
+    body = (f"action:\n  prior: {prior}\n  latent: {prior_setup['latent']}\n  chunk: CHUNK\n"
+            "runner:\n  num_steps_per_env: 2\nactor:\n  hidden_dims: [16]\ncritic:\n  hidden_dims: [16]\n")  # fmt: skip
+    cfg = tmp_path / "nap.yaml"
+    cfg.write_text(f"base: {root / 'nap_goal.yaml'}\n" + body.replace("CHUNK", "4"))
+    run = tmp_path / "run"
+    assert train_main(["--task", "goal", "--config", str(cfg), "--num-envs", "2", "--max-iterations", "1",
+                       "--run-dir", str(run)]) == 0  # fmt: skip
+    out = tmp_path / "eval.json"
+    play = ["--task", "goal", "--checkpoint", str(run), "--episodes", "1", "--num-envs", "1", "--out", str(out)]
+    assert play_main([*play, "--config", str(cfg)]) == 0
+    made = json.loads(out.read_text())["action_inputs"]
+    assert made == {
+        "chunk": 4,
+        "prior_id": file_id(prior),
+        "latent_id": file_id(latest_checkpoint(prior_setup["latent"])),
+    }
+    other = tmp_path / "chunk2.yaml"
+    other.write_text(f"base: {root / 'nap_goal.yaml'}\n" + body.replace("CHUNK", "2"))
+    assert play_main([*play, "--config", str(other)]) == 2
+    assert "differs in: chunk" in capsys.readouterr().err
+    copy = tmp_path / "prior_copy" / "model_9.pt"  # the same weights saved again: another file, another identity
+    copy.parent.mkdir()
+    data = torch.load(prior, weights_only=False)
+    data["step"] = 9
+    torch.save(data, copy)
+    moved = tmp_path / "other_prior.yaml"
+    moved.write_text(f"base: {root / 'nap_goal.yaml'}\n" + body.replace("CHUNK", "4").replace(str(prior), str(copy)))
+    assert play_main([*play, "--config", str(moved)]) == 2
+    assert "differs in: prior_id" in capsys.readouterr().err

@@ -4,6 +4,7 @@ and random actions never put NaN into observations."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -52,8 +53,9 @@ def test_saves_are_atomic_and_leave_no_partial_files(run):
 def test_truncated_newest_checkpoint_is_named_and_resume_falls_back(run, tmp_path, capsys):
     copy = tmp_path / "run"
     copy.mkdir()
-    for p in run.glob("model_*.pt"):
+    for p in (*run.glob("model_*.pt"), run / "training.json"):
         (copy / p.name).write_bytes(p.read_bytes())
+    assert json.loads((copy / "training.json").read_text())["iterations"] == 4
     newest = copy / "model_3.pt"
     newest.write_bytes(newest.read_bytes()[:1000])  # what a kill during a non-atomic save leaves
     with pytest.raises(UnreadableCheckpoint, match=r"cannot read checkpoint .*model_3\.pt"):
@@ -63,8 +65,12 @@ def test_truncated_newest_checkpoint_is_named_and_resume_falls_back(run, tmp_pat
     out = capsys.readouterr().out
     assert rc == 0 and "model_3.pt" in out and "falling back to model_1.pt" in out
     assert "resumed from" in out and "at iteration 2" in out
-    assert latest_checkpoint(copy).name == "model_3.pt"  # iteration 2 was redone, then saved as model_2 ...
-    assert (copy / "model_2.pt").is_file()
+    # issue 28.9: the unreadable file is moved aside, iteration 2 is redone and saved, and the ledger counts the
+    # iterations 0-1 that model_1 holds plus the one just run: 3, not 4 + 1
+    assert latest_checkpoint(copy).name == "model_2.pt" and (copy / "model_3.pt.unreadable").is_file()
+    ledger = json.loads((copy / "training.json").read_text())
+    assert ledger["iterations"] == 3 and [s["iterations"] for s in ledger["sessions"]] == [2, 1]
+    assert ledger["env_frames"] == 3 * 2 * 4
 
 
 def test_yaml_passed_as_checkpoint_is_named(tmp_path):

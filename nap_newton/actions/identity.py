@@ -37,3 +37,7 @@ class IdentityLayer:
 
     def reset(self, env_ids: torch.Tensor, env: FrameEnv) -> None:
         pass
+
+    def identity(self) -> dict:
+        """What a policy trained through this layer was made for (stamped into its checkpoints)."""
+        return {"chunk": self.chunk}

@@ -11,7 +11,7 @@ import torch
 from nap_newton.actions.base import ActionCfg, scale_actions
 from nap_newton.config import ranged
 from nap_newton.envs.base import FrameEnv
-from nap_newton.paths import project_path
+from nap_newton.paths import file_id, project_path
 from nap_newton.prior.latent import load_latent_model, reparameterize
 
 
@@ -35,7 +35,8 @@ class LatentLayer:
 
         self.cfg = cfg
         self.chunk = cfg.chunk
-        self.model = load_latent_model(latest_checkpoint(project_path(cfg.checkpoint)), device)
+        self.file = latest_checkpoint(project_path(cfg.checkpoint))
+        self.model = load_latent_model(self.file, device)
         self.action_dim = self.model.cfg.latent_dim
         self._actions = torch.zeros(num_envs, self.action_dim, device=device)
         self._gen = torch.Generator(device=device).manual_seed(cfg.seed)
@@ -61,3 +62,7 @@ class LatentLayer:
 
     def reset(self, env_ids: torch.Tensor, env: FrameEnv) -> None:
         pass
+
+    def identity(self) -> dict:
+        """What a policy trained through this layer was made for: the chunk and the latent model (by content)."""
+        return {"chunk": self.chunk, "latent_id": file_id(self.file)}

@@ -19,7 +19,8 @@ import torch
 from nap_newton.actions.base import ActionCfg, scale_actions
 from nap_newton.config import one_of, ranged
 from nap_newton.envs.base import FrameEnv
-from nap_newton.paths import project_path
+from nap_newton.humanoid.features import COMPACT_STATE_DIM
+from nap_newton.paths import file_id, project_path
 from nap_newton.prior.diffusion import sample_chunk
 from nap_newton.prior.latent import load_latent_model
 from nap_newton.prior.load import load_prior
@@ -55,10 +56,17 @@ class NapLayer:
                 raise FileNotFoundError(f"action.{key}: {e} (one is made by {maker})") from e
         self.prior, self.stats = load_prior(found["prior"], device)
         self.decoder = load_latent_model(found["latent"], device)
+        self.prior_file, self.latent_file = found["prior"], found["latent"]
         if cfg.history + cfg.chunk > self.prior.cfg.max_frames:
             raise ValueError(
-                f"action: history {cfg.history} + chunk {cfg.chunk} exceed the prior's "
-                f"{self.prior.cfg.max_frames} frames"
+                f"action: history {cfg.history} + chunk {cfg.chunk} exceed the {self.prior.cfg.max_frames} frames "
+                f"the prior {found['prior']} was built for"
+            )
+        z_prior, z_model = self.prior.cfg.token_dim - COMPACT_STATE_DIM, self.decoder.cfg.latent_dim
+        if not z_prior == z_model == LATENT_DIM:
+            raise ValueError(
+                f"action: the prior {found['prior']} was built for latents of {z_prior} numbers and the latent model "
+                f"{found['latent']} makes {z_model} (this build uses {LATENT_DIM}): they are not one pair"
             )
         self.action_dim = LATENT_DIM if cfg.noise == "latent_only" else TOKEN_DIM
         n, h = num_envs, cfg.history
@@ -144,6 +152,11 @@ class NapLayer:
 
     def reset(self, env_ids: torch.Tensor, env: FrameEnv) -> None:
         self.count[env_ids] = 0
+
+    def identity(self) -> dict:
+        """What a policy trained through this layer was made for: the chunk, the prior and the latent model (by
+        content, so a retrained prior at the same path is told apart); a checkpoint that says otherwise is refused."""
+        return {"chunk": self.chunk, "prior_id": file_id(self.prior_file), "latent_id": file_id(self.latent_file)}
 
     def predicted_states(self) -> torch.Tensor | None:
         """(n, k, 222) the states the prior predicted for the last chunk (its canonical frame), for evaluation."""

@@ -12,7 +12,6 @@ so every stage is the command a user would type, and a crash in one names itself
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import re
@@ -30,20 +29,12 @@ import yaml
 
 from nap_newton.chain.config import ChainCfg, StageCfg
 from nap_newton.config import load_yaml, merge
+from nap_newton.paths import file_id
 
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 # what the committed train.log keeps of a stage's output (rsl-rl prints ~40 lines per iteration)
 _LOG_KEEP = re.compile(r"^\[|rror|Mean reward|Mean episode length|/track/|Traceback|wrote ")
 TRAIN_TASK = {"track": "track", "distill": "distill"}
-
-
-def file_id(path: Path) -> str:
-    """A checkpoint's identity: the first 16 hex digits of its SHA-256 (what later stages record as inputs)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()[:16]
 
 
 def git_commit(root: Path) -> str | None:

@@ -35,3 +35,49 @@ def world_counts(text: str) -> list[int]:
     if not sizes or min(sizes) < 1:
         raise argparse.ArgumentTypeError(f"world counts must be >= 1, got {text!r}")
     return sizes
+
+
+def device_arg(text: str) -> str:
+    """``cpu``, ``cuda`` or ``cuda:N``, and present on this machine: ``--device cuda:0`` without a GPU ends in one
+    line here instead of a Warp traceback after the config is loaded."""
+    import re
+
+    if text == "cpu":
+        return text
+    m = re.fullmatch(r"cuda(?::(\d+))?", text)
+    if m is None:
+        raise argparse.ArgumentTypeError(f"expected cpu, cuda or cuda:N, got {text!r}")
+    import torch
+
+    count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    if count == 0:
+        raise argparse.ArgumentTypeError(f"{text}: this machine has no CUDA device (use --device cpu)")
+    if m.group(1) is not None and int(m.group(1)) >= count:
+        raise argparse.ArgumentTypeError(f"{text}: this machine has {count} CUDA device(s), cuda:0 to cuda:{count - 1}")
+    return text
+
+
+def writable_file(text: str) -> str:
+    """A file path this process can create or overwrite (its nearest existing folder is writable): an evaluation
+    whose --out cannot be written is refused before it runs, not after."""
+    import os
+    from pathlib import Path
+
+    p = Path(text)
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a folder; give a file name")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise argparse.ArgumentTypeError(f"{text} exists and cannot be written")
+    folder = p.parent
+    while not folder.exists():
+        folder = folder.parent
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: {folder} is not a folder")
+    import tempfile
+
+    try:  # the test that holds for root and for read-only or special file systems alike: make a file there
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
+            pass
+    except OSError as e:
+        raise argparse.ArgumentTypeError(f"{text}: cannot write under {folder} ({e.strerror})") from None
+    return text

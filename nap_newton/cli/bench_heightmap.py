@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from nap_newton.cli.args import positive_int
+from nap_newton.cli.args import device_arg, positive_int
 from nap_newton.paths import REPO_ROOT as ROOT
 
 
@@ -98,7 +98,7 @@ def write(rows: list[dict], jp: Path, md: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--num-envs", type=positive_int, nargs="+", default=None, help="default: 64 on cpu, 4096 on cuda")
     p.add_argument("--terrain", default=str(ROOT / "terrains/nap_uneven.yaml"))
     p.add_argument("--steps", type=positive_int, default=None)

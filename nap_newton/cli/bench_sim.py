@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from nap_newton.cli.args import nonneg_float, positive_float, positive_int
+from nap_newton.cli.args import device_arg, nonneg_float, positive_float, positive_int
 from nap_newton.paths import REPO_ROOT as ROOT
 
 DEFAULT_SOLVER = "it 20, ls 10, tol 1e-8, pyramidal, jac auto"  # rows measured before the column existed
@@ -113,7 +113,7 @@ def write(results: list[dict], json_path: Path, md_path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument(
         "--num-envs", type=positive_int, nargs="+", default=None, help="default: 16 64 on cpu, 1024 4096 8192 on cuda"
     )

@@ -16,7 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 from contextlib import nullcontext
 from pathlib import Path
 
-from nap_newton.cli.args import positive_float, positive_int
+from nap_newton.cli.args import positive_float, positive_int, writable_file
 from nap_newton.motion.loaders import SUFFIXES, cmu_descriptions, load_motion
 
 
@@ -72,7 +72,7 @@ def _load(job: tuple) -> tuple[object, str | None]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("sources", nargs="+", help="motion files or folders (searched recursively)")
-    p.add_argument("--out", required=True, help="library file to write (.npz)")
+    p.add_argument("--out", type=writable_file, required=True, help="library file to write (.npz)")
     p.add_argument("--bone-map", default=None, help="BVH/ASF bone map: a shipped name or a YAML path")
     p.add_argument("--mirror", action="store_true", help="also add the left-right mirror of every clip")
     p.add_argument("--fps", type=positive_float, default=30.0)

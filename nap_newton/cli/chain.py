@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from nap_newton.cli.args import positive_float
+from nap_newton.cli.args import device_arg, positive_float
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -27,7 +27,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("stage", nargs="?", default=None, help="run/eval: the stage; land: the folder")
     p.add_argument("--config", default=None, help="the chain YAML (default rsl_configs/chain.yaml)")
     p.add_argument("--minutes", type=positive_float, default=9.5, help="wall-clock this command may take")
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--out", default=None, help="folder for what a device command brings back")
     p.add_argument("--only", default=None, help="next: consider only these stages (comma-separated)")
     p.add_argument(

@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from nap_newton.cli.args import nonneg_float
+from nap_newton.cli.args import device_arg, nonneg_float
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -18,7 +18,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--library", default=None, help="motion library (default: the config's)")
     p.add_argument("--out", required=True, help="dataset folder to write")
     p.add_argument("--config", default=None, help="distillation YAML (default rsl_configs/distill.yaml)")
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--passes", default="clean,noisy,perturbed", help="comma-separated: clean, noisy, perturbed")
     p.add_argument("--action-noise", type=nonneg_float, default=0.03, help="noise std of the noisy pass")
     p.add_argument("--val-fraction", type=nonneg_float, default=0.1, help="clips held out for validation")

@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from nap_newton.cli.args import nonneg_float, positive_float, positive_int
+from nap_newton.cli.args import device_arg, nonneg_float, positive_float, positive_int, writable_file
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -24,13 +24,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--config", default=None, help="the distillation YAML (default rsl_configs/distill.yaml)")
     p.add_argument("--library", default=None, help="motion library (default: the config's)")
     p.add_argument("--files", nargs="*", default=[], help="held-out motion files, evaluated as their own set")
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--episodes", type=positive_int, default=100, help="prior rollouts (b)")
     p.add_argument("--num-envs", type=positive_int, default=None, help="worlds for (b) (default min(episodes, 1024))")
     p.add_argument("--seconds", type=positive_float, default=10.0, help="length of a prior rollout episode (b)")
     p.add_argument("--collapsed-kl", type=nonneg_float, default=0.01, help="KL per dimension below this: collapsed")
     p.add_argument("--skip-teacher", action="store_true", help="do not evaluate the teacher next to the student")
-    p.add_argument("--out", default=None, help="JSON file to write")
+    p.add_argument("--out", type=writable_file, default=None, help="JSON file to write")
     return p.parse_args(argv)
 
 

@@ -18,7 +18,7 @@ import json
 import sys
 from pathlib import Path
 
-from nap_newton.cli.args import positive_float, positive_int, world_counts
+from nap_newton.cli.args import device_arg, positive_float, positive_int, world_counts, writable_file
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -26,7 +26,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("checkpoint", help="prior run folder (newest model_N.pt) or checkpoint file")
     p.add_argument("--latent", required=True, help="the latent model (distillation run) whose decoder made the data")
     p.add_argument("--data", default=None, help="the dataset folder (default: the one the checkpoint names)")
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--episodes", type=positive_int, default=1000, help="closed-loop episodes (b)")
     p.add_argument("--num-envs", type=positive_int, default=None, help="worlds for (b) (default: min(episodes, 4096))")
     p.add_argument("--seconds", type=positive_float, default=10.0, help="episode length for (b)")
@@ -38,7 +38,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--windows", type=positive_int, default=256, help="validation windows for (a)")
     p.add_argument("--parts", default="a,b,c", help="which parts to run, e.g. a,c")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="docs/results/prior_eval.json")
+    p.add_argument("--out", type=writable_file, default="docs/results/prior_eval.json")
     p.add_argument("--record", default=None, help="save world 0's first episode of (b) as a trajectory (.npz)")
     return p.parse_args(argv)
 

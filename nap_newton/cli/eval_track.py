@@ -9,6 +9,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from nap_newton.cli.args import device_arg, writable_file
+
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__)
@@ -24,8 +26,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--library", default=None, help="motion library (default: the config's)")
     p.add_argument("--files", nargs="*", default=[], help="held-out motion files, evaluated as their own set")
     p.add_argument("--include-flagged", action="store_true", help="evaluate flagged clips too")
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--out", default=None, help="JSON file to write")
+    p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
+    p.add_argument("--out", type=writable_file, default=None, help="JSON file to write")
     p.add_argument("--record", default=None, help="folder for per-clip simulated and reference trajectories")
     return p.parse_args(argv)
 

@@ -8,11 +8,13 @@ import argparse
 import sys
 from pathlib import Path
 
+from nap_newton.cli.args import writable_file
+
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("checkpoint", help="a model_N.pt, or a run directory (its newest checkpoint is taken)")
-    p.add_argument("--out", required=True, help="file to write")
+    p.add_argument("--out", type=writable_file, required=True, help="file to write")
     return p.parse_args(argv)
 
 

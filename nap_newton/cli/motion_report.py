@@ -9,7 +9,7 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
-from nap_newton.cli.args import nonneg_float
+from nap_newton.cli.args import nonneg_float, writable_file
 from nap_newton.motion.categories import CATEGORIES, added_take_descriptions, category
 
 
@@ -75,11 +75,13 @@ def main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("library", help="library file from build_motion_library.py")
-    p.add_argument("--json", default=None, help="also write the per-clip numbers here")
+    p.add_argument("--json", type=writable_file, default=None, help="also write the per-clip numbers here")
     p.add_argument("--tags", default=None,
                    help="a CSV with take and description columns whose descriptions carry '[category: X]' tags "
                         "(../shared/motions/cmu/added_takes.csv); other clips are categorised by keywords")  # fmt: skip
-    p.add_argument("--markdown", default=None, help="also write the per-category table (markdown) here")
+    p.add_argument(
+        "--markdown", type=writable_file, default=None, help="also write the per-category table (markdown) here"
+    )
     p.add_argument(
         "--before",
         default=None,

@@ -8,7 +8,7 @@ import argparse
 import json
 import sys
 
-from nap_newton.cli.args import positive_float, positive_int, world_counts
+from nap_newton.cli.args import device_arg, positive_float, positive_int, world_counts, writable_file
 from nap_newton.config import ConfigError
 from nap_newton.envs.registry import TASKS
 
@@ -24,13 +24,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--overlay", action="append", default=[],
         help="YAML merged over the config, e.g. rsl_configs/eval_goal.yaml (the paper's evaluation); repeatable",
     )  # fmt: skip
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument(
         "--num-envs", type=positive_int, default=None, help="parallel worlds (default: min(episodes, config))"
     )
     p.add_argument("--episodes", type=positive_int, default=100)
     p.add_argument("--seed", type=int, default=123)
-    p.add_argument("--out", default=None, help="write the statistics to this JSON file")
+    p.add_argument("--out", type=writable_file, default=None, help="write the statistics to this JSON file")
     p.add_argument("--record", default=None, help="save world 0's body transforms to this trajectory file (.npz)")
     p.add_argument(
         "--record-seconds", type=positive_float, default=None, help="how much to record (default: one episode)"
@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         env, policy = build(cfg.num_envs)
-    except (FileNotFoundError, C.CheckpointError) as e:
+    except (FileNotFoundError, ValueError, C.CheckpointError) as e:  # ConfigError and LibraryError are ValueErrors
         print(f"error: {e}", file=sys.stderr)
         return 2
     try:
@@ -118,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         "config": str(args.config) if args.config else None,
         "overlays": [str(o) for o in args.overlay],
         "action": cfg.action.get("name", "identity"),  # the method: nap, identity (raw PPO), latent, guidance
+        "action_inputs": env.layer.identity(),  # chunk, and the prior and latent model by content
         "device": L.device_label(args.device),
         "num_envs": num_envs,
         "training": L.load_ledger(ckpt.parent) if ckpt is not None else None,

@@ -10,6 +10,8 @@ import json
 import sys
 from pathlib import Path
 
+from nap_newton.cli.args import writable_file
+
 METHODS = {"nap": "NaP", "latent": "latent PPO (PULSE-style)", "guidance": "guidance (UniPhys-style)",
            "raw": "raw PPO"}  # fmt: skip
 TASKS = {"goal": "far goal (flat)", "reach": "hand reach (flat)", "velocity": "velocity (flat)", "sit": "sofa sitting"}
@@ -73,7 +75,7 @@ def table(results: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--results", default="docs/results", help="folder of <method>_<task>.json files")
-    p.add_argument("--out", default="docs/results.md")
+    p.add_argument("--out", type=writable_file, default="docs/results.md")
     args = p.parse_args(argv)
     results = Path(args.results)
     if not results.is_dir():

@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from nap_newton.cli.args import positive_float, positive_int
+from nap_newton.cli.args import device_arg, positive_float, positive_int
 from nap_newton.config import ConfigError
 from nap_newton.envs.registry import TASKS
 from nap_newton.paths import RUNS_DIR
@@ -22,7 +22,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--task", required=True, help=f"one of: {', '.join(sorted(TASKS))}")
     p.add_argument("--config", default=None, help="training YAML (default rsl_configs/<task>.yaml)")
-    p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (under torchrun: cuda -> cuda:LOCAL_RANK)")
+    p.add_argument(
+        "--device",
+        type=device_arg,
+        default="cpu",
+        help="cpu, cuda or cuda:N (under torchrun: cuda -> cuda:LOCAL_RANK)",
+    )
     p.add_argument("--num-envs", type=positive_int, default=None, help="parallel worlds (default from the config)")
     p.add_argument(
         "--max-iterations", type=positive_int, default=None, help="PPO iterations to run (default from the config)"
@@ -101,7 +106,7 @@ def _session(args, cfg, task_cfg, iterations: int, run_dir: Path, rank: int, wor
     )
     try:
         vec = R.build_env(args.task, cfg, task_cfg, device)
-    except (FileNotFoundError, C.CheckpointError) as e:  # e.g. the NaP layer's prior or latent model
+    except (FileNotFoundError, ValueError, C.CheckpointError) as e:  # e.g. the NaP layer's prior or latent model
         print(f"error: {e}", file=sys.stderr)
         return 2
     runner = R.make_runner(vec, cfg, run_dir, device)
@@ -134,6 +139,7 @@ def _session(args, cfg, task_cfg, iterations: int, run_dir: Path, rank: int, wor
             chunk=vec.unwrapped.chunk,
             world=world,
         )
+        ledger.keep_until(runner.current_learning_iteration)  # only what a surviving checkpoint holds
     t0 = time.monotonic()
     minutes = args.max_minutes
     if args.stop_by is not None:  # what the scene build and kernel compilation took is off the training budget

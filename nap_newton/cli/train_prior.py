@@ -13,7 +13,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nap_newton.cli.args import positive_float, positive_int
+from nap_newton.cli.args import device_arg, positive_float, positive_int
 from nap_newton.config import one_of, ranged
 
 
@@ -48,7 +48,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--data", required=True, help="dataset folder")
     p.add_argument("--config", default=None, help="YAML (default rsl_configs/prior.yaml)")
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--steps", type=positive_int, default=None, help="steps to run now (default: to max_steps)")
     p.add_argument("--max-minutes", type=positive_float, default=None, help="stop (after a checkpoint) by then")
     p.add_argument(

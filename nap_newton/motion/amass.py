@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from nap_newton.motion.retarget import HumanoidClip, from_smpl
-from nap_newton.motion.skeleton import MotionFormatError
+from nap_newton.motion.skeleton import MotionFormatError, check_speed
 
 
 def load_amass(path: str | Path, description: str = "") -> HumanoidClip:
@@ -39,4 +39,5 @@ def load_amass(path: str | Path, description: str = "") -> HumanoidClip:
         raise MotionFormatError(path, "poses", "contains NaN or inf")
     if fps <= 0:
         raise MotionFormatError(path, fps_key, f"must be positive, got {fps}")
+    check_speed(path, trans, fps, "trans")
     return from_smpl(poses, trans, fps, str(path), description)

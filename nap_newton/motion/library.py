@@ -14,6 +14,9 @@ device.
 
 from __future__ import annotations
 
+import contextlib
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -142,6 +145,31 @@ class MotionState:
         return self.body_ang_vel[:, 0]
 
 
+class LibraryError(ValueError):
+    """A file that is not a motion library (a renamed text file, a truncated download): named, in one line."""
+
+
+@contextlib.contextmanager
+def open_library(path: str | Path):
+    """``np.load`` of a library file, with every way a file can fail to be one turned into a ``LibraryError``
+    that names it (numpy, zipfile and zlib raise half a dozen types, none saying "motion library")."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no motion library at {path}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            yield z
+    except LibraryError:
+        raise
+    except (ValueError, OSError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as e:
+        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        if "pickled" in reason:  # numpy's guess for a file that is not a zip archive at all
+            reason = "not an .npz archive"
+        raise LibraryError(
+            f"{path} is not a readable motion library ({reason}); build one with scripts/build_motion_library.py"
+        ) from e
+
+
 def _seats(z) -> list[Seat | None]:
     """Per clip its seat from an open library file (none in a file built before seats)."""
     if "clip_seat" not in z.files:
@@ -151,7 +179,7 @@ def _seats(z) -> list[Seat | None]:
 
 def read_seats(path: str | Path) -> list[Seat | None]:
     """The library's seats alone (what a scene needs before any frame is loaded): reads one small array."""
-    with np.load(path, allow_pickle=False) as z:
+    with open_library(path) as z:
         return _seats(z)
 
 
@@ -160,14 +188,12 @@ class MotionLibrary:
 
     def __init__(self, path: str | Path, device: str | torch.device = "cpu") -> None:
         path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"no motion library at {path}")
-        with np.load(path, allow_pickle=False) as z:
+        with open_library(path) as z:
             missing = [k for k in (*FRAME_KEYS, *CLIP_KEYS) if k not in z.files]
             if missing:
-                raise ValueError(f"{path}: not a motion library (missing {', '.join(missing)})")
+                raise LibraryError(f"{path}: not a motion library (missing {', '.join(missing)})")
             if int(z["format_version"]) != FORMAT_VERSION:
-                raise ValueError(
+                raise LibraryError(
                     f"{path}: library format {int(z['format_version'])}, this code reads {FORMAT_VERSION}; rebuild it "
                     "with scripts/build_motion_library.py"
                 )

@@ -11,7 +11,7 @@ from nap_newton.motion.amass import load_amass
 from nap_newton.motion.asf_amc import load_amc, load_asf
 from nap_newton.motion.bvh import load_bvh
 from nap_newton.motion.retarget import BoneMap, HumanoidClip, ground, plant, resample, retarget_skeleton
-from nap_newton.motion.skeleton import SkeletonMotion, orient_up
+from nap_newton.motion.skeleton import SkeletonMotion, check_speed, orient_up
 
 SUFFIXES = (".amc", ".bvh", ".npz")
 
@@ -67,7 +67,9 @@ def load_motion(
     elif suffix == ".amc":
         skel = load_asf(asf or find_asf(path))
         bm = BoneMap.load(bone_map or "cmu_asf")
-        clip = retarget_skeleton(load_amc(path, skel, bm.up, bm.forward, description=description), bm)
+        motion = load_amc(path, skel, bm.up, bm.forward, description=description)
+        check_speed(path, motion.positions[:, 0], motion.fps, "root translation")
+        clip = retarget_skeleton(motion, bm)
     elif suffix == ".bvh":
         if bone_map is None:
             from nap_newton.motion.bvh import _parse_hierarchy
@@ -79,7 +81,9 @@ def load_motion(
         motion = load_bvh(path, bm.unit_scale, "+z" if auto else bm.up, "+x" if auto else bm.forward, description)
         if auto:
             motion = orient_up(motion, bm.joints["Head"], [bm.joints["L_Ankle"], bm.joints["R_Ankle"]])
-        clip = retarget_skeleton(drop_bind_frame(motion), bm)
+        motion = drop_bind_frame(motion)
+        check_speed(path, motion.positions[:, 0], motion.fps, "root translation")
+        clip = retarget_skeleton(motion, bm)
     else:
         raise ValueError(f"{path}: unknown motion format '{suffix}' (known: {', '.join(SUFFIXES)})")
     return plant(ground(resample(clip, fps))) if plant_feet else ground(resample(clip, fps))

@@ -17,6 +17,24 @@ class MotionFormatError(ValueError):
         self.where = where
 
 
+MAX_SPEED = 50.0  # m/s: no body part of a captured human moves faster; beyond it a file is corrupt, not "skating"
+
+
+def check_speed(path: str | Path, positions: np.ndarray, fps: float, what: str) -> None:
+    """Refuse a take in which a point of ``positions`` (T, ..., 3) moves faster than ``MAX_SPEED`` between two
+    frames (a translation of 1e30, a unit mix-up): named, with the frame, before retargeting turns it into nonsense
+    that the quality report would only call foot skating."""
+    if len(positions) < 2:
+        return
+    step = np.linalg.norm(np.diff(np.asarray(positions, np.float64), axis=0), axis=-1).reshape(len(positions) - 1, -1)
+    speed = step.max(axis=1) * fps
+    bad = np.flatnonzero(~np.isfinite(speed) | (speed > MAX_SPEED))
+    if len(bad):
+        f = int(bad[0])
+        why = f"over {MAX_SPEED:g} m/s: not human motion; a corrupt value or the wrong unit?"
+        raise MotionFormatError(path, what, f"moves at {speed[f]:.3g} m/s from frame {f} to {f + 1} ({why})")
+
+
 @dataclass
 class SkeletonMotion:
     """Joint world positions of a source skeleton over time, in metres and in the project's frame (Z up,

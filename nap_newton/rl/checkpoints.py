@@ -80,7 +80,8 @@ def check_meta(path: Path, data: dict[str, Any], expected: dict[str, Any]) -> No
     made = (data.get("infos") or {}).get("nap")
     if made is None:
         return  # older checkpoints carry no record; the state-dict load below still names mismatches
-    diff = {k: (made.get(k), v) for k, v in expected.items() if made.get(k) != v}
+    # keys the checkpoint does not record (made before they were stamped) are not held against it
+    diff = {k: (made.get(k), v) for k, v in expected.items() if k in made and made[k] != v}
     if diff:
         raise CheckpointError(
             f"{path} was made for {describe(made)}; this run expects {describe(expected)} "

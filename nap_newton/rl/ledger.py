@@ -30,6 +30,21 @@ class TrainingLedger:
             "wall_s": 0.0,
         }
 
+    def keep_until(self, iterations: int) -> None:
+        """Forget what the ledger counts beyond the first ``iterations`` iterations (a resume that fell back past an
+        unreadable newest checkpoint redoes them): a session that straddles the cut keeps its share, in proportion."""
+        kept = []
+        for s in self.sessions:
+            start = s.get("start_iteration") or 0
+            if start >= iterations:
+                continue
+            if start + s["iterations"] > iterations:
+                share = (iterations - start) / s["iterations"]
+                s = {**s, "iterations": iterations - start, "env_frames": round(s["env_frames"] * share),
+                     "wall_s": round(s["wall_s"] * share, 1)}  # fmt: skip
+            kept.append(s)
+        self.sessions = kept
+
     def record(self, start_iteration: int, iterations: int, wall_s: float) -> None:
         self.entry.update(
             start_iteration=start_iteration,

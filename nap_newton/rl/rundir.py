@@ -100,5 +100,7 @@ class RunLock:
         try:
             if self.path.read_text().strip() == self.me:
                 self.path.unlink()
+            if not any(self.path.parent.iterdir()):  # a run that failed before writing anything leaves no folder
+                self.path.parent.rmdir()
         except OSError:
             pass

@@ -184,6 +184,7 @@ class Runner(OnPolicyRunner):
             "action": (train.get("action") or {}).get("name", "identity"),
             "obs": {k: int(v.shape[-1]) for k, v in obs.items()},
             "actions": int(self.env.num_actions),
+            **self.env.unwrapped.layer.identity(),
         }
         for net in ("actor", "critic", "teacher"):
             if net in self.cfg:
@@ -295,7 +296,10 @@ def resume(runner: Runner, run: str | Path) -> Path:
             load_checkpoint(runner, path)
         except C.UnreadableCheckpoint as e:
             nxt = candidates[i + 1].name if i + 1 < len(candidates) else None
-            print(f"[train] {e}; " + (f"falling back to {nxt}" if nxt else "no older checkpoint left"), flush=True)
+            aside = path.with_name(path.name + ".unreadable")
+            path.rename(aside)  # out of the way: the folder's newest checkpoint is a readable one again
+            print(f"[train] {e}; moved it to {aside.name}; "
+                  + (f"falling back to {nxt}" if nxt else "no older checkpoint left"), flush=True)  # fmt: skip
             continue
         runner.purge_step = runner.current_learning_iteration
         return path
