@@ -30,8 +30,8 @@ def claim_run_dir(run_dir: Path, resume: str | Path | None) -> None:
     """Raise ``RunDirError`` unless ``run_dir`` may take this run: empty (or absent) for a fresh run; for a
     resumed one, empty or the folder of the checkpoint being resumed."""
     held = _held_run(run_dir)
-    if not held and not (run_dir / "training.json").is_file():
-        return
+    if not held and (resume is not None or not (run_dir / "training.json").is_file()):
+        return  # empty; or, resuming, a ledger alone (carried over to go on with the resumed run, scripts/chain.py)
     what = f"{held[0].name}" if held else "a training ledger"
     if resume is None:
         raise RunDirError(
