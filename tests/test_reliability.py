@@ -194,6 +194,12 @@ def test_a_fresh_run_into_a_folder_holding_a_run_is_refused(run, tmp_path, capsy
         train_main([*ARGS, "--resume", str(run / "model_1.pt"), "--run-dir", str(other), "--max-iterations", "1"]) == 2
     )
     assert "would mix two lineages" in capsys.readouterr().err
+    # a folder holding only the ledger carried over for the resumed run (what scripts/chain.py does) takes it
+    carried = tmp_path / "carried"
+    carried.mkdir()
+    (carried / "training.json").write_text((run / "training.json").read_text())
+    resumed = [*ARGS, "--resume", str(run / "model_1.pt"), "--run-dir", str(carried), "--max-iterations", "1"]
+    assert train_main(resumed) == 0
 
 
 def test_a_folder_being_written_is_locked_and_a_stale_lock_taken_over(tmp_path, capsys):
