@@ -291,18 +291,25 @@ def resume(runner: Runner, run: str | Path) -> Path:
     during a non-atomic save leaves) is named and skipped, the next older one is taken. Returns the one loaded;
     tensorboard will drop the steps logged after it."""
     candidates = C.checkpoints(run)
+    last: C.UnreadableCheckpoint | None = None
     for i, path in enumerate(candidates):
         try:
             load_checkpoint(runner, path)
         except C.UnreadableCheckpoint as e:
+            last = e
             nxt = candidates[i + 1].name if i + 1 < len(candidates) else None
-            aside = path.with_name(path.name + ".unreadable")
-            path.rename(aside)  # out of the way: the folder's newest checkpoint is a readable one again
-            print(f"[train] {e}; moved it to {aside.name}; "
-                  + (f"falling back to {nxt}" if nxt else "no older checkpoint left"), flush=True)  # fmt: skip
+            moved = ""
+            if Path(run).is_dir():  # out of the way: the folder's newest checkpoint is a readable one again
+                aside = path.with_name(path.name + ".unreadable")
+                path.rename(aside)
+                moved = f"moved it to {aside.name}; "
+            print(f"[train] {e}; {moved}" + (f"falling back to {nxt}" if nxt else "no older checkpoint left"),
+                  flush=True)  # fmt: skip
             continue
         runner.purge_step = runner.current_learning_iteration
         return path
+    if len(candidates) == 1:  # the one file named: its own reason says more
+        raise last  # type: ignore[misc]
     raise C.UnreadableCheckpoint(f"no readable checkpoint in {run}")
 
 

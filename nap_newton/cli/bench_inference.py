@@ -1,0 +1,174 @@
+"""Time the decision path of each method, without physics and with it: per-decision latency (median ms) and the
+frames per second the decision path alone can produce, at batch 1 and a large batch, for NaP (k = 8 and 4, both
+sampling schedules), test-time guidance (its candidates and DDIM steps, cost gradients through the denoiser),
+latent PPO and raw PPO, with the paper-size prior (12 x 768, 67 M parameters) and the small one. Weights are
+random, of the right shapes (timing does not depend on them; trained checkpoints replace them when they exist).
+Results merge into docs/results/inference.json and the table in docs/benchmarks.md; every row names its device
+and torch's thread count.
+
+  python scripts/bench_inference.py                      # CPU: batches 1 and 64
+  python scripts/bench_inference.py --device cuda:0      # GPU: batches 1 and 4096
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+from nap_newton.cli.args import device_arg, positive_int, world_counts
+from nap_newton.paths import REPO_ROOT
+
+POLICY_HIDDEN = [2048, 1024, 512]  # the paper's NaP / PPO actor (rsl_configs/nap_base.yaml)
+PROPRIO, TASK_OBS = 358, 5  # proprioception and the far-goal observation (docs/state_layouts.md)
+
+
+def _mlp(dims: list[int], layer_norm: bool):
+    import torch
+
+    layers: list[torch.nn.Module] = []
+    for a, b in itertools.pairwise(dims[:-1]):
+        layers += [torch.nn.Linear(a, b), *([torch.nn.LayerNorm(b)] if layer_norm else []), torch.nn.SiLU()]
+    layers.append(torch.nn.Linear(dims[-2], dims[-1]))
+    return torch.nn.Sequential(*layers)
+
+
+def _median_ms(fn, device, repeats: int) -> float:
+    from nap_newton.eval.episodes import sync
+
+    for _ in range(2):
+        fn()
+    times = []
+    for _ in range(repeats):
+        sync(device)
+        t0 = time.perf_counter()
+        fn()
+        sync(device)
+        times.append((time.perf_counter() - t0) * 1000.0)
+    return statistics.median(times)
+
+
+def methods(prior_preset: str, device, batch: int):
+    """(method, frames per decision, a function that makes one decision) for one prior size and batch."""
+    import torch
+
+    from nap_newton.prior.diffusion import DENOISER_PRESETS, CausalDenoiser, sample_chunk
+    from nap_newton.prior.guidance import guided_chunk
+    from nap_newton.prior.latent import PRESETS, LatentActionModel
+    from nap_newton.prior.tokens import LATENT_DIM, TOKEN_DIM
+
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(DENOISER_PRESETS[prior_preset], dropout=0.0)
+    prior = CausalDenoiser(cfg).to(device).eval().requires_grad_(False)
+    decoder = LatentActionModel(PRESETS["reference"], task_dim=576).to(device).eval().requires_grad_(False)
+    obs = torch.randn(batch, PROPRIO + TASK_OBS, device=device)
+    proprio = obs[:, :PROPRIO]
+    hist = torch.randn(batch, 4, TOKEN_DIM, device=device)
+    nap_policy = _mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, TOKEN_DIM], True).to(device).eval()
+    latent_policy = _mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, LATENT_DIM], True).to(device).eval()
+    raw_policy = _mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, 69], True).to(device).eval()
+    out = []
+
+    def nap(k: int, schedule: str):
+        def decide():
+            with torch.no_grad():
+                w = nap_policy(obs).clamp(-1, 1)[:, None].expand(-1, k, -1)
+                z = sample_chunk(prior, hist, w, 5, schedule)[..., :LATENT_DIM]
+                for i in range(k):  # one decoder call per frame, from that frame's state (here: the same)
+                    decoder.decode(proprio, z[:, i])
+
+        return decide
+
+    for k in (8, 4):
+        for schedule in ("full_sequence", "autoregressive"):
+            out.append((f"NaP k={k} {schedule}", k, nap(k, schedule)))
+
+    def guidance(k: int, candidates: int):
+        hist_n = hist.repeat_interleave(candidates, 0)
+
+        def cost(x):  # a differentiable cost of the forecast, like the tasks' (a distance of the root)
+            return x[..., 32:35].square().sum(dim=(-1, -2))
+
+        def decide():
+            x0 = torch.randn(batch * candidates, k, TOKEN_DIM, device=device).clamp(-1, 1)
+            x = guided_chunk(prior, hist_n, x0, cost, 1.0, 5)
+            with torch.no_grad():
+                z = x.view(batch, candidates, k, TOKEN_DIM)[:, 0, :, :LATENT_DIM]
+                for i in range(k):
+                    decoder.decode(proprio, z[:, i])
+
+        return decide
+
+    for candidates in (1, 4):
+        out.append((f"guidance k=8, {candidates} candidate(s)", 8, guidance(8, candidates)))
+
+    def latent_ppo():
+        with torch.no_grad():
+            decoder.decode(proprio, decoder.prior_dist(proprio)[0] + latent_policy(obs))
+
+    def raw_ppo():
+        with torch.no_grad():
+            raw_policy(obs)
+
+    out += [("latent PPO", 1, latent_ppo), ("raw PPO", 1, raw_ppo)]
+    return prior.num_parameters(), out
+
+
+def main(argv: list[str] | None = None) -> int:
+    import torch
+
+    from nap_newton.cli.bench_sim import device_name
+    from nap_newton.eval.results import write_json
+
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
+    p.add_argument("--batches", type=world_counts, default=None, help="default: 1,64 on cpu, 1,4096 on cuda")
+    p.add_argument("--priors", default="small,paper", help="prior presets, comma-separated")
+    p.add_argument("--repeats", type=positive_int, default=5)
+    p.add_argument("--json", default=str(REPO_ROOT / "docs/results/inference.json"))
+    p.add_argument("--markdown", default=str(REPO_ROOT / "docs/benchmarks.md"))
+    args = p.parse_args(argv)
+    batches = args.batches or ([1, 4096] if args.device.startswith("cuda") else [1, 64])
+    dev = torch.device(args.device)
+    label = f"{device_name(args.device)}, {torch.get_num_threads()} torch threads"
+    rows = []
+    for preset in args.priors.split(","):
+        for batch in batches:
+            params, ms = methods(preset, dev, batch)
+            for name, frames, fn in ms:
+                t = _median_ms(fn, dev, args.repeats)
+                row = {"device": label, "prior": f"{preset} ({params / 1e6:.1f} M)", "method": name, "batch": batch,
+                       "ms_per_decision": round(t, 3), "decision_frames_per_s": round(frames * batch / t * 1000, 1),
+                       "weights": "random", "date": time.strftime("%Y-%m-%d")}  # fmt: skip
+                rows.append(row)
+                print(f"[bench] {row['prior']:16s} batch {batch:5d} {name:38s} {t:9.2f} ms per decision, "
+                      f"{row['decision_frames_per_s']:>12,.0f} frames/s ({label})", flush=True)  # fmt: skip
+    path = Path(args.json)
+    old = json.loads(path.read_text()) if path.is_file() else []
+    keep = [r for r in old if r["device"] != label]  # this device's rows are replaced, others kept
+    write_json(path, keep + rows)
+    _table(Path(args.markdown), keep + rows)
+    print(f"wrote {path} and the table in {args.markdown}")
+    return 0
+
+
+def _table(md: Path, rows: list[dict]) -> None:
+    from nap_newton.eval.results import write_table
+
+    lines = ["| device | prior | method | batch | ms per decision (median) | decision frames/s | weights | date |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines += [
+        f"| {r['device']} | {r['prior']} | {r['method']} | {r['batch']} | {r['ms_per_decision']:,} | "
+        f"{r['decision_frames_per_s']:,.1f} | {r['weights']} | {r['date']} |"
+        for r in rows
+    ]
+    write_table(md, "inference", lines, "## Inference: the decision path (scripts/bench_inference.py)")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
