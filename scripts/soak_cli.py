@@ -45,7 +45,7 @@ def probes(tmp: Path) -> list[tuple[str, list[str], str]]:
         "    length 10\n    axis 0 0 0 XYZ\n    dof rx ry rz\n  end\n:hierarchy\n  begin\n    root upper\n  end\n"
     )
     (tmp / "s_01.amc").write_text(
-        ":FULLY-SPECIFIED\n:DEGREES\n1\nroot 0 20 0 0 0 0\nupper\n2\nroot 1e30 20 0 0 0 0\nupper\n"
+        ":FULLY-SPECIFIED\n:DEGREES\n1\nroot 0 20 0 0 0 0\nupper 0 0 0\n2\nroot 1e30 20 0 0 0 0\nupper 0 0 0\n"
     )
     t, pl = "scripts/train.py", "scripts/play.py"
     two = ["--num-envs", "2"]

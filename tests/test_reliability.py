@@ -226,3 +226,67 @@ def test_a_folder_being_written_is_locked_and_a_stale_lock_taken_over(tmp_path, 
         f"taking over the stale lock {folder / '.lock'} (its process {writer.pid} is gone)" in capsys.readouterr().out
     )
     assert not (folder / ".lock").exists()  # released at the end
+
+
+@pytest.mark.parametrize("kind", ["text", "truncated"])
+def test_a_file_that_is_not_a_motion_library_is_one_named_line_everywhere(tmp_path, capsys, kind):
+    """Issue 28.4: a renamed text file or a truncated .npz, in play, train, eval_track and motion_report alike."""
+    import numpy as np
+
+    from nap_newton.cli.eval_track import main as eval_track_main
+    from nap_newton.cli.motion_report import main as report_main
+    from nap_newton.cli.play import main as play_main
+    from nap_newton.motion.library import LibraryError, MotionLibrary
+
+    lib = tmp_path / "lib.npz"
+    if kind == "text":
+        lib.write_text("clip,frames\n02_01,300\n")
+        reason = "not an .npz archive"
+    else:
+        np.savez(lib, root_pos=np.zeros((100, 3)))
+        lib.write_bytes(lib.read_bytes()[:300])
+        reason = "File is not a zip file"
+    with pytest.raises(LibraryError, match=rf"{lib} is not a readable motion library \({reason}"):
+        MotionLibrary(lib)
+    cfg = tmp_path / "track.yaml"
+    cfg.write_text(f"base: {ROOT / 'rsl_configs/track.yaml'}\ntask:\n  motion_library: {lib}\n")
+    runs = [
+        lambda: play_main(["--task", "track", "--policy", "zero", "--config", str(cfg), "--episodes", "1"]),
+        lambda: train_main(
+            ["--task", "track", "--config", str(cfg), "--num-envs", "2", "--run-dir", str(tmp_path / "r")]
+        ),
+        lambda: eval_track_main(["--baseline", "reference-pd", "--library", str(lib)]),
+        lambda: report_main([str(lib)]),
+    ]
+    for run in runs:
+        assert run() == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err[-1].startswith(f"error: {lib} is not a readable motion library"), err
+    assert not (tmp_path / "r").exists()  # a run that could not start leaves no folder
+
+
+def test_a_gpu_this_machine_lacks_and_an_unwritable_out_end_before_anything_runs(tmp_path, capsys):
+    """Issue 28.5 and 28.6: one line from the argument parser, before a config is read or a scene built."""
+    from nap_newton.cli.args import device_arg
+    from nap_newton.cli.play import main as play_main
+
+    if not torch.cuda.is_available():
+        with pytest.raises(SystemExit):
+            train_main(["--task", "stand", "--device", "cuda:0"])
+        assert (
+            "argument --device: cuda:0: this machine has no CUDA device (use --device cpu)" in capsys.readouterr().err
+        )
+    n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    import argparse
+
+    with pytest.raises(argparse.ArgumentTypeError, match=f"cuda:{n + 3}"):
+        device_arg(f"cuda:{n + 3}")
+    with pytest.raises(argparse.ArgumentTypeError, match="expected cpu, cuda or cuda:N"):
+        device_arg("gpu0")
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    t0 = time.monotonic()
+    with pytest.raises(SystemExit):
+        play_main(["--task", "stand", "--policy", "zero", "--episodes", "1000", "--out", str(blocker / "e.json")])
+    assert f"argument --out: {blocker / 'e.json'}: {blocker} is not a folder" in capsys.readouterr().err
+    assert time.monotonic() - t0 < 5  # refused by the parser: no scene, no 1000 episodes
