@@ -41,11 +41,39 @@ def row(method: str, task: str, r: dict | None) -> str:
     return (
         f"| {TASKS[task]} | {METHODS[method]} | {_fmt(r['success_rate'], '.3f')} | {_fmt(r['jerk'], '.0f')} | "
         f"{_fmt(verr, '.3f')} | {_fmt(fps1, '.1f')} | {r['device']} | {ckpt} | "
-        f"{_fmt(samples, ',')} frames, {_fmt(wall and wall / 3600, '.2f')} h |"
+        f"{_fmt(samples, ',')} frames, {_fmt(wall and wall / 3600, '.2f')} h{_ppo_sizes(train)} |"
     )
 
 
-def table(results: Path) -> str:
+def _ppo_sizes(ledger: dict) -> str:
+    """ ", 4096 worlds x 256 grad steps/it" from the ledger's sessions (the paper's preset: 256 x 16), or ""."""
+    sizes = sorted({(s.get("num_envs"), s.get("gradient_steps_per_iteration")) for s in ledger.get("sessions", [])},
+                   key=str)  # fmt: skip
+    shown = [f"{w} worlds x {g} grad steps/it" for w, g in sizes if w and g]
+    return f", {'; '.join(shown)}" if shown else ""
+
+
+def stage_rows(checkpoints: Path) -> list[str]:
+    """One row per stage of the chain (scripts/chain.py) with a committed checkpoint: its targets and values."""
+    lines = []
+    for rec_path in sorted(checkpoints.glob("*/stage.json")):
+        rec = json.loads(rec_path.read_text())
+        ledger_path = rec_path.parent / "training.json"
+        ledger = json.loads(ledger_path.read_text()) if ledger_path.is_file() else {}
+        ev = rec.get("eval") or {}
+        targets = "; ".join(f"{t['target']}: {t['value']} ({'met' if t['met'] else 'not met'})"
+                            for t in ev.get("targets", [])) or "not evaluated yet"  # fmt: skip
+        trained = ", ".join(ledger.get("devices", [])) or "—"
+        frames = ledger.get("env_frames", ledger.get("windows"))
+        unit = "frames" if "env_frames" in ledger else "windows"
+        lines.append(
+            f"| {rec['stage']} | {targets} | {ev.get('device', '—')} | {trained} | "
+            f"{_fmt(frames, ',')} {unit}, {_fmt(ledger.get('wall_s'), '.0f')} s | {ev.get('file', '—')} |"
+        )
+    return lines
+
+
+def table(results: Path, checkpoints: Path | None = None) -> str:
     lines = [
         "# Results",
         "",
@@ -69,6 +97,19 @@ def table(results: Path) -> str:
     ]
     for task, (jerk, ok, err, other) in PAPER.items():
         lines.append(f"| {TASKS[task]} | {jerk} | {ok} | {_fmt(err, '.3f')} | {other} |")
+    stages = stage_rows(checkpoints) if checkpoints is not None else []
+    if stages:
+        lines += [
+            "",
+            "## The chain's stages (checkpoints/<stage>/, scripts/chain.py)",
+            "",
+            "Each committed stage against the targets of rsl_configs/chain.yaml, with the device that evaluated it,",
+            "the devices that trained it and what training cost (env frames; for the prior, training windows).",
+            "",
+            "| stage | targets | evaluated on | trained on | training | evaluation |",
+            "|---|---|---|---|---|---|",
+            *stages,
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -76,12 +117,13 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--results", default="docs/results", help="folder of <method>_<task>.json files")
     p.add_argument("--out", type=writable_file, default="docs/results.md")
+    p.add_argument("--checkpoints", default="checkpoints", help="the chain's committed stages (scripts/chain.py)")
     args = p.parse_args(argv)
     results = Path(args.results)
     if not results.is_dir():
         print(f"error: no results folder {results}", file=sys.stderr)
         return 2
-    text = table(results)
+    text = table(results, Path(args.checkpoints))
     Path(args.out).write_text(text)
     print(text)
     return 0

@@ -28,6 +28,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default="cpu",
         help="cpu, cuda or cuda:N (under torchrun: cuda -> cuda:LOCAL_RANK)",
     )
+    p.add_argument(
+        "--overlay", action="append", default=[],
+        help="YAML merged over the config, e.g. rsl_configs/nap_paper.yaml (the paper's PPO sizes); repeatable",
+    )  # fmt: skip
     p.add_argument("--num-envs", type=positive_int, default=None, help="parallel worlds (default from the config)")
     p.add_argument(
         "--max-iterations", type=positive_int, default=None, help="PPO iterations to run (default from the config)"
@@ -54,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     from nap_newton.rl import runner as R
 
     try:
-        cfg, task_cfg = R.load_train_cfg(args.task, args.config)
+        cfg, task_cfg = R.load_train_cfg(args.task, args.config, args.overlay)
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -87,6 +91,13 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"error: {e}", file=sys.stderr)
                 return 2
         return _session(args, cfg, task_cfg, iterations, run_dir, rank, world, device)
+
+
+def _gradient_steps(runner) -> int | None:
+    """Optimiser steps per iteration (mini-batches x epochs) of the runner's algorithm, as the ledger records it."""
+    alg = runner.alg
+    batches, epochs = getattr(alg, "num_mini_batches", None), getattr(alg, "num_learning_epochs", None)
+    return batches * epochs if batches and epochs else None
 
 
 def _session(args, cfg, task_cfg, iterations: int, run_dir: Path, rank: int, world: int, device: str) -> int:
@@ -138,6 +149,8 @@ def _session(args, cfg, task_cfg, iterations: int, run_dir: Path, rank: int, wor
             steps_per_env=cfg.runner.num_steps_per_env,
             chunk=vec.unwrapped.chunk,
             world=world,
+            gradient_steps=_gradient_steps(runner),
+            overlays=[str(o) for o in args.overlay],
         )
         ledger.keep_until(runner.current_learning_iteration)  # only what a surviving checkpoint holds
     t0 = time.monotonic()

@@ -16,7 +16,18 @@ class TrainingLedger:
 
     FILE = "training.json"
 
-    def __init__(self, run_dir: Path, *, device: str, num_envs: int, steps_per_env: int, chunk: int, world: int):
+    def __init__(
+        self,
+        run_dir: Path,
+        *,
+        device: str,
+        num_envs: int,
+        steps_per_env: int,
+        chunk: int,
+        world: int,
+        gradient_steps: int | None = None,
+        overlays: list[str] | None = None,
+    ):
         self.path = Path(run_dir) / self.FILE
         self.sessions = load_ledger(run_dir)["sessions"]
         self.frames_per_iteration = num_envs * steps_per_env * chunk * world
@@ -24,6 +35,8 @@ class TrainingLedger:
             "device": device_label(device),
             "num_envs": num_envs,
             "world_size": world,
+            "gradient_steps_per_iteration": gradient_steps,  # mini-batches x epochs (the paper's preset: 16)
+            "overlays": overlays or [],
             "start_iteration": None,
             "iterations": 0,
             "env_frames": 0,
