@@ -4,6 +4,7 @@
 base: nap_reach.yaml
 action:
   name: guidance
+  schedule: full_sequence  # guidance steers the whole chunk at once
   scale: 1.0  # x0' = x0 - scale * d cost / d x_k
   candidates: 1  # noises per world; the cheapest chunk is kept
 runner:

@@ -15,7 +15,7 @@ action:
   prior: runs/prior/small  # scripts/train_prior.py (a run folder: its newest model_N.pt; or a file)
   latent: runs/distill/gpu  # the latent model (scripts/train.py --task distill) whose decoder made the dataset
   ddim_steps: 5
-  schedule: full_sequence
+  schedule: autoregressive  # the author's fork's default (docs/nap.md); full_sequence: k times fewer calls
   history: 4
   noise: state_latent  # latent_only: the paper's ablation
 env:

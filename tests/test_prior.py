@@ -186,7 +186,7 @@ def test_nap_layer_decodes_the_priors_latents_and_keeps_a_history(prior_setup):
     w = torch.rand(3, TOKEN_DIM) * 2 - 1
     layer.begin_chunk(w, fe)
     zero_history = torch.zeros(3, 4, TOKEN_DIM)  # h = 4 mean tokens, normalised
-    x = sample_chunk(layer.prior, zero_history, w[:, None].expand(-1, 4, -1), 5, "full_sequence")
+    x = sample_chunk(layer.prior, zero_history, w[:, None].expand(-1, 4, -1), 5, layer.cfg.schedule)
     torch.testing.assert_close(layer.latents, x[..., :32] * layer.stats.std[:32] + layer.stats.mean[:32])
     opening = layer.latents.clone()
     layer.begin_chunk(-w, fe)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import torch
 
 from nap_newton.actions.nap import NapLayer, NapLayerCfg
-from nap_newton.config import ranged
+from nap_newton.config import one_of, ranged
 from nap_newton.envs.base import FrameEnv, PredictedMotion
 from nap_newton.geometry.kinematics import forward_kinematics_matrices
 from nap_newton.geometry.rotations import matrix_from_6d, quat_conj, quat_rotate, quat_to_matrix
@@ -35,6 +35,7 @@ JOINT_ROT6D = slice(47, 185)
 @dataclass
 class GuidanceLayerCfg(NapLayerCfg):
     name: str = "guidance"
+    schedule: str = one_of("full_sequence", ("full_sequence",))  # the gradient steers the whole chunk at once
     scale: float = ranged(1.0, ge=0.0)  # x0' = x0 - scale * d cost / d x_k at every DDIM step
     candidates: int = ranged(1, ge=1)  # noises sampled per world; the cheapest chunk is kept
     seed: int = 0

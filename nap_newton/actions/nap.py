@@ -34,7 +34,7 @@ class NapLayerCfg(ActionCfg):
     prior: str = ""  # scripts/train_prior.py run or checkpoint
     latent: str = ""  # the distillation run whose decoder the prior's dataset came from
     ddim_steps: int = ranged(5, ge=1)
-    schedule: str = one_of("full_sequence", ("full_sequence", "autoregressive"))
+    schedule: str = one_of("autoregressive", ("full_sequence", "autoregressive"))  # the fork's default (docs/nap.md)
     history: int = ranged(4, ge=1)  # h real frames of context
     noise: str = one_of("state_latent", ("state_latent", "latent_only"))  # latent_only: the paper's ablation
 

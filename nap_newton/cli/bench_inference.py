@@ -1,4 +1,4 @@
-"""Time the decision path of each method, without physics and with it: per-decision latency (median ms) and the
+"""Time the decision path of each method, without physics: per-decision latency (median ms) and the
 frames per second the decision path alone can produce, at batch 1 and a large batch, for NaP (k = 8 and 4, both
 sampling schedules), test-time guidance (its candidates and DDIM steps, cost gradients through the denoiser),
 latent PPO and raw PPO, with the paper-size prior (12 x 768, 67 M parameters) and the small one. Weights are
@@ -38,9 +38,25 @@ def _mlp(dims: list[int], layer_norm: bool):
     return torch.nn.Sequential(*layers)
 
 
-def _median_ms(fn, device, repeats: int) -> float:
-    from nap_newton.eval.episodes import sync
+def sync(device) -> None:
+    import torch
 
+    if torch.device(device).type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def device_label(device: str) -> str:
+    """The GPU's name, or the CPU's architecture (this benchmark needs torch alone: no Warp, no simulator)."""
+    import platform
+
+    import torch
+
+    if str(device).startswith("cuda"):
+        return torch.cuda.get_device_name(torch.device(device))
+    return f"CPU ({platform.machine()})"
+
+
+def _median_ms(fn, device, repeats: int) -> float:
     for _ in range(2):
         fn()
     times = []
@@ -104,7 +120,7 @@ def methods(prior_preset: str, device, batch: int):
 
         return decide
 
-    for candidates in (1, 4):
+    for candidates in (1, 4) if batch <= 64 else (1,):  # gradients of 4 x 4096 chunks exceed a GPU's memory
         out.append((f"guidance k=8, {candidates} candidate(s)", 8, guidance(8, candidates)))
 
     def latent_ppo():
@@ -122,7 +138,6 @@ def methods(prior_preset: str, device, batch: int):
 def main(argv: list[str] | None = None) -> int:
     import torch
 
-    from nap_newton.cli.bench_sim import device_name
     from nap_newton.eval.results import write_json
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -135,13 +150,18 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     batches = args.batches or ([1, 4096] if args.device.startswith("cuda") else [1, 64])
     dev = torch.device(args.device)
-    label = f"{device_name(args.device)}, {torch.get_num_threads()} torch threads"
+    label = f"{device_label(args.device)}, {torch.get_num_threads()} torch threads"
     rows = []
     for preset in args.priors.split(","):
         for batch in batches:
             params, ms = methods(preset, dev, batch)
             for name, frames, fn in ms:
-                t = _median_ms(fn, dev, args.repeats)
+                try:
+                    t = _median_ms(fn, dev, args.repeats)
+                except torch.OutOfMemoryError:
+                    print(f"[bench] {preset} batch {batch} {name}: out of memory, skipped", flush=True)
+                    torch.cuda.empty_cache()
+                    continue
                 row = {"device": label, "prior": f"{preset} ({params / 1e6:.1f} M)", "method": name, "batch": batch,
                        "ms_per_decision": round(t, 3), "decision_frames_per_s": round(frames * batch / t * 1000, 1),
                        "weights": "random", "date": time.strftime("%Y-%m-%d")}  # fmt: skip

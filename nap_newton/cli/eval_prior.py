@@ -32,7 +32,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seconds", type=positive_float, default=10.0, help="episode length for (b)")
     p.add_argument("--chunk", type=positive_int, default=8, help="k frames per chunk")
     p.add_argument("--ddim-steps", type=positive_int, default=5)
-    p.add_argument("--schedule", choices=["full_sequence", "autoregressive"], default="full_sequence",
+    p.add_argument("--schedule", choices=["full_sequence", "autoregressive"], default="autoregressive",
                    help="the schedule of the closed loop (b); (c) measures both")  # fmt: skip
     p.add_argument("--batches", type=world_counts, default=[1, 4096], help="world counts for (c), e.g. 1,4096")
     p.add_argument("--windows", type=positive_int, default=256, help="validation windows for (a)")
