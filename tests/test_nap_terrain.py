@@ -111,3 +111,45 @@ def test_success_is_broken_down_by_terrain_type_and_level():
         "stairs_up": {"0": {"success_rate": 0.5, "episodes": 2}},
     }
     assert out["metrics"] == {}  # the tile is not averaged as a metric
+
+
+@pytest.mark.parametrize("task", ["goal", "reach"])
+def test_the_curriculum_moves_worlds_by_the_tasks_verdict_on_real_episodes(task):
+    """Issue 27.2: world 0 reaches its target (its pelvis goal, or its right hand's, placed where they are) and is
+    promoted; world 1's target is out of reach, its episode fails by the task's rule, and it is demoted. A hand
+    target lies within a metre: by distance walked, neither world would ever move."""
+    from nap_newton.envs.base import EnvCfg, FrameEnv
+    from nap_newton.envs.tasks.goal import GoalCfg, GoalTask
+    from nap_newton.envs.tasks.reach import HAND, ReachCfg, ReachTask
+    from nap_newton.sim.scene import SceneCfg
+
+    torch.manual_seed(0)  # standing starts are drawn at random (some lurch 0.8 m in 20 frames): fix the draw
+    cls, tcfg = (GoalTask, GoalCfg(height_map=True)) if task == "goal" else (ReachTask, ReachCfg(height_map=True))
+    fe = FrameEnv(EnvCfg(scene=SceneCfg(num_envs=2, device="cpu", use_graph=False), terrain="terrains/nap_uneven.yaml"),
+                  cls, tcfg)  # fmt: skip
+    cur, ids = fe.curriculum, torch.arange(2)
+    cur.record_returns(torch.full((300,), 150.0))  # every level unlocked
+    cur.levels[:] = 2
+    fe.reset(ids)
+    t = fe.task
+    if task == "goal":
+        t.goal[0] = fe.scene.root_pos[0]
+        t.goal[1] = fe.scene.root_pos[1] + torch.tensor([5.0, 0.0, 0.0])
+    else:
+        t.target[0] = fe.scene.body_pos[0, HAND]
+        t.target[1] = fe.scene.body_pos[1, HAND] + torch.tensor([0.0, 0.0, 3.0])
+    zero = torch.zeros(2, 69)
+    for _ in range(20):  # 0.67 s standing: longer than either hold (0.5 s, 0.2 s)
+        fe.step_frame(zero)
+    failed = torch.tensor([False, False])  # nobody fell: the verdict is the task's
+    assert t.success(ids, failed).tolist() == [True, False]
+    fe.end_episodes(ids, failed, torch.zeros(2))
+    assert cur.levels.tolist() == [3, 1]
+    if task == "goal":  # the far end of the goal distance follows the level: 6 x 4/5 and 6 x 2/5 m
+        far = torch.zeros(2)
+        for _ in range(30):
+            fe.reset(ids)
+            d = (t.goal[:, :2] - fe.scene.root_pos[:, :2]).norm(dim=-1)
+            far = torch.maximum(far, d)
+        assert float(far[0]) <= 4.8 + 1e-4 and float(far[1]) <= 2.4 + 1e-4
+        assert float(far[0]) > 2.4  # level 3 draws beyond level 1's reach

@@ -131,17 +131,19 @@ def test_promotion_and_demotion():
     cur = TerrainCurriculum(t, 4, torch.device("cpu"))
     assert cur.max_level == 0 and (cur.levels == 0).all()
     ids = torch.arange(4)
-    cur.update(ids, torch.tensor([10.0, 10.0, 0.1, 2.0]))
+    yes, no = True, False
+    cur.update(ids, torch.tensor([yes, yes, no, no]))
     assert (cur.levels == 0).all()  # nothing unlocked yet
     cur.record_returns(torch.full((50,), 60.0))
     assert cur.max_level == 1
-    cur.update(ids, torch.tensor([10.0, 10.0, 0.1, 2.0]))
+    cur.update(ids, torch.tensor([yes, yes, no, no]))
     assert cur.levels.tolist() == [1, 1, 0, 0]
     cur.record_returns(torch.full((200,), 150.0))
     assert cur.max_level == 4
     for _ in range(5):
-        cur.update(ids, torch.tensor([10.0, 0.1, 10.0, 2.0]))
-    assert cur.levels.tolist() == [4, 0, 4, 0]  # promoted to the top, demoted to the bottom, kept
+        cur.update(ids, torch.tensor([yes, no, yes, no]))
+    assert cur.levels.tolist() == [4, 0, 4, 0]  # promoted to the top, demoted to the bottom
+    assert cur.level_fraction(ids).tolist() == pytest.approx([1.0, 0.2, 1.0, 0.2])  # (level + 1) / 5 levels
     origins = cur.origins(ids)
     np.testing.assert_allclose(origins[0].numpy(), t.origins[4, int(cur.columns[0])], atol=1e-6)
     log = cur.log()

@@ -210,14 +210,14 @@ class FrameEnv:
 
     def end_episodes(self, env_ids: torch.Tensor, failed: torch.Tensor, returns: torch.Tensor) -> None:
         """Episodes in ``env_ids`` ended (``failed``: terminated; ``returns``: undiscounted). The task learns of
-        it, the curriculum moves each world by how far it got and hears the returns, and the worlds reset."""
+        it, the curriculum moves each world by the task's verdict on its episode and hears the returns, and the
+        worlds reset."""
         if env_ids.numel() == 0:
             return
-        self.task.on_episode_end(env_ids, failed)
-        if self.curriculum is not None:
-            moved = (self.scene.root_pos[env_ids, :2] - self.spawn_xy[env_ids]).norm(dim=-1)
-            self.curriculum.update(env_ids, moved)
+        if self.curriculum is not None:  # the task judges the episode, before its end hook and the reset
+            self.curriculum.update(env_ids, self.task.success(env_ids, failed))
             self.curriculum.record_returns(returns)
+        self.task.on_episode_end(env_ids, failed)
         self.reset(env_ids)
 
     def spawn_points(self, env_ids: torch.Tensor) -> torch.Tensor:

@@ -1,5 +1,7 @@
-"""Terrain curriculum: a level per world, promotion and demotion from episode progress, levels unlocked by
-the mean episode return (the paper: level 1 at 50, all levels at 100)."""
+"""Terrain curriculum: a level per world, moved by what the task says of each episode (up on success, down on
+failure, as the task defines them), levels unlocked by the mean episode return (the paper: level 1 at 50, all
+levels at 100). A task may also grow its targets with the level (``level_fraction``): the paper "progressively
+increases both terrain difficulty and target distance"."""
 
 from __future__ import annotations
 
@@ -15,8 +17,6 @@ class TerrainCurriculum:
         num_envs: int,
         device: torch.device,
         enabled: bool = True,
-        promote_distance: float | None = None,
-        demote_distance: float | None = None,
         seed: int = 0,
     ) -> None:
         cfg = terrain.cfg
@@ -24,9 +24,6 @@ class TerrainCurriculum:
         self.num_levels = cfg.num_levels
         self.num_columns = len(terrain.column_types)
         self.unlock_rewards = cfg.unlock_rewards
-        # walked past the tile's half width: promote; barely left the platform: demote
-        self.promote_distance = promote_distance if promote_distance is not None else cfg.tile_size / 2
-        self.demote_distance = demote_distance if demote_distance is not None else cfg.platform
         self.device = device
         self.gen = torch.Generator(device="cpu").manual_seed(seed)
         self.origins_table = torch.as_tensor(terrain.origins, dtype=torch.float32, device=device)
@@ -42,15 +39,22 @@ class TerrainCurriculum:
         """Spawn points (n, 3) of the worlds' current tiles."""
         return self.origins_table[self.levels[env_ids], self.columns[env_ids]]
 
-    def update(self, env_ids: torch.Tensor, progress: torch.Tensor) -> None:
-        """After episodes end: move each world up or down a level by its progress (metres from its spawn
-        point), within the unlocked levels, and give it a random column."""
+    def update(self, env_ids: torch.Tensor, success: torch.Tensor) -> None:
+        """After episodes end: move each world up a level if its episode succeeded and down one if it failed (the
+        task's own rule: a far goal reached, a hand target hit, no fall), within the unlocked levels, and give it
+        a random column. (Distance walked would keep hand reaching, whose targets lie within a metre, at level 0
+        for ever, and demote a far-goal episode that succeeded on a near goal.)"""
         if env_ids.numel() == 0:
             return
         if self.enabled:
-            step = (progress > self.promote_distance).long() - (progress < self.demote_distance).long()
+            ok = success.to(self.device).bool()
+            step = ok.long() - (~ok).long()
             self.levels[env_ids] = (self.levels[env_ids] + step.to(self.device)).clamp(0, self.max_level)
         self.columns[env_ids] = torch.randint(self.num_columns, (len(env_ids),), generator=self.gen).to(self.device)
+
+    def level_fraction(self, env_ids: torch.Tensor) -> torch.Tensor:
+        """(n,) how far up the levels each world is, (level + 1) / levels: 1 / L at the bottom, 1 at the top."""
+        return (self.levels[env_ids].float() + 1.0) / self.num_levels
 
     def record_returns(self, returns: torch.Tensor, momentum: float = 0.95) -> None:
         """Feed finished episodes' returns; unlock level 1 at the first threshold and all at the second."""

@@ -38,6 +38,8 @@ from nap_newton.geometry.rotations import heading_angle
 @dataclass
 class GoalCfg(StartCfg):
     goal_distance: tuple[float, float] = ranged((0.0, 6.0), ge=0.0)  # from the start, uniform
+    # on a terrain curriculum the far end grows with the level: lo + (hi - lo) (level + 1) / levels
+    distance_grows_with_level: bool = True
     goal_angle_deg: float = ranged(180.0, ge=0.0, le=180.0)  # bearing within +- this of the initial heading
     goal_height: tuple[float, float] = ranged((0.9, 0.92), ge=0.0)
     success_radius: float = ranged(0.3, gt=0.0)
@@ -81,7 +83,12 @@ class GoalTask(ControlTask):
         standing_start(self, env_ids, self.cfg)
         n, dev, c = len(env_ids), self.env.device, self.cfg
         start = self.scene.root_pos[env_ids]
-        dist = torch.empty(n, device=dev).uniform_(*c.goal_distance)
+        lo, hi = c.goal_distance
+        dist = torch.rand(n, device=dev)
+        cur = self.env.curriculum
+        if cur is not None and cur.enabled and c.distance_grows_with_level:
+            dist = dist * cur.level_fraction(env_ids)
+        dist = lo + (hi - lo) * dist
         half = math.radians(c.goal_angle_deg)
         bearing = heading_angle(self.scene.root_rot[env_ids]) + torch.empty(n, device=dev).uniform_(-half, half)
         self.goal[env_ids, :2] = self.env.on_terrain(start[:, :2] + dist[:, None] * unit_xy(bearing))
