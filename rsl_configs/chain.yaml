@@ -90,7 +90,7 @@ stages:
     reserve_minutes: 1.5
     overrides:
       runner: {save_interval: 10}
-    eval: {episodes: 1000, num_envs: 1000}
+    eval: {overlay: [rsl_configs/eval_velocity.yaml], episodes: 1000, num_envs: 1000}
     eval_out: docs/results/nap_velocity.json
     targets:
       - {key: success_rate, min: 0.9}

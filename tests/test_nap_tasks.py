@@ -5,6 +5,7 @@ where a test says so."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -435,3 +436,37 @@ def test_a_nap_policy_is_refused_with_another_chunk_or_prior(prior_setup, tmp_pa
     moved.write_text(f"base: {root / 'nap_goal.yaml'}\n" + body.replace("CHUNK", "4").replace(str(prior), str(copy)))
     assert play_main([*play, "--config", str(moved)]) == 2
     assert "differs in: prior_id" in capsys.readouterr().err
+
+
+def test_velocity_targets_change_within_a_training_episode_and_stay_for_evaluation():
+    """Issue 27.3: with change_every_s [0.1, 0.1] (3 frames at 30 Hz) every world draws a new speed and direction
+    at frames 3, 6, ... of a real episode; the evaluation overlay keeps one target for all 200 frames."""
+    from nap_newton.rl.runner import load_train_cfg
+
+    cfg, tcfg = load_train_cfg("velocity")
+    assert tcfg.change_every_s == (2.0, 4.0)  # training: time-varying targets
+    cfg, tcfg = load_train_cfg("velocity", None, ["rsl_configs/eval_velocity.yaml"])
+    assert tcfg.change_every_s is None and tcfg.transition_frames == 90
+    assert round(cfg.env.episode_length_s * 30) == 200
+    fe = frame_env("velocity", change_every_s=(0.1, 0.1))
+    task, zero = fe.task, torch.zeros(N, 69)
+    fe.reset(torch.arange(N))
+    torch.manual_seed(3)
+    seen = [task.target_velocity.clone()]
+    for _ in range(7):
+        fe.step_frame(zero)
+        seen.append(task.target_velocity.clone())
+    # the target a frame was judged by is drawn in pre_frame: frames 1-3 by the first, 4-6 by a new one, ...
+    changed = [not torch.equal(a, b) for a, b in itertools.pairwise(seen)]
+    assert changed == [False, False, False, True, False, False, True]
+    fixed = frame_env("velocity")
+    fixed.reset(torch.arange(N))
+    first = fixed.task.target_velocity.clone()
+    for _ in range(7):
+        fixed.step_frame(zero)
+    assert torch.equal(fixed.task.target_velocity, first)
+    # a steering script's command is kept: that world no longer draws its own
+    task.set_command(torch.tensor([0]), torch.tensor([[1.5, 0.0]]))
+    for _ in range(4):
+        fe.step_frame(zero)
+    torch.testing.assert_close(task.target_velocity[0], torch.tensor([1.5, 0.0]))

@@ -7,8 +7,12 @@ ground plane and d_fwd the facing direction,
     e = 1 - (d_fwd . d_target + 1) / 2,   lambda = e / (e + 0.05)
     R = (1 - lambda) exp(-a3 |v_target - v|^2) + lambda (d_fwd . d_target + 1) / 2
 
-Evaluation: 200-frame episodes, velocity error = mean |v_target - v| over the frames after a 90-frame transition,
-success = no fall. Observation: proprioception, then v_target and d_target in the heading frame (4).
+Training follows time-varying targets (the paper: "track time-varying target speeds and headings"): with
+``change_every_s`` set, a world draws a new speed and direction after a time uniform in that range, within the
+episode (rsl_configs/nap_velocity.yaml: every 2-4 s). Evaluation keeps the paper's protocol, one target per
+200-frame episode (rsl_configs/eval_velocity.yaml sets ``change_every_s: null``): velocity error = mean
+|v_target - v| over the frames after a 90-frame transition, success = no fall. Observation: proprioception, then
+v_target and d_target in the heading frame (4).
 """
 
 from __future__ import annotations
@@ -29,6 +33,11 @@ class VelocityCfg(StartCfg):
     alpha3: float = ranged(0.25, ge=0.0)
     heading_eps: float = ranged(0.05, gt=0.0)  # lambda = e / (e + heading_eps)
     transition_frames: int = ranged(90, ge=0)  # frames left out of the velocity error
+    change_every_s: tuple[float, float] | None = ranged(None, gt=0.0)  # None: one target per episode
+
+    def __post_init__(self) -> None:
+        if self.change_every_s is not None and self.change_every_s[0] > self.change_every_s[1]:
+            raise ValueError(f"task.change_every_s: the low end {self.change_every_s[0]} exceeds the high end")
 
 
 class VelocityTask(ControlTask):
@@ -41,6 +50,7 @@ class VelocityTask(ControlTask):
         self.speed = torch.zeros(n, device=dev)
         self.err_sum = torch.zeros(n, device=dev)
         self.err_frames = torch.zeros(n, dtype=torch.long, device=dev)
+        self.next_change = torch.full((n,), torch.iinfo(torch.long).max, dtype=torch.long, device=dev)
 
     @property
     def target_velocity(self) -> torch.Tensor:
@@ -48,17 +58,34 @@ class VelocityTask(ControlTask):
 
     def reset(self, env_ids: torch.Tensor) -> None:
         standing_start(self, env_ids, self.cfg)
-        n, dev = len(env_ids), self.env.device
-        self.direction[env_ids] = unit_xy(torch.empty(n, device=dev).uniform_(-math.pi, math.pi))
-        self.speed[env_ids] = torch.empty(n, device=dev).uniform_(0.0, self.cfg.max_speed)
+        self.env.frame_count[env_ids] = 0  # the next change counts from the episode's first frame
+        self._new_targets(env_ids)
         self.err_sum[env_ids] = 0.0
         self.err_frames[env_ids] = 0
+
+    def _new_targets(self, env_ids: torch.Tensor) -> None:
+        n, dev, c = len(env_ids), self.env.device, self.cfg
+        self.direction[env_ids] = unit_xy(torch.empty(n, device=dev).uniform_(-math.pi, math.pi))
+        self.speed[env_ids] = torch.empty(n, device=dev).uniform_(0.0, c.max_speed)
+        if c.change_every_s is not None:
+            lo, hi = c.change_every_s
+            frames = (torch.empty(n, device=dev).uniform_(lo, hi) / self.env.frame_dt).round().long().clamp_min(1)
+            self.next_change[env_ids] = self.env.frame_count[env_ids] + frames
+
+    def pre_frame(self) -> None:
+        """Worlds whose target has run its time draw a new one (training with ``change_every_s``)."""
+        if self.cfg.change_every_s is None:
+            return
+        ids = (self.env.frame_count >= self.next_change).nonzero(as_tuple=False).squeeze(-1)
+        if ids.numel():
+            self._new_targets(ids)
 
     def set_command(self, env_ids: torch.Tensor, velocity: torch.Tensor) -> None:
         """A steering script's command: target velocity (m, 2) on the ground plane; at speed 0 the heading target
         stays as it was."""
         speed = velocity.norm(dim=-1)
         self.speed[env_ids] = speed
+        self.next_change[env_ids] = torch.iinfo(torch.long).max  # a commanded world no longer draws its own
         moving = speed > 1e-6
         self.direction[env_ids[moving]] = velocity[moving] / speed[moving, None]
 
