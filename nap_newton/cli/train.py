@@ -102,10 +102,13 @@ def _gradient_steps(runner) -> int | None:
 
 def _session(args, cfg, task_cfg, iterations: int, run_dir: Path, rank: int, world: int, device: str) -> int:
     """Build, train and report, with the run folder claimed and locked."""
+    import torch
+
     from nap_newton.rl import checkpoints as C
     from nap_newton.rl import ledger as L
     from nap_newton.rl import runner as R
 
+    torch.set_float32_matmul_precision(cfg.matmul_precision)  # TF32 on a GPU by default (rl/config.py)
     cfg.seed += rank  # different experience per rank, the same initial parameters (rank 0's, broadcast)
     R.seed_everything(cfg.seed)
     print(

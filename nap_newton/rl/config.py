@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from nap_newton.config import ranged
+from nap_newton.config import one_of, ranged
 from nap_newton.envs.base import EnvCfg
 from nap_newton.rl.distill import DistillCfg
 
@@ -91,6 +91,9 @@ class TrainCfg:
     actor_output_init_scale: float | None = ranged(None, gt=0.0)
     # divide rewards by the running std of the discounted return at the rsl-rl boundary (rl/vecenv.py)
     reward_normalization: bool = False
+    # float32 matrix products on a GPU: "high" lets them use TF32 (the tracker's PPO update 0.31 -> 0.17 s an
+    # iteration on an H100, docs/benchmarks.md); "highest" keeps full fp32. The CPU computes fp32 either way.
+    matmul_precision: str = one_of("high", ("highest", "high", "medium"))
     env: EnvCfg = field(default_factory=EnvCfg)
     task: dict[str, Any] = field(default_factory=dict)  # validated against the task's own dataclass
     # the action layer: ``name`` (actions/registry.py), ``chunk`` (frames per MDP step) and the layer's own keys,
