@@ -201,3 +201,33 @@ def test_episode_length_buf_is_in_chunks_and_the_frame_counter_in_frames():
     vec4.episode_length_buf = torch.tensor([3, 5])
     assert vec4.unwrapped.frame_env.frame_count.tolist() == [12, 20]
     assert vec4.episode_length_buf.tolist() == [3, 5]
+
+
+def test_an_episode_ending_inside_a_chunk_is_counted_once_with_its_end_frame(monkeypatch):
+    """Issue 27: 6-frame episodes in chunks of 4 frames end on the second frame of a chunk; world 1 starts with its
+    pelvis below the fall height and fails on the first frame of the first chunk. Each episode is recorded once, at
+    its own length (world 1: 1 frame, failed, then 6), and one world's reset leaves the other's counter alone."""
+    from nap_newton.eval import episodes as E
+
+    cfg, tcfg = stand_cfg(num_envs=2)
+    tcfg.push_velocity = 0.0
+    cfg.action = {"name": "identity", "chunk": 4}
+    cfg.env.episode_length_s = 6 / 30
+    env = build_env("stand", cfg, tcfg, "cpu").unwrapped
+    s = env.frame_env.scene
+    low = s.root_pos.clone()
+    low[1, 2] = 0.1  # below the 0.15 m fall height
+    ids = torch.arange(2)
+    s.reset(ids, low, s.root_rot.clone(), s.dof_pos.clone())
+    seen = []
+    monkeypatch.setattr(E, "summarise_episodes", lambda records, n, wall: {"records": records})
+
+    def zero(obs):
+        seen.append(env.frame_env.frame_count.tolist())
+        return torch.zeros(2, 69)
+
+    out = E.run_episodes(env, zero, episodes=4, progress=False)
+    got = sorted((r["world"], r["index"], round(r["length_s"] * 30), r["failed"]) for r in out["records"])
+    assert got == [(0, 0, 6, False), (0, 1, 6, False), (1, 0, 1, True), (1, 1, 6, False)]
+    # frame counters before each chunk: world 1 restarts after chunk 1 while world 0 runs on, and so on
+    assert seen[:4] == [[0, 0], [4, 0], [0, 4], [4, 0]]

@@ -175,9 +175,8 @@ def _nap_env(prior_setup, **action):
 def test_nap_layer_decodes_the_priors_latents_and_keeps_a_history(prior_setup):
     """First chunk: no real frame yet, so the prior denoises the policy's noise after a history of h mean tokens
     (zero once z-scored: the paper's buffer initialised from the dataset's statistics), and the first action
-    matters; the PD targets are the decoder's output times the action scale. Four frames later the history holds
-    4 real frames, and the same noise from the same state gives the same chunk."""
-    from nap_newton.actions.base import action_scale
+    matters. Four frames later the history holds 4 real frames, and the same noise from the same state gives the
+    same chunk."""
     from nap_newton.prior.diffusion import sample_chunk
 
     env = _nap_env(prior_setup)
@@ -192,10 +191,7 @@ def test_nap_layer_decodes_the_priors_latents_and_keeps_a_history(prior_setup):
     layer.begin_chunk(-w, fe)
     assert not torch.allclose(layer.latents, opening)  # the first action has an effect
     layer.begin_chunk(w, fe)
-    targets = layer.frame_targets(0, fe)
-    torch.testing.assert_close(
-        targets, layer.decoder.decode(fe.proprioception(), layer.latents[:, 0]) * action_scale("cpu")
-    )
+    assert torch.isfinite(layer.frame_targets(0, fe)).all()  # the targets by hand: test_prior_math.py
     env.step(w)
     assert layer.count.tolist() == [4, 4, 4]
     layer.begin_chunk(w, fe)
@@ -216,6 +212,10 @@ def test_nap_latent_only_noise_has_32_numbers(prior_setup):
     out = env.step(torch.zeros(3, 32))
     out = env.step(torch.ones(3, 32) * 3.0)  # clamped to +-1 like every action
     assert torch.isfinite(out.reward).all()
+    noise = env.layer.noise_of(torch.tensor([[3.0] * 16 + [-0.5] * 16] * 3))
+    assert noise.shape == (3, 4, TOKEN_DIM)  # the latent part is the action, clamped; the state part zero
+    torch.testing.assert_close(noise[..., :32], torch.tensor([1.0] * 16 + [-0.5] * 16).expand(3, 4, 32))
+    assert noise[..., 32:].abs().max() == 0
 
 
 @pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated")
@@ -237,41 +237,41 @@ def test_exported_sampler_matches_the_eager_one(tmp_path, schedule):
         torch.testing.assert_close(loaded(hist, noise), sample_chunk(m, hist, noise, 5, schedule), rtol=0, atol=1e-5)
 
 
-def test_prediction_meter_compares_in_the_priors_own_frame(prior_setup):
-    """Predicted states equal to the simulated ones, canonicalised to the context's first frame the way the
-    dataset's tokens are (``canonical_states``), give zero error; a 0.1 m shift of the predicted root x gives a
-    root-position error of 0.1 / 3 (mean over x, y, z)."""
+def test_prediction_meter_compares_in_the_priors_own_frame():
+    """By hand: the context's first frame has the pelvis at (2, 3, 0.9) facing +x, so the chunk's canonical frame
+    has its origin at (2, 3, 0) and turns +x into +y. The simulator then puts the pelvis 1 m further along +x and
+    0.1 m up, i.e. at (0, 1, 1.0) canonical; a forecast of (0, 1.1, 1.0) is 0.1 m off in one of three numbers:
+    root-position error 0.1 / 3. A world whose history is not yet full, and one that died in the chunk, are left
+    out. (The meter is driven through its observer, as env.step drives it.)"""
+    import types
+
     from nap_newton.eval.prior import PredictionMeter
-    from nap_newton.prior.tokens import STATE
 
-    env = _nap_env(prior_setup)
-    layer = env.layer
-    w = torch.zeros(3, TOKEN_DIM)
-    env.step(w)  # fills the 4-frame history
-    keys = ("root_pos", "root_rot", "root_lin_vel", "root_ang_vel", "dof_pos", "dof_vel")
-    context = {k: layer.hist[k].clone() for k in keys}
-    new: dict[str, list[torch.Tensor]] = {k: [] for k in keys}
-
-    def grab(frame_env, alive):
-        for k in keys:
-            new[k].append(getattr(frame_env.scene, k).clone())
-
-    env.frame_observers.append(grab)
+    n, h, k = 3, 4, 2
+    ident = torch.tensor([0.0, 0.0, 0.0, 1.0])
+    hist = {"root_pos": torch.tensor([2.0, 3.0, 0.9]).expand(n, h, 3).clone(), "root_rot": ident.expand(n, h, 4)}
+    predicted = torch.zeros(n, k, 222)
+    layer = types.SimpleNamespace(cfg=types.SimpleNamespace(history=h), hist=hist, count=torch.tensor([4, 4, 2]),
+                                  predicted_states=lambda: predicted)  # fmt: skip
+    env = types.SimpleNamespace(layer=layer, frame_observers=[])
     meter = PredictionMeter(env)
     meter.begin()
-    out = env.step(w)
-    assert not bool(out.done.any())
-    frames = RawFrames(*(torch.cat((context[k], torch.stack(new[k], 1)), 1) for k in keys))
-    truth = canonical_states(frames)[:, 4:]
-    layer.predicted[..., STATE] = truth
+    scene = types.SimpleNamespace(root_pos=torch.tensor([3.0, 3.0, 1.0]).expand(n, 3), root_rot=ident.expand(n, 4),
+                                  root_lin_vel=torch.zeros(n, 3), root_ang_vel=torch.zeros(n, 3),
+                                  dof_pos=torch.zeros(n, 69), dof_vel=torch.zeros(n, 69))  # fmt: skip
+    frame_env = types.SimpleNamespace(scene=scene)
+    alive = [torch.tensor([True, True, True]), torch.tensor([True, False, True])]  # world 1 dies in frame 2
+    for a in alive:
+        for observe in env.frame_observers:
+            observe(frame_env, a)
+    predicted[:, :, 0:3] = torch.tensor([0.0, 1.1, 1.0])  # the pelvis: 0.1 m off in canonical y
+    predicted[:, :, 3:9] = torch.tensor([0.0, 1.0, 0.0, -1.0, 0.0, 0.0])  # Rz(90): facing canonical +y, right
+    predicted[:, :, 15:153] = torch.tensor([1.0, 0.0, 0.0, 0.0, 1.0, 0.0]).repeat(23)  # joints at rest, right
     meter.end()
-    assert max(meter.summary().values()) < 1e-5
-    meter.begin()
-    meter.frames = [truth[:, i] for i in range(4)]  # the same chunk again, predicted 0.1 m off in x
-    layer.predicted[..., STATE] = truth
-    layer.predicted[..., 32] += 0.1
-    meter.end()
-    assert meter.summary()["root_pos"] == pytest.approx(0.1 / 3 / 2, abs=1e-5)  # averaged with the first chunk
+    assert meter.count == 1  # world 0 alone: world 1 died inside the chunk, world 2 had 2 real frames of 4
+    errors = meter.summary()
+    assert errors["root_pos"] == pytest.approx(0.1 / 3, abs=1e-6)
+    assert errors["root_rot6d"] == pytest.approx(0.0, abs=1e-6) and errors["joint_rot6d"] == pytest.approx(0.0)
 
 
 def test_eval_prior_writes_all_three_parts(prior_setup, tmp_path):

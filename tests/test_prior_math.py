@@ -188,3 +188,29 @@ def test_the_decoder_receives_de_normalised_latents_and_targets_are_scaled(tmp_p
     want = torch.full((2, 69), 3.5 * math.pi)
     want[:, [4, 16]] = 17.5
     torch.testing.assert_close(targets, want)
+
+
+def test_latent_ppo_decodes_the_prior_mean_plus_the_action_by_hand(tmp_path, monkeypatch):
+    """The learned prior's mean is 0.25 in every number; the action 0.5: z = 0.75 (residual_on_prior). A decoder
+    returning z's first number on every hinge gives 0.75 pi, and 3.75 on the knee flexions (DoFs 4 and 16)."""
+    import types
+
+    from nap_newton.actions import latent as latent_mod
+
+    class Model:
+        cfg = types.SimpleNamespace(latent_dim=32)
+
+        def prior_dist(self, proprio):
+            return torch.full((len(proprio), 32), 0.25), torch.zeros(len(proprio), 32)
+
+        def decode(self, proprio, z):
+            return z[:, :1].expand(-1, 69)
+
+    monkeypatch.setattr(latent_mod, "load_latent_model", lambda path, device: Model())
+    (tmp_path / "model_0.pt").write_bytes(b"stand-in")
+    layer = latent_mod.LatentLayer(latent_mod.LatentLayerCfg(checkpoint=str(tmp_path / "model_0.pt")), 2, "cpu")
+    env = types.SimpleNamespace(proprioception=lambda: torch.zeros(2, 358))
+    layer.begin_chunk(torch.full((2, 32), 0.5), env)
+    want = torch.full((2, 69), 0.75 * math.pi)
+    want[:, [4, 16]] = 3.75
+    torch.testing.assert_close(layer.frame_targets(0, env), want)
