@@ -4,7 +4,7 @@
 base: nap_reach.yaml
 action:
   name: guidance
-  schedule: full_sequence  # guidance steers the whole chunk at once
+  schedule: full_sequence  # the sweep (scripts/sweep_guidance.py) tries both
   scale: 1.0  # x0' = x0 - scale * d cost / d x_k
   candidates: 1  # noises per world; the cheapest chunk is kept
 runner:

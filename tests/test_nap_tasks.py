@@ -470,3 +470,28 @@ def test_velocity_targets_change_within_a_training_episode_and_stay_for_evaluati
     for _ in range(4):
         fe.step_frame(zero)
     torch.testing.assert_close(task.target_velocity[0], torch.tensor([1.5, 0.0]))
+
+
+def test_the_guidance_sweep_keeps_the_best_setting(prior_setup, tmp_path):
+    """Issue 27.6: every (schedule, candidates, scale) is evaluated on the task's evaluation overlay; the best by
+    success and then jerk is kept, with what was chosen of how many, as the guidance row's evaluation."""
+    import json
+
+    from nap_newton.cli.sweep_guidance import main as sweep_main
+    from nap_newton.rl.runner import load_train_cfg
+
+    root = load_train_cfg.__globals__["CONFIG_DIR"]
+    cfg = tmp_path / "guidance.yaml"
+    cfg.write_text(f"base: {root / 'guidance_goal.yaml'}\naction:\n  prior: {prior_setup['prior']}\n"
+                   f"  latent: {prior_setup['latent']}\n  chunk: 4\n")  # fmt: skip
+    out, best = tmp_path / "sweep.json", tmp_path / "guidance_goal.json"
+    rc = sweep_main(["--task", "goal", "--config", str(cfg), "--scales", "0,1", "--candidates", "1,2", "--episodes",
+                     "2", "--num-envs", "2", "--out", str(out), "--best-out", str(best)])  # fmt: skip
+    assert rc == 0
+    sweep, chosen = json.loads(out.read_text()), json.loads(best.read_text())
+    settings = {(r["schedule"], r["candidates"], r["scale"]) for r in sweep["settings"]}
+    assert settings == {(s, n, a) for s in ("full_sequence", "autoregressive") for n in (1, 2) for a in (0.0, 1.0)}
+    assert sweep["overlays"] == [str(root / "eval_goal.yaml")]
+    top = max(sweep["settings"], key=lambda r: (r["success_rate"], -(r["jerk"] if r["jerk"] is not None else 1e99)))
+    assert chosen["sweep"]["chosen"] == {k: top[k] for k in ("schedule", "candidates", "scale")}
+    assert chosen["sweep"]["of"] == 8 and chosen["action"] == "guidance" and chosen["episodes"] == 2

@@ -214,3 +214,29 @@ def test_latent_ppo_decodes_the_prior_mean_plus_the_action_by_hand(tmp_path, mon
     want = torch.full((2, 69), 0.75 * math.pi)
     want[:, [4, 16]] = 3.75
     torch.testing.assert_close(layer.frame_targets(0, env), want)
+
+
+@pytest.mark.parametrize("schedule", ["full_sequence", "autoregressive"])
+def test_guidance_with_an_identity_denoiser_lands_on_the_cost_minimum(schedule):
+    """A denoiser that returns its input (x0 = x_k) and the cost |x - target|^2: the guided prediction is
+    x0 - s 2 (x0 - target), which is the target exactly at s = 0.5, so the chunk comes out as the target on
+    both schedules (autoregressively the finished frames already sit at the target and add no gradient);
+    at s = 0 guidance is the plain sampler."""
+    from nap_newton.prior.guidance import guided_chunk
+
+    class Identity(Oracle):
+        def forward(self, x, level):
+            return x
+
+    torch.manual_seed(0)
+    target = torch.randn(2, 3, TOKEN_DIM)
+    model = Identity(torch.zeros(1))
+    history, noise = torch.randn(2, 4, TOKEN_DIM), torch.randn(2, 3, TOKEN_DIM).clamp(-1, 1)
+
+    def cost(x):
+        return (x - target[:, : x.shape[1]]).square().sum(dim=(-1, -2))
+
+    out = guided_chunk(model, history, noise, cost, 0.5, 5, schedule)
+    torch.testing.assert_close(out, target, rtol=0, atol=1e-5)
+    plain = guided_chunk(model, history, noise, cost, 0.0, 5, schedule)
+    torch.testing.assert_close(plain, sample_chunk(model, history, noise, 5, schedule), rtol=0, atol=0)

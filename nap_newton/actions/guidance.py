@@ -35,7 +35,7 @@ JOINT_ROT6D = slice(47, 185)
 @dataclass
 class GuidanceLayerCfg(NapLayerCfg):
     name: str = "guidance"
-    schedule: str = one_of("full_sequence", ("full_sequence",))  # the gradient steers the whole chunk at once
+    schedule: str = one_of("full_sequence", ("full_sequence", "autoregressive"))  # both are swept (docs/nap.md)
     scale: float = ranged(1.0, ge=0.0)  # x0' = x0 - scale * d cost / d x_k at every DDIM step
     candidates: int = ranged(1, ge=1)  # noises sampled per world; the cheapest chunk is kept
     seed: int = 0
@@ -43,8 +43,6 @@ class GuidanceLayerCfg(NapLayerCfg):
 
 class GuidanceLayer(NapLayer):
     def __init__(self, cfg: GuidanceLayerCfg, num_envs: int, device: torch.device | str) -> None:
-        if cfg.schedule != "full_sequence":
-            raise ValueError("action.schedule: guidance denoises the chunk all together (full_sequence)")
         super().__init__(cfg, num_envs, device)
         self.cfg: GuidanceLayerCfg = cfg
         self.action_dim = 0
@@ -95,7 +93,7 @@ class GuidanceLayer(NapLayer):
         hist = history.repeat_interleave(reps, 0)
         extra = self._noise(len(ids) * (reps - 1)).view(len(ids), reps - 1, *noise.shape[1:])
         starts = torch.cat((noise[:, None], extra), 1)
-        x = guided_chunk(self.prior, hist, starts.flatten(0, 1), cost, c.scale, c.ddim_steps)
+        x = guided_chunk(self.prior, hist, starts.flatten(0, 1), cost, c.scale, c.ddim_steps, c.schedule)
         if reps == 1:
             return x
         final = cost(x).view(len(ids), reps)

@@ -38,8 +38,12 @@ def row(method: str, task: str, r: dict | None) -> str:
     wall = train.get("wall_s")
     ckpt = Path(r["checkpoint"]).name if r.get("checkpoint") else "none (no training)"
     verr = (r.get("metrics") or {}).get("velocity_error")
+    label = METHODS[method]
+    if r.get("sweep"):  # the guidance baseline at its best setting of a sweep (scripts/sweep_guidance.py)
+        c = r["sweep"]["chosen"]
+        label += f", best of {r['sweep']['of']}: scale {c['scale']:g}, N = {c['candidates']}, {c['schedule']}"
     return (
-        f"| {TASKS[task]} | {METHODS[method]} | {_fmt(r['success_rate'], '.3f')} | {_fmt(r['jerk'], '.0f')} | "
+        f"| {TASKS[task]} | {label} | {_fmt(r['success_rate'], '.3f')} | {_fmt(r['jerk'], '.0f')} | "
         f"{_fmt(verr, '.3f')} | {_fmt(fps1, '.1f')} | {r['device']} | {ckpt} | "
         f"{_fmt(samples, ',')} frames, {_fmt(wall and wall / 3600, '.2f')} h{_ppo_sizes(train)} |"
     )

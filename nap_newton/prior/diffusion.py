@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -138,35 +139,47 @@ def sample_chunk(
     noise: torch.Tensor,
     ddim_steps: int = 5,
     schedule: str = "full_sequence",
+    x0_of: X0Fn | None = None,
 ) -> torch.Tensor:
     """DDIM (eta 0) for the k future frames after ``history`` (B, h, D) of real normalised frames (h may be 0),
     starting from the caller's ``noise`` (B, k, D): the same noise gives the same chunk. History tokens sit at the
     stabilisation level, scaled by sqrt(alpha_bar) and never updated. ``full_sequence``: all k frames step down
     the levels together (``ddim_steps`` network calls); ``autoregressive``: frame after frame, each finished
-    frame joining the context (``ddim_steps`` x k calls). Returns the clean chunk (B, k, D)."""
+    frame joining the context (``ddim_steps`` x k calls). ``x0_of`` replaces the plain clean prediction (the
+    guidance baseline steers it, prior/guidance.py). Returns the clean chunk (B, k, D)."""
     if schedule not in ("full_sequence", "autoregressive"):
         raise ValueError(f"schedule must be full_sequence or autoregressive, got {schedule!r}")
     sch = model.schedule
     levels = sch.ddim_levels(ddim_steps)
     stab = torch.tensor(model.cfg.stabilisation_level, device=noise.device)
     context = history * sch.alpha_bar(stab).sqrt()
+    x0_of = x0_of or _clean_prediction
     if schedule == "full_sequence":
-        return _denoise(model, context, noise, levels)
+        return _denoise(model, context, noise, levels, x0_of, noise[:, :0])
     done = noise[:, :0]
     for j in range(noise.shape[1]):
-        frame = _denoise(model, torch.cat((context, done * sch.alpha_bar(stab).sqrt()), 1), noise[:, j : j + 1], levels)
+        ctx = torch.cat((context, done * sch.alpha_bar(stab).sqrt()), 1)
+        frame = _denoise(model, ctx, noise[:, j : j + 1], levels, x0_of, done)
         done = torch.cat((done, frame), 1)
     return done
 
 
-def _denoise(model: CausalDenoiser, context: torch.Tensor, x: torch.Tensor, levels: list[int]) -> torch.Tensor:
+# (model, context tokens, their levels, the noisy frames, their levels, finished frames before them) -> clean
+X0Fn = Callable[[CausalDenoiser, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+def _clean_prediction(model, context, ctx_levels, x, k, done) -> torch.Tensor:
+    return model(torch.cat((context, x), 1), torch.cat((ctx_levels, k), 1))[:, context.shape[1] :]
+
+
+def _denoise(model: CausalDenoiser, context, x, levels: list[int], x0_of: X0Fn, done) -> torch.Tensor:
+    """The DDIM steps (eta 0) of the frames ``x`` down ``levels`` after ``context``: the one place they are written."""
     sch = model.schedule
     b, h = context.shape[:2]
-    stab = model.cfg.stabilisation_level
-    ctx_levels = torch.full((b, h), stab, dtype=torch.long, device=x.device)
+    ctx_levels = torch.full((b, h), model.cfg.stabilisation_level, dtype=torch.long, device=x.device)
     for cur, nxt in itertools.pairwise(levels):
         k = torch.full(x.shape[:2], cur, dtype=torch.long, device=x.device)
-        x0 = model(torch.cat((context, x), 1), torch.cat((ctx_levels, k), 1))[:, h:]
+        x0 = x0_of(model, context, ctx_levels, x, k, done)
         ab, ab_next = sch.alpha_bar(k)[..., None], sch.alpha_bar(torch.full_like(k, nxt))[..., None]
         eps = (x - ab.sqrt() * x0) / (1 - ab).sqrt()
         x = ab_next.sqrt() * x0 + (1 - ab_next).sqrt() * eps

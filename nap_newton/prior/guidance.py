@@ -9,12 +9,11 @@ caller (actions/guidance.py) turns them into world-frame quantities for the task
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Callable
 
 import torch
 
-from nap_newton.prior.diffusion import CausalDenoiser
+from nap_newton.prior.diffusion import CausalDenoiser, sample_chunk
 
 Cost = Callable[[torch.Tensor], torch.Tensor]
 
@@ -26,30 +25,26 @@ def guided_chunk(
     cost: Cost,
     scale: float,
     ddim_steps: int = 5,
+    schedule: str = "full_sequence",
 ) -> torch.Tensor:
-    """All-k-together DDIM (eta 0) from ``noise`` (B, k, D) after ``history`` (B, h, D), guided by ``cost``; the
-    clean chunk (B, k, D). ``scale`` 0 is ``sample_chunk(..., "full_sequence")`` exactly."""
-    sch = model.schedule
-    b, h = history.shape[:2]
-    stab = model.cfg.stabilisation_level
-    context = history * sch.alpha_bar(torch.tensor(stab, device=noise.device)).sqrt()
-    ctx_levels = torch.full((b, h), stab, dtype=torch.long, device=noise.device)
-    x = noise
-    for cur, nxt in itertools.pairwise(sch.ddim_levels(ddim_steps)):
-        k = torch.full(x.shape[:2], cur, dtype=torch.long, device=x.device)
+    """DDIM (eta 0) from ``noise`` (B, k, D) after ``history`` (B, h, D), every clean prediction guided by
+    ``cost``; the clean chunk (B, k, D). Both schedules: autoregressively the cost sees the finished frames and
+    the frame being denoised. ``scale`` 0 is ``sample_chunk`` exactly (the DDIM step itself is written once, in
+    prior/diffusion.py)."""
+
+    def steered(net, context, ctx_levels, x, k, done) -> torch.Tensor:
         # evaluation rolls out under inference mode, where autograd records nothing: leave it for the gradient,
         # on clones (inference tensors cannot enter a recorded graph)
         with torch.inference_mode(False), torch.enable_grad():
             xk = x.clone().requires_grad_(scale > 0)
-            x0 = model(torch.cat((context.clone(), xk), 1), torch.cat((ctx_levels.clone(), k.clone()), 1))[:, h:]
+            h = context.shape[1]
+            x0 = net(torch.cat((context.clone(), xk), 1), torch.cat((ctx_levels.clone(), k.clone()), 1))[:, h:]
             if scale > 0:
-                (grad,) = torch.autograd.grad(cost(x0).sum(), xk)
+                (grad,) = torch.autograd.grad(cost(torch.cat((done.clone(), x0), 1)).sum(), xk)
                 x0 = x0 - scale * grad
-            x0 = x0.detach()
-        ab, ab_next = sch.alpha_bar(k)[..., None], sch.alpha_bar(torch.full_like(k, nxt))[..., None]
-        eps = (x - ab.sqrt() * x0) / (1 - ab).sqrt()
-        x = ab_next.sqrt() * x0 + (1 - ab_next).sqrt() * eps
-    return x
+            return x0.detach()
+
+    return sample_chunk(model, history, noise, ddim_steps, schedule, x0_of=steered)
 
 
 def best_of(chunks: torch.Tensor, costs: torch.Tensor) -> torch.Tensor:
