@@ -263,6 +263,20 @@ MUTATIONS: tuple[Mutation, ...] = (
     M("a NaP policy's chunk and prior not checked on load", "reliability", "nap_newton/rl/checkpoints.py",
       "if k in made and made[k] != v}", "if k in made and made[k] != v and not k.endswith(('_id', 'chunk'))}",
       ("tests/test_nap_tasks.py", "-k", "another_chunk")),
+    # faithful to the paper (issue 27)
+    M("terrain curriculum by survival, not by the task's verdict", "faithful", "nap_newton/envs/base.py",
+      "self.curriculum.update(env_ids, self.task.success(env_ids, failed))",
+      "self.curriculum.update(env_ids, ~failed)",
+      ("tests/test_nap_terrain.py", "-k", "verdict")),
+    M("far-goal distance not growing with the terrain level", "faithful", "nap_newton/envs/tasks/goal.py",
+      "dist = dist * cur.level_fraction(env_ids)", "dist = dist",
+      ("tests/test_nap_terrain.py", "-k", "verdict")),
+    M("velocity targets never change within an episode", "faithful", "nap_newton/envs/tasks/velocity.py",
+      "ids = (self.env.frame_count >= self.next_change)", "ids = (self.env.frame_count < 0)",
+      ("tests/test_nap_tasks.py", "-k", "change_within")),
+    M("autoregressive guidance blind to the finished frames", "faithful", "nap_newton/prior/guidance.py",
+      "cost(torch.cat((done.clone(), x0), 1))", "cost(x0)",
+      ("tests/test_prior_math.py", "-k", "identity")),
 )  # fmt: skip
 
 
