@@ -103,6 +103,13 @@ def _run(*args: str) -> subprocess.CompletedProcess:
         "mutation_check.py",
         "eval_prior.py",
         "results_table.py",
+        "chain.py",
+        "bench_inference.py",
+        "bench_update.py",
+        "sweep_guidance.py",
+        "export_controller.py",
+        "play_exported.py",
+        "soak_cli.py",
     ],
 )
 def test_scripts_have_help(script):

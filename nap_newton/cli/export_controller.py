@@ -1,0 +1,109 @@
+"""Export a trained NaP policy with its prior and decoder as two ONNX graphs and a JSON layout (docs/deploy.md),
+then check that onnxruntime reproduces the eager outputs on random inputs (the largest difference is printed and
+recorded in the JSON).
+
+  python scripts/export_controller.py --task goal --config checkpoints/goal/config.yaml \\
+      --checkpoint checkpoints/goal/model.pt --out exported/goal
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from nap_newton.cli.args import positive_int
+
+OBS_LAYOUTS = {
+    "goal": "proprioception (358, docs/state_layouts.md), then the pelvis goal minus the pelvis in the heading "
+    "frame (3)",
+    "reach": "proprioception (358), then the right-hand target minus the pelvis in the heading frame (3)",
+    "velocity": "proprioception (358), then the target velocity (2) and direction (2) in the heading frame",
+    "sit": "proprioception (358), then the seat target minus the pelvis in the heading frame (3)",
+}
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", required=True, choices=sorted(OBS_LAYOUTS))
+    p.add_argument("--checkpoint", required=True, help="the NaP policy (model_N.pt or a run folder)")
+    p.add_argument("--config", default=None, help="its training YAML (default: the task's)")
+    p.add_argument("--out", required=True, help="folder for chunk.onnx, decoder.onnx and controller.json")
+    p.add_argument("--check-batch", type=positive_int, default=3, help="random inputs compared with onnxruntime")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from nap_newton.config import ConfigError
+    from nap_newton.deploy.export import ChunkDecision, DecoderStep, export_controller
+    from nap_newton.paths import file_id
+    from nap_newton.rl import checkpoints as C
+    from nap_newton.rl import ledger as L
+    from nap_newton.rl import runner as R
+
+    try:
+        cfg, task_cfg = R.load_train_cfg(args.task, args.config)
+        if cfg.action.get("name") != "nap":
+            raise ConfigError(f"action.name is {cfg.action.get('name')!r}: only NaP controllers are exported")
+        ckpt = C.latest_checkpoint(args.checkpoint)
+        cfg.num_envs = 1
+        vec = R.build_env(args.task, cfg, task_cfg, "cpu")
+        runner = R.make_runner(vec, cfg, None, "cpu")
+        R.load_checkpoint(runner, ckpt)
+        policy = runner.alg.get_policy().as_onnx()
+    except (ConfigError, FileNotFoundError, ValueError, NotImplementedError, C.CheckpointError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    layer = vec.unwrapped.layer
+    lc = layer.cfg
+    chunk = ChunkDecision(policy, layer.prior, layer.stats, lc.chunk, lc.history, lc.ddim_steps, lc.schedule,
+                          lc.noise == "latent_only")  # fmt: skip
+    decoder = DecoderStep(layer.decoder)
+    obs_dim = int(vec.unwrapped.observations()["policy"].shape[-1])
+    meta = {"task": args.task, "obs_dim": obs_dim, "obs_layout": OBS_LAYOUTS[args.task],
+            "policy": {"file": str(ckpt), "id": file_id(ckpt)},
+            "prior": {"file": str(layer.prior_file), "id": file_id(layer.prior_file)},
+            "latent": {"file": str(layer.latent_file), "id": file_id(layer.latent_file)},
+            "training": L.load_ledger(ckpt.parent)}  # fmt: skip
+    out = Path(args.out)
+    paths = export_controller(chunk, decoder, out, meta)
+    worst = check(chunk, decoder, paths, obs_dim, lc.history, args.check_batch)
+    layout = json.loads(paths.layout.read_text())
+    layout["onnxruntime_max_abs_difference"] = worst
+    paths.layout.write_text(json.dumps(layout, indent=2) + "\n")
+    mb = sum(p.stat().st_size for p in (paths.chunk, paths.decoder)) / 1e6
+    print(f"wrote {paths.chunk}, {paths.decoder} ({mb:.1f} MB) and {paths.layout}")
+    print(f"onnxruntime against eager: largest difference {worst['latents']:.2e} in the latents, "
+          f"{worst['pd_targets']:.2e} rad in the targets")  # fmt: skip
+    return 0
+
+
+def check(chunk, decoder, paths, obs_dim: int, history: int, batch: int) -> dict[str, float]:
+    """onnxruntime (CPU) against the eager modules on the same random inputs: the largest absolute difference."""
+    import numpy as np
+    import onnxruntime as ort
+    import torch
+
+    from nap_newton.deploy.export import FRAME_DIM
+    from nap_newton.humanoid.features import PROPRIO_DIM
+
+    g = torch.Generator().manual_seed(0)
+    obs = torch.randn(batch, obs_dim, generator=g)
+    frames = torch.randn(batch, history, FRAME_DIM, generator=g)
+    frames[..., 35:39] = torch.nn.functional.normalize(frames[..., 35:39], dim=-1)  # unit root quaternions
+    real = torch.arange(batch) % (history + 1)  # 0 .. h real frames
+    with torch.no_grad():
+        want = chunk(obs, frames, real).numpy()
+        proprio, z = torch.randn(batch, PROPRIO_DIM, generator=g), torch.randn(batch, 32, generator=g)
+        want_pd = decoder(proprio, z).numpy()
+    s1 = ort.InferenceSession(str(paths.chunk), providers=["CPUExecutionProvider"])
+    got = s1.run(None, {"obs": obs.numpy(), "history": frames.numpy(), "real_frames": real.numpy()})[0]
+    s2 = ort.InferenceSession(str(paths.decoder), providers=["CPUExecutionProvider"])
+    got_pd = s2.run(None, {"proprio": proprio.numpy(), "z": z.numpy()})[0]
+    return {"latents": float(np.abs(got - want).max()), "pd_targets": float(np.abs(got_pd - want_pd).max())}
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,94 @@
+"""The exported controller (issue 30): onnxruntime reproduces the training-time NaP layer's latents and PD targets
+for the same observation, history and noise, and the standalone player runs on the exported files alone, without
+importing rsl-rl."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+ort = pytest.importorskip("onnxruntime")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def exported(prior_setup, tmp_path_factory):
+    """A NaP far-goal policy trained one iteration on the tests' tiny prior (k = 4, full-sequence sampling, to keep
+    the export short), exported."""
+    from nap_newton.cli.export_controller import main as export_main
+    from nap_newton.cli.train import main as train_main
+
+    tmp = tmp_path_factory.mktemp("deploy")
+    cfg = tmp / "nap.yaml"
+    cfg.write_text(f"base: {ROOT / 'rsl_configs/nap_goal.yaml'}\naction:\n  prior: {prior_setup['prior']}\n"
+                   f"  latent: {prior_setup['latent']}\n  chunk: 4\n  schedule: full_sequence\n"
+                   "runner:\n  num_steps_per_env: 2\n"
+                   "actor:\n  hidden_dims: [32, 32]\ncritic:\n  hidden_dims: [32]\n")  # fmt: skip
+    run = tmp / "run"
+    assert train_main(["--task", "goal", "--config", str(cfg), "--num-envs", "2", "--max-iterations", "1",
+                       "--run-dir", str(run)]) == 0  # fmt: skip
+    out = tmp / "exported"
+    assert export_main(["--task", "goal", "--config", str(cfg), "--checkpoint", str(run), "--out", str(out)]) == 0
+    return {"cfg": cfg, "run": run, "out": out}
+
+
+def test_onnxruntime_gives_the_training_time_layers_actions(exported):
+    """The NaP layer in a real scene (one world, after one chunk, so the history is real) against the exported
+    graphs fed the same observation and history: the same latents and the same PD targets."""
+    from nap_newton.deploy.export import FRAME_DIM
+    from nap_newton.rl import runner as R
+
+    cfg, tcfg = R.load_train_cfg("goal", exported["cfg"])
+    cfg.num_envs = 1
+    vec = R.build_env("goal", cfg, tcfg, "cpu")
+    runner = R.make_runner(vec, cfg, None, "cpu")
+    R.load_checkpoint(runner, exported["run"] / "model_0.pt")
+    policy = R.inference_policy(runner, "cpu")
+    env = vec.unwrapped
+    layer, fe = env.layer, env.frame_env
+    obs = env.observations()
+    with torch.inference_mode():
+        env.step(policy(obs))  # fills the 4-frame history with real frames
+        obs = env.observations()
+        hist = layer.hist
+        frames = torch.cat([hist[k] for k in ("z", "root_pos", "root_rot", "root_lin_vel", "root_ang_vel",
+                                               "dof_pos", "dof_vel")], -1)  # fmt: skip
+        assert frames.shape == (1, 4, FRAME_DIM)
+        layer.begin_chunk(policy(obs), fe)
+        want_z = layer.latents.numpy()
+        want_pd = layer.frame_targets(0, fe).numpy()
+        real = layer.count.clamp(max=4).numpy()
+    chunk = ort.InferenceSession(str(exported["out"] / "chunk.onnx"), providers=["CPUExecutionProvider"])
+    decoder = ort.InferenceSession(str(exported["out"] / "decoder.onnx"), providers=["CPUExecutionProvider"])
+    got_z = chunk.run(None, {"obs": obs["policy"].numpy(), "history": frames.numpy(), "real_frames": real})[0]
+    np.testing.assert_allclose(got_z, want_z, atol=2e-5, rtol=0)
+    got_pd = decoder.run(None, {"proprio": fe.proprioception().numpy(), "z": got_z[:, 0]})[0]
+    np.testing.assert_allclose(got_pd, want_pd, atol=2e-4, rtol=0)  # radians
+    # an episode's first chunk: no real frame (the stale history is ignored; mean tokens stand in)
+    with torch.inference_mode():
+        layer.reset(torch.tensor([0]), fe)
+        layer.begin_chunk(policy(obs), fe)
+    first = chunk.run(
+        None, {"obs": obs["policy"].numpy(), "history": frames.numpy(), "real_frames": np.zeros(1, np.int64)}
+    )[0]
+    np.testing.assert_allclose(first, layer.latents.numpy(), atol=2e-5, rtol=0)
+    assert not np.allclose(first, got_z, atol=1e-3)  # and it is not the chunk the real history gave
+    layout = json.loads((exported["out"] / "controller.json").read_text())
+    assert layout["chunk"] == 4 and layout["history"] == 4 and layout["schedule"] == "full_sequence"
+    assert layout["onnxruntime_max_abs_difference"]["latents"] < 1e-4
+
+
+def test_the_standalone_player_needs_no_rsl_rl(exported):
+    """The player walks the exported controller through a waypoint with rsl-rl made unimportable."""
+    argv = ["--controller", str(exported["out"]), "--seconds", "0.5", "--waypoints", "1,0"]
+    code = ("import sys; sys.modules['rsl_rl'] = None; sys.modules['tensordict'] = None; "
+            f"from nap_newton.deploy.player import main; sys.exit(main({argv!r}))")  # fmt: skip
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "[play] 15 frames in" in r.stdout
