@@ -259,3 +259,26 @@ def test_action_zero_means_reference_pd_only_with_residual_actions(env, residual
         assert residual == bool(applied.abs().max() > 0.5)
     finally:
         fe.task.cfg.residual_actions = old
+
+
+def test_evaluation_keys_carry_their_units(library):
+    """Issue 27: "mpjpe_mm" is millimetres. After every frame the character is put exactly 5 cm to the side of
+    the reference (every body): the global MPJPE is 50.0 mm and the root-relative one 0.0 mm, per clip."""
+    from nap_newton.compose import make_env
+    from nap_newton.eval.track import eval_config, evaluate_clips
+
+    cfg, tcfg = load_train_cfg("track")
+    cfg, tcfg = eval_config(cfg, tcfg, str(library), [0, 1])
+    env = make_env("track", cfg, tcfg, "cpu")
+    fe, step = env.frame_env, env.step
+
+    def step_then_shift(actions):
+        out = step(actions)
+        fe.scene.body_pos[:] = fe.task.reference().body_pos + torch.tensor([0.0, 0.05, 0.0])
+        return out
+
+    env.step = step_then_shift
+    rows = evaluate_clips(env, lambda obs: torch.zeros(2, 69), [0, 1])
+    assert all(r["tracked_frames"] > 0 for r in rows)
+    assert [r["mpjpe_mm"] for r in rows] == pytest.approx([50.0, 50.0], abs=1e-3)
+    assert [r["mpjpe_root_rel_mm"] for r in rows] == pytest.approx([0.0, 0.0], abs=1e-3)
