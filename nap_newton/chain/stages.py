@@ -12,7 +12,6 @@ so every stage is the command a user would type, and a crash in one names itself
 
 from __future__ import annotations
 
-import io
 import json
 import re
 import shutil
@@ -464,6 +463,6 @@ def land(folder: Path, root: Path, checkpoints: str = "checkpoints") -> list[str
                 dst.parent.mkdir(parents=True, exist_ok=True)
                 src = tar.extractfile(m)
                 assert src is not None
-                dst.write_bytes(io.BytesIO(src.read()).getvalue())
+                dst.write_bytes(src.read())
                 written.append(str(p))
     return written

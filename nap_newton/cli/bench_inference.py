@@ -28,7 +28,7 @@ POLICY_HIDDEN = [2048, 1024, 512]  # the paper's NaP / PPO actor (rsl_configs/na
 PROPRIO, TASK_OBS = 358, 5  # proprioception and the far-goal observation (docs/state_layouts.md)
 
 
-def _mlp(dims: list[int], layer_norm: bool):
+def plain_mlp(dims: list[int], layer_norm: bool):
     import torch
 
     layers: list[torch.nn.Module] = []
@@ -85,9 +85,9 @@ def methods(prior_preset: str, device, batch: int):
     obs = torch.randn(batch, PROPRIO + TASK_OBS, device=device)
     proprio = obs[:, :PROPRIO]
     hist = torch.randn(batch, 4, TOKEN_DIM, device=device)
-    nap_policy = _mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, TOKEN_DIM], True).to(device).eval()
-    latent_policy = _mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, LATENT_DIM], True).to(device).eval()
-    raw_policy = _mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, 69], True).to(device).eval()
+    nap_policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, TOKEN_DIM], True).to(device).eval()
+    latent_policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, LATENT_DIM], True).to(device).eval()
+    raw_policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, 69], True).to(device).eval()
     out = []
 
     def nap(k: int, schedule: str):

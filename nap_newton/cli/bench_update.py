@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, positive_int
-from nap_newton.cli.bench_inference import _mlp, device_label, sync
+from nap_newton.cli.bench_inference import device_label, plain_mlp, sync
 from nap_newton.paths import REPO_ROOT
 
 # (name, observation size, action size, hidden layers, LayerNorm, worlds, steps per env, mini-batches, epochs)
@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         for precision in precisions:
             torch.backends.cuda.matmul.allow_tf32 = precision == "tf32"
             torch.backends.cudnn.allow_tf32 = precision == "tf32"
-            actor, critic = _mlp([n_obs, *hidden, n_act], ln).to(dev), _mlp([n_obs, *hidden, 1], ln).to(dev)
+            actor, critic = plain_mlp([n_obs, *hidden, n_act], ln).to(dev), plain_mlp([n_obs, *hidden, 1], ln).to(dev)
             opt = torch.optim.Adam([*actor.parameters(), *critic.parameters()], lr=2e-5)
             times = []
             for r in range(args.repeats + 1):
