@@ -1,30 +1,72 @@
-"""The composition root: a task name and a training config -> the chunked environment, without rsl-rl.
+"""The composition root: where a task name and a YAML become a validated config, an environment, and a policy
+loaded from a checkpoint. Every command builds what it runs here, and only here do tasks, action layers and
+rsl-rl meet (docs/layout.md).
 
-Evaluation, play, rendering and baselines build their environment here; ``rl/`` wraps the result for rsl-rl's
-runner. The objects have one name each: ``frame_env`` (a ``FrameEnv``: scene + task, one frame per step),
-``env`` (a ``ChunkedEnv``: the action layer on top, one MDP step per chunk) and, in ``rl/``, ``vec`` (the
-rsl-rl ``VecEnv``).
+The objects have one name each: ``frame_env`` (a ``FrameEnv``: scene + task, one frame per step), ``env`` (a
+``ChunkedEnv``: the action layer on top, one MDP step per chunk) and ``vec`` (``rl.vecenv.RslRlVecEnv``: the
+env as rsl-rl's runner takes it).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
 
 from nap_newton.actions.registry import get_layer, layer_config
+from nap_newton.config import ConfigError, from_dict, load_yaml, merge, to_dict
 from nap_newton.envs.base import FrameEnv
 from nap_newton.envs.chunked import ChunkedEnv
-from nap_newton.envs.registry import get_task
+from nap_newton.envs.registry import get_task, task_config
+from nap_newton.paths import CONFIG_DIR
+from nap_newton.rl.config import TrainCfg
+from nap_newton.rl.runner import Runner, inference_policy, load_checkpoint, make_runner
+from nap_newton.rl.vecenv import RslRlVecEnv
 
-if TYPE_CHECKING:
-    from nap_newton.rl.config import TrainCfg
+Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
+
+# Set once, elsewhere: the world count at the top level (and --num-envs), the device by --device.
+_SCENE_KEYS_SET_ELSEWHERE = {"num_envs": "the top-level 'num_envs' (or --num-envs)", "device": "--device"}
+
+
+def default_config_path(task: str) -> Path:
+    return CONFIG_DIR / get_task(task).config
+
+
+def load_train_cfg(
+    task: str, path: str | Path | None = None, overlays: list[str | Path] | tuple = ()
+) -> tuple[TrainCfg, Any]:
+    """The task's training config and its validated task config; the action section is validated too. Each of
+    ``overlays`` (YAML, e.g. rsl_configs/eval_goal.yaml: the paper's evaluation distribution) is merged on top,
+    so one evaluation setting serves every method. Errors name the file and key."""
+    path = Path(path) if path else default_config_path(task)
+    data = load_yaml(path)
+    for extra in overlays:
+        data = merge(data, load_yaml(extra))
+    scene = (data.get("env") or {}).get("scene") or {}
+    for key, where in _SCENE_KEYS_SET_ELSEWHERE.items():
+        if key in scene:
+            raise ConfigError(f"{path}: env.scene.{key} is not set here; it comes from {where}")
+    try:
+        cfg = from_dict(TrainCfg, data)
+    except ConfigError as e:
+        names = ", ".join(str(p) for p in (path, *overlays))
+        raise ConfigError(f"{names}: {e}") from e
+    try:
+        tcfg = task_config(task, cfg.task)
+        layer_config(cfg.action)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from e
+    return cfg, tcfg
 
 
 def make_env(task: str, cfg: TrainCfg, task_cfg: Any, device: str) -> ChunkedEnv:
     """``cfg.num_envs`` worlds of ``task`` on ``device`` with the config's action layer (``action.name``); frames
     inside a chunk are discounted with PPO's ``algorithm.gamma`` (envs/chunked.py states how)."""
-    import torch
-
     action_cfg = layer_config(cfg.action)
     # the layer first: its checkpoints (prior, latent model) are read and checked before the scene is built, so
     # a wrong file is named in seconds rather than after a scene build of a minute
@@ -32,3 +74,48 @@ def make_env(task: str, cfg: TrainCfg, task_cfg: Any, device: str) -> ChunkedEnv
     scene_cfg = dataclasses.replace(cfg.env.scene, num_envs=cfg.num_envs, device=device)
     frame_env = FrameEnv(dataclasses.replace(cfg.env, scene=scene_cfg), get_task(task).task_cls, task_cfg)
     return ChunkedEnv(frame_env, layer, gamma=cfg.algorithm.gamma)
+
+
+def build_env(task: str, cfg: TrainCfg, task_cfg: Any, device: str) -> RslRlVecEnv:
+    """The composition root's environment (``compose.make_env``) wrapped for rsl-rl's runner."""
+    return RslRlVecEnv(
+        make_env(task, cfg, task_cfg, device),
+        cfg={"task": task, "train": to_dict(cfg), "task_cfg": to_dict(task_cfg)},
+        normalize_rewards=cfg.reward_normalization,
+    )
+
+
+@dataclass
+class LoadedPolicy:
+    """An environment and the deterministic policy acting in it, with the runner that holds the networks (None
+    for a scripted policy)."""
+
+    vec: RslRlVecEnv
+    policy: Policy
+    runner: Runner | None
+
+    @property
+    def env(self) -> ChunkedEnv:
+        return self.vec.unwrapped
+
+
+def load_policy(
+    task: str,
+    cfg: TrainCfg,
+    task_cfg: Any,
+    device: str,
+    checkpoint: str | Path | None,
+    scripted: Callable[[ChunkedEnv], Policy] | None = None,
+    teacher: bool = False,
+) -> LoadedPolicy:
+    """What every evaluating command runs: the env, then the runner, the checkpoint into it, and its inference
+    policy (``teacher``: a distillation run's teacher). Without a checkpoint, ``scripted(env)`` acts instead
+    (zero, random, reference-PD)."""
+    vec = build_env(task, cfg, task_cfg, device)
+    if checkpoint is None:
+        if scripted is None:
+            raise ValueError("no checkpoint to load and no scripted policy to act instead")
+        return LoadedPolicy(vec, scripted(vec.unwrapped), None)
+    runner = make_runner(vec, cfg, None, device)
+    load_checkpoint(runner, checkpoint)
+    return LoadedPolicy(vec, inference_policy(runner, device, teacher=teacher), runner)

@@ -4,6 +4,7 @@ that rule lives."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -11,6 +12,7 @@ CONFIG_DIR = REPO_ROOT / "rsl_configs"
 TERRAIN_DIR = REPO_ROOT / "terrains"
 RUNS_DIR = REPO_ROOT / "runs"
 RESULTS_DIR = REPO_ROOT / "docs" / "results"
+_CKPT = re.compile(r"model_(\d+)\.pt$")
 
 
 def project_path(path: str | Path) -> Path:
@@ -28,3 +30,23 @@ def file_id(path: str | Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()[:16]
+
+
+def checkpoints(run: str | Path) -> list[Path]:
+    """``run`` as a file, or the ``model_N.pt`` files of a run folder, newest (highest N) first."""
+    p = Path(run)
+    if not p.exists() and not p.is_absolute() and (RUNS_DIR / run).exists():
+        p = RUNS_DIR / run
+    if p.is_file():
+        return [p]
+    if not p.is_dir():
+        raise FileNotFoundError(f"no checkpoint or run directory at '{run}'")
+    found = sorted(((int(m.group(1)), f) for f in p.glob("model_*.pt") if (m := _CKPT.search(f.name))), reverse=True)
+    if not found:
+        raise FileNotFoundError(f"run directory '{p}' holds no model_N.pt checkpoint")
+    return [f for _, f in found]
+
+
+def latest_checkpoint(run: str | Path) -> Path:
+    """``run`` may be a checkpoint file or a run directory (the highest ``model_N.pt`` inside is taken)."""
+    return checkpoints(run)[0]

@@ -23,7 +23,7 @@ def scene4():
 
 def stand_cfg(num_envs: int = 4, **task_overrides):
     """The shipped stand config, shrunk for tests."""
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg
 
     cfg, task_cfg = load_train_cfg("stand")
     cfg.num_envs = num_envs
@@ -59,7 +59,7 @@ def latent_setup(tmp_path_factory):
     """A synthetic two-clip library, a randomly initialised tracker checkpoint as the fixed teacher, and the
     distillation config over them (small model, 8 worlds)."""
     from nap_newton.cli.train import main as train_main
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg
 
     tmp = tmp_path_factory.mktemp("latent")
     lib = synthetic_library(tmp)

@@ -13,14 +13,13 @@ import warp as wp
 from conftest import stand_cfg
 from nap_newton.actions.identity import IdentityCfg, IdentityLayer
 from nap_newton.actions.registry import layer_config
-from nap_newton.compose import make_env
+from nap_newton.compose import load_train_cfg, make_env
 from nap_newton.config import ConfigError
 from nap_newton.envs.base import FOOT_IDS, FrameEnv
 from nap_newton.envs.chunked import ChunkedEnv
 from nap_newton.envs.tasks.stand import StandTask
 from nap_newton.eval.episodes import JerkMeter, jerk, run_episodes
 from nap_newton.eval.policies import zero_policy
-from nap_newton.rl.runner import load_train_cfg
 
 
 def _write(tmp_path, text: str):

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
+from nap_newton.compose import load_train_cfg
 from nap_newton.config import ConfigError, from_dict, load
 from nap_newton.envs.registry import get_task
 from nap_newton.rl.config import TrainCfg
-from nap_newton.rl.runner import load_train_cfg
 
 ROOT = Path(__file__).resolve().parents[1]
 

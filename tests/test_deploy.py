@@ -41,12 +41,13 @@ def exported(prior_setup, tmp_path_factory):
 def test_onnxruntime_gives_the_training_time_layers_actions(exported):
     """The NaP layer in a real scene (one world, after one chunk, so the history is real) against the exported
     graphs fed the same observation and history: the same latents and the same PD targets."""
-    from nap_newton.deploy.export import FRAME_DIM
+    from nap_newton.compose import build_env, load_train_cfg
+    from nap_newton.prior.tokens import FRAME_DIM
     from nap_newton.rl import runner as R
 
-    cfg, tcfg = R.load_train_cfg("goal", exported["cfg"])
+    cfg, tcfg = load_train_cfg("goal", exported["cfg"])
     cfg.num_envs = 1
-    vec = R.build_env("goal", cfg, tcfg, "cpu")
+    vec = build_env("goal", cfg, tcfg, "cpu")
     runner = R.make_runner(vec, cfg, None, "cpu")
     R.load_checkpoint(runner, exported["run"] / "model_0.pt")
     policy = R.inference_policy(runner, "cpu")
@@ -88,7 +89,7 @@ def test_the_standalone_player_needs_no_rsl_rl(exported):
     """The player walks the exported controller through a waypoint with rsl-rl made unimportable."""
     argv = ["--controller", str(exported["out"]), "--seconds", "0.5", "--waypoints", "1,0"]
     code = ("import sys; sys.modules['rsl_rl'] = None; sys.modules['tensordict'] = None; "
-            f"from nap_newton.deploy.player import main; sys.exit(main({argv!r}))")  # fmt: skip
+            f"from nap_newton.cli.play_exported import main; sys.exit(main({argv!r}))")  # fmt: skip
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "[play] 15 frames in" in r.stdout

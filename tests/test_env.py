@@ -11,9 +11,9 @@ from tensordict import TensorDict
 
 from conftest import stand_cfg
 from nap_newton.actions.identity import IdentityCfg, IdentityLayer
+from nap_newton.compose import build_env
 from nap_newton.envs.chunked import ChunkedEnv, chunk_weights
 from nap_newton.humanoid import spec
-from nap_newton.rl.runner import build_env
 
 
 def identity(chunk: int, n: int = 4) -> IdentityLayer:

@@ -45,8 +45,9 @@ def test_ar1_term_skips_pairs_across_resets():
 
 
 def _distill_runner(latent_setup, num_envs=8):
+    from nap_newton.compose import build_env, load_train_cfg
     from nap_newton.rl.distill import load_teacher
-    from nap_newton.rl.runner import build_env, load_train_cfg, make_runner
+    from nap_newton.rl.runner import make_runner
 
     cfg, tcfg = load_train_cfg("distill", latent_setup["distill"])
     cfg.num_envs = num_envs
@@ -93,8 +94,7 @@ def test_latent_layer_targets_are_the_decoder_output_times_the_action_scale(late
     """After a short distillation run the latent layer loads its checkpoint and acts in a real scene (the rule
     z = prior mean + action and the scale by hand: test_prior_math.py)."""
     from nap_newton.cli.train import main as train_main
-    from nap_newton.compose import make_env
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg, make_env
 
     run = latent_setup["tmp"] / "distilled"
     args = ["--task", "distill", "--config", str(latent_setup["distill"]), "--num-envs", "4", "--max-iterations", "2"]
@@ -114,7 +114,7 @@ def test_latent_layer_targets_are_the_decoder_output_times_the_action_scale(late
 
 def test_save_load_resume_give_identical_outputs(latent_setup, tmp_path):
     from nap_newton.cli.train import main as train_main
-    from nap_newton.rl.checkpoints import latest_checkpoint
+    from nap_newton.paths import latest_checkpoint
     from nap_newton.rl.runner import load_checkpoint
 
     run = tmp_path / "run"

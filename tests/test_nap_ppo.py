@@ -101,8 +101,8 @@ def test_layernorm_mlp_layout():
 
 
 def test_bound_keys_need_bound_ppo(tmp_path):
+    from nap_newton.compose import load_train_cfg
     from nap_newton.config import ConfigError
-    from nap_newton.rl.runner import load_train_cfg
 
     path = tmp_path / "bad.yaml"
     path.write_text("base: " + str(load_train_cfg.__globals__["CONFIG_DIR"] / "stand.yaml") + "\n"
@@ -112,7 +112,8 @@ def test_bound_keys_need_bound_ppo(tmp_path):
 
 
 def test_paper_ppo_settings_are_the_nap_defaults():
-    from nap_newton.rl.runner import algorithm_dict, load_train_cfg
+    from nap_newton.compose import load_train_cfg
+    from nap_newton.rl.runner import algorithm_dict
 
     cfg, _ = load_train_cfg("goal")
     cfg.num_envs = 4096
@@ -148,7 +149,7 @@ def test_return_normalizer_divides_by_the_std_of_every_return_seen():
 
 def test_reward_normalization_trains_and_its_statistics_resume(tmp_path):
     from nap_newton.cli.train import main as train_main
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg
 
     root = load_train_cfg.__globals__["CONFIG_DIR"]
     cfg = tmp_path / "s.yaml"

@@ -236,7 +236,7 @@ def test_two_iterations_of_nap_training_then_evaluation(prior_setup, tmp_path, t
 
     from nap_newton.cli.play import main as play_main
     from nap_newton.cli.train import main as train_main
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg
 
     root = load_train_cfg.__globals__["CONFIG_DIR"]
     cfg = tmp_path / "nap.yaml"
@@ -279,7 +279,7 @@ def test_baselines_train_two_iterations_and_evaluate_on_the_paper_distribution(p
 
     from nap_newton.cli.play import main as play_main
     from nap_newton.cli.train import main as train_main
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg
 
     root = load_train_cfg.__globals__["CONFIG_DIR"]
     cfg = tmp_path / "b.yaml"
@@ -303,7 +303,7 @@ def test_baselines_train_two_iterations_and_evaluate_on_the_paper_distribution(p
 
 
 def test_overlay_sets_the_paper_goal_distribution():
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg
 
     root = load_train_cfg.__globals__["CONFIG_DIR"]
     _, tcfg = load_train_cfg("goal", root / "raw_goal.yaml", [root / "eval_goal.yaml"])
@@ -367,7 +367,7 @@ def test_nap_inputs_are_refused_by_name_before_the_scene_is_built(
 ):
     """Issue 28.3: every wrong NaP input names its file and what does not match, before any scene exists."""
     import nap_newton.compose as compose
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg
 
     def no_scene(*a, **k):
         raise AssertionError("the scene was built before the NaP inputs were checked")
@@ -401,9 +401,8 @@ def test_a_nap_policy_is_refused_with_another_chunk_or_prior(prior_setup, tmp_pa
 
     from nap_newton.cli.play import main as play_main
     from nap_newton.cli.train import main as train_main
-    from nap_newton.paths import file_id
-    from nap_newton.rl.checkpoints import latest_checkpoint
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg
+    from nap_newton.paths import file_id, latest_checkpoint
 
     root = load_train_cfg.__globals__["CONFIG_DIR"]
     prior = latest_checkpoint(prior_setup["prior"])
@@ -441,7 +440,7 @@ def test_a_nap_policy_is_refused_with_another_chunk_or_prior(prior_setup, tmp_pa
 def test_velocity_targets_change_within_a_training_episode_and_stay_for_evaluation():
     """Issue 27.3: with change_every_s [0.1, 0.1] (3 frames at 30 Hz) every world draws a new speed and direction
     at frames 3, 6, ... of a real episode; the evaluation overlay keeps one target for all 200 frames."""
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg
 
     cfg, tcfg = load_train_cfg("velocity")
     assert tcfg.change_every_s == (2.0, 4.0)  # training: time-varying targets
@@ -478,7 +477,7 @@ def test_the_guidance_sweep_keeps_the_best_setting(prior_setup, tmp_path):
     import json
 
     from nap_newton.cli.sweep_guidance import main as sweep_main
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg
 
     root = load_train_cfg.__globals__["CONFIG_DIR"]
     cfg = tmp_path / "guidance.yaml"

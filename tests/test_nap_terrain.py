@@ -75,7 +75,7 @@ def test_two_iterations_of_terrain_nap_then_evaluation(prior_setup, tmp_path):
 
     from nap_newton.cli.play import main as play_main
     from nap_newton.cli.train import main as train_main
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg
 
     root = load_train_cfg.__globals__["CONFIG_DIR"]
     cfg = tmp_path / "nap.yaml"

@@ -161,8 +161,7 @@ def test_collect_then_train_and_resume(prior_setup, tmp_path):
 
 
 def _nap_env(prior_setup, **action):
-    from nap_newton.compose import make_env
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg, make_env
 
     cfg, tcfg = load_train_cfg("stand")
     cfg.num_envs = 3
@@ -294,9 +293,9 @@ def test_eval_prior_writes_all_three_parts(prior_setup, tmp_path):
 def test_guidance_moves_the_chunk_toward_a_lower_cost(prior_setup):
     """Cost-guided DDIM with scale 0 is the plain full-sequence sampler; with a positive scale the clean chunk
     ends closer to a target (here: the normalised root-position features at +1)."""
+    from nap_newton.paths import latest_checkpoint
     from nap_newton.prior.guidance import guided_chunk
     from nap_newton.prior.load import load_prior
-    from nap_newton.rl.checkpoints import latest_checkpoint
 
     model, _ = load_prior(latest_checkpoint(prior_setup["prior"]))
     g = torch.Generator().manual_seed(0)
@@ -317,7 +316,7 @@ def test_guidance_baseline_evaluates_with_the_zero_policy(prior_setup, tmp_path)
     import json
 
     from nap_newton.cli.play import main as play_main
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg
 
     root = load_train_cfg.__globals__["CONFIG_DIR"]
     cfg = tmp_path / "g.yaml"
@@ -356,9 +355,8 @@ def test_guidance_layer_lowers_the_task_cost_of_its_forecast(prior_setup, task):
     """The guidance baseline on far goal (pelvis) and hand reaching (the hand, through FK from the forecast's
     6-D rotations): from the same history and noise, a positive scale forecasts a motion the task scores lower
     than the unguided prior's; the layer takes no policy action."""
-    from nap_newton.compose import make_env
+    from nap_newton.compose import load_train_cfg, make_env
     from nap_newton.envs.base import PredictedMotion
-    from nap_newton.rl.runner import load_train_cfg
 
     root = load_train_cfg.__globals__["CONFIG_DIR"]
     costs = []

@@ -18,9 +18,10 @@ import torch
 
 from conftest import stand_cfg
 from nap_newton.cli.train import main as train_main
+from nap_newton.compose import build_env
 from nap_newton.eval.policies import random_policy
 from nap_newton.rl.checkpoints import CheckpointError, UnreadableCheckpoint, latest_checkpoint
-from nap_newton.rl.runner import build_env, load_checkpoint, make_runner
+from nap_newton.rl.runner import load_checkpoint, make_runner
 
 ROOT = Path(__file__).resolve().parents[1]
 ARGS = ["--task", "stand", "--num-envs", "2"]

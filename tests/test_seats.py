@@ -80,8 +80,8 @@ def test_a_tracking_world_sits_on_its_clips_seat(tmp_path):
     Without the seat the same world falls (by then more than 5 cm lower)."""
     import torch
 
+    from nap_newton.compose import build_env, load_train_cfg
     from nap_newton.motion.library import MotionLibrary, save_library
-    from nap_newton.rl.runner import build_env, load_train_cfg
 
     save_library([_seated_clip(feet_up=0.1)], tmp_path / "lib.npz")
     lib = MotionLibrary(tmp_path / "lib.npz")

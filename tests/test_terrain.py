@@ -208,7 +208,7 @@ def test_generate_script_writes_mesh_heightfield_and_preview(tmp_path):
 def test_stand_on_terrain_env_spawns_on_tiles():
     """A task without terrain code runs on a terrain: worlds spawn on their tiles' platforms."""
     from conftest import stand_cfg
-    from nap_newton.rl.runner import build_env
+    from nap_newton.compose import build_env
 
     cfg, tcfg = stand_cfg(num_envs=2, push_velocity=0.0, height_map=True)
     cfg.env.terrain = "terrains/nap_uneven.yaml"

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from conftest import synthetic_library
-from nap_newton.rl.runner import build_env, load_train_cfg
+from nap_newton.compose import build_env, load_train_cfg
 
 
 @pytest.fixture(scope="module")
@@ -265,10 +265,11 @@ def test_evaluation_keys_carry_their_units(library):
     """Issue 27: "mpjpe_mm" is millimetres. After every frame the character is put exactly 5 cm to the side of
     the reference (every body): the global MPJPE is 50.0 mm and the root-relative one 0.0 mm, per clip."""
     from nap_newton.compose import make_env
-    from nap_newton.eval.track import eval_config, evaluate_clips
+    from nap_newton.envs.clips import one_world_per_clip
+    from nap_newton.eval.track import evaluate_clips
 
     cfg, tcfg = load_train_cfg("track")
-    cfg, tcfg = eval_config(cfg, tcfg, str(library), [0, 1])
+    cfg, tcfg = one_world_per_clip(cfg, tcfg, str(library), [0, 1])
     env = make_env("track", cfg, tcfg, "cpu")
     fe, step = env.frame_env, env.step
 

@@ -8,8 +8,9 @@ import torch
 
 from conftest import stand_cfg
 from nap_newton.cli.train import main as train_main
-from nap_newton.rl.checkpoints import latest_checkpoint
-from nap_newton.rl.runner import build_env, load_checkpoint, make_runner, train
+from nap_newton.compose import build_env
+from nap_newton.paths import latest_checkpoint
+from nap_newton.rl.runner import load_checkpoint, make_runner, train
 
 
 def test_train_two_iterations_checkpoint_reloads_and_acts_identically(tmp_path):

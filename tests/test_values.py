@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import torch
 
-from nap_newton.actions.base import scale_actions
 from nap_newton.eval.episodes import jerk
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import compact_state, proprioception
+from nap_newton.humanoid.pd import scale_actions
 
 C3, S3 = math.cos(0.3), math.sin(0.3)
 C5, S5 = math.cos(0.5), math.sin(0.5)
@@ -184,7 +184,7 @@ def test_stand_reward_terms_computed_by_hand():
     height 0.3 exp(-1) = 0.1103638, still 0.2 exp(-2 * 0.25) = 0.1213061, calm 0.1 exp(-0.002 * 69 * 0.25)
     = 0.0966088, alive 0.1."""
     from conftest import stand_cfg
-    from nap_newton.rl.runner import build_env
+    from nap_newton.compose import build_env
 
     cfg, tcfg = stand_cfg(num_envs=2, push_velocity=0.0)
     fe = build_env("stand", cfg, tcfg, "cpu").unwrapped.frame_env
@@ -206,7 +206,7 @@ def test_push_changes_the_root_velocity_at_the_scheduled_frame():
     velocities differ by the push (each axis within +-0.5 m/s, not zero), and world 0's next push is 2-4 s
     (60-120 frames) ahead."""
     from conftest import stand_cfg
-    from nap_newton.rl.runner import build_env
+    from nap_newton.compose import build_env
 
     cfg, tcfg = stand_cfg(num_envs=2, pose_noise=0.0, tilt_noise=0.0)
     fe = build_env("stand", cfg, tcfg, "cpu").unwrapped.frame_env

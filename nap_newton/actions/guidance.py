@@ -22,14 +22,11 @@ from nap_newton.geometry.rotations import matrix_from_6d, quat_conj, quat_rotate
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import canonical_frame
 from nap_newton.prior.guidance import best_of, guided_chunk
-from nap_newton.prior.tokens import TOKEN_DIM
+from nap_newton.prior.tokens import GROUPS, TOKEN_DIM
 
-# tokens: z (32), then the compact state (docs/state_layouts.md): root position, root 6-D rotation, root linear
-# velocity, ..., the 23 joints' 6-D rotations
-ROOT_POS = slice(32, 35)
-ROOT_ROT6D = slice(35, 41)
-ROOT_LIN_VEL = slice(41, 44)
-JOINT_ROT6D = slice(47, 185)
+# the token groups guidance reads (prior/tokens.py GROUPS, docs/state_layouts.md)
+ROOT_POS, ROOT_ROT6D, ROOT_LIN_VEL, JOINT_ROT6D = (GROUPS[k] for k in ("root_pos", "root_rot6d", "root_lin_vel",
+                                                                     "joint_rot6d"))  # fmt: skip
 
 
 @dataclass

@@ -6,9 +6,10 @@ from dataclasses import dataclass
 
 import torch
 
-from nap_newton.actions.base import ActionCfg, scale_actions
+from nap_newton.actions.base import ActionCfg
 from nap_newton.envs.base import FrameEnv
 from nap_newton.humanoid import spec
+from nap_newton.humanoid.pd import scale_actions
 
 
 @dataclass

@@ -8,9 +8,10 @@ from dataclasses import dataclass
 
 import torch
 
-from nap_newton.actions.base import ActionCfg, scale_actions
+from nap_newton.actions.base import ActionCfg
 from nap_newton.config import ranged
 from nap_newton.envs.base import FrameEnv
+from nap_newton.humanoid.pd import scale_actions
 from nap_newton.paths import file_id, project_path
 from nap_newton.prior.latent import load_latent_model, reparameterize
 
@@ -31,7 +32,7 @@ class LatentLayer:
     def __init__(self, cfg: LatentLayerCfg, num_envs: int, device: torch.device | str) -> None:
         if not cfg.checkpoint:
             raise ValueError("action.checkpoint: the latent layer needs a distillation checkpoint")
-        from nap_newton.rl.checkpoints import latest_checkpoint  # a run folder or a file, like every checkpoint
+        from nap_newton.paths import latest_checkpoint  # a run folder or a file, like every checkpoint
 
         self.cfg = cfg
         self.chunk = cfg.chunk

@@ -16,15 +16,16 @@ from dataclasses import dataclass
 
 import torch
 
-from nap_newton.actions.base import ActionCfg, scale_actions
+from nap_newton.actions.base import ActionCfg
 from nap_newton.config import one_of, ranged
 from nap_newton.envs.base import FrameEnv
 from nap_newton.humanoid.features import COMPACT_STATE_DIM
+from nap_newton.humanoid.pd import scale_actions
 from nap_newton.paths import file_id, project_path
 from nap_newton.prior.diffusion import sample_chunk
 from nap_newton.prior.latent import load_latent_model
 from nap_newton.prior.load import load_prior
-from nap_newton.prior.tokens import LATENT_DIM, STATE, TOKEN_DIM, RawFrames, Z, tokens
+from nap_newton.prior.tokens import FRAME_FIELDS, LATENT_DIM, STATE, TOKEN_DIM, Z, record_tokens, state_record
 
 
 @dataclass
@@ -41,7 +42,7 @@ class NapLayerCfg(ActionCfg):
 
 class NapLayer:
     def __init__(self, cfg: NapLayerCfg, num_envs: int, device: torch.device | str) -> None:
-        from nap_newton.rl.checkpoints import latest_checkpoint  # a run folder or a file, like every checkpoint
+        from nap_newton.paths import latest_checkpoint  # a run folder or a file, like every checkpoint
 
         for key in ("prior", "latent"):
             if not getattr(cfg, key):
@@ -70,15 +71,7 @@ class NapLayer:
             )
         self.action_dim = LATENT_DIM if cfg.noise == "latent_only" else TOKEN_DIM
         n, h = num_envs, cfg.history
-        self.hist = {
-            "z": torch.zeros(n, h, LATENT_DIM, device=device),
-            "root_pos": torch.zeros(n, h, 3, device=device),
-            "root_rot": torch.zeros(n, h, 4, device=device),
-            "root_lin_vel": torch.zeros(n, h, 3, device=device),
-            "root_ang_vel": torch.zeros(n, h, 3, device=device),
-            "dof_pos": torch.zeros(n, h, 69, device=device),
-            "dof_vel": torch.zeros(n, h, 69, device=device),
-        }
+        self.hist = {k: torch.zeros(n, h, width, device=device) for k, width in FRAME_FIELDS.items()}
         self.hist["root_rot"][..., 3] = 1.0
         self.count = torch.zeros(n, dtype=torch.long, device=device)  # real frames in the history (<= h)
         self.latents = torch.zeros(n, cfg.chunk, LATENT_DIM, device=device)
@@ -108,7 +101,7 @@ class NapLayer:
             mean = torch.zeros(len(ids), h - length, TOKEN_DIM, device=self.device)  # the dataset's mean token
             real = mean[:, :0]
             if length:  # canonical to the first real frame (the window's first token in training)
-                real = self.stats.normalise(tokens(past["z"], RawFrames(*(past[f] for f in list(past)[1:]))))
+                real = self.stats.normalise(record_tokens(past))
             x = self.sample(ids, torch.cat((mean, real), 1), noise[ids], past, env)
             out = self.stats.denormalise(x)
             lat[ids], pred[ids] = out[..., Z], out
@@ -134,16 +127,7 @@ class NapLayer:
     @torch.no_grad()
     def observe_frame(self, env: FrameEnv, alive: torch.Tensor) -> None:
         """The frame just simulated becomes the newest history token (z executed, state after it)."""
-        s = env.scene
-        new = {
-            "z": self.latents[:, self._frame],
-            "root_pos": s.root_pos,
-            "root_rot": s.root_rot,
-            "root_lin_vel": s.root_lin_vel,
-            "root_ang_vel": s.root_ang_vel,
-            "dof_pos": s.dof_pos,
-            "dof_vel": s.dof_vel,
-        }
+        new = {"z": self.latents[:, self._frame], **state_record(env.scene)}
         live = alive[:, None, None]
         for key, v in self.hist.items():
             shifted = torch.cat((v[:, 1:], new[key][:, None].to(v)), dim=1)

@@ -28,7 +28,7 @@ import yaml
 
 from nap_newton.chain.config import ChainCfg, StageCfg
 from nap_newton.config import load_yaml, merge
-from nap_newton.paths import file_id
+from nap_newton.paths import file_id, latest_checkpoint
 
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 # what the committed train.log keeps of a stage's output (rsl-rl prints ~40 lines per iteration)
@@ -256,9 +256,8 @@ class Chain:
         self.call(cmd, log)
 
     def export(self, name: str, run_dir: Path) -> None:
-        from nap_newton.rl import checkpoints as C
 
-        src = C.latest_checkpoint(run_dir)
+        src = latest_checkpoint(run_dir)
         _export(src, self.model(name))
         print(f"[chain] {name}: {self.rel(self.model(name))} ({self.model(name).stat().st_size / 1e6:.1f} MB) "
               f"from {src.name}", flush=True)  # fmt: skip
@@ -380,9 +379,8 @@ class _Watcher:
         last = None
         while not self.done.wait(self.chain.cfg.export_every_s):
             try:
-                from nap_newton.rl import checkpoints as C
 
-                src = C.latest_checkpoint(self.run_dir)
+                src = latest_checkpoint(self.run_dir)
                 if src == last:
                     continue
                 tmp = self.run_dir.parent / "safety" / "model.pt"

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, nonneg_float
+from nap_newton.paths import latest_checkpoint
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -25,12 +26,34 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+def _collect(args: argparse.Namespace, collect_cfg) -> dict:
+    """The distillation config's tracking task over every usable clip of the library, one world each with
+    absolute actions, driven by the latent model's encoder and decoder (data/collect.py)."""
+    from nap_newton.compose import load_train_cfg, make_env
+    from nap_newton.data.collect import collect
+    from nap_newton.envs.clips import one_world_per_clip
+    from nap_newton.motion.library import MotionLibrary
+    from nap_newton.motion.quality import usable_clips
+    from nap_newton.prior.latent import load_latent_model
+
+    cfg, task_cfg = load_train_cfg("distill", args.config)
+    ckpt = latest_checkpoint(args.latent)
+    library = args.library or task_cfg.motion_library
+    lib = MotionLibrary(library)
+    clips, flagged = usable_clips(lib, task_cfg.exclude_flags)
+    model = load_latent_model(ckpt, args.device)
+    cfg, tcfg = one_world_per_clip(cfg, task_cfg, str(library), clips, residual_actions=False)
+    env = make_env("distill", cfg, tcfg, args.device)
+    header = {"latent": str(ckpt), "library": str(library),
+              "left_out": {Path(lib.sources[c]).stem: why for c, why in flagged.items()}}  # fmt: skip
+    return collect(env, model, clips, Path(args.out), collect_cfg, header)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from nap_newton.config import ConfigError
-    from nap_newton.data.collect import CollectCfg, PassCfg, collect
+    from nap_newton.data.collect import CollectCfg, PassCfg
     from nap_newton.rl import checkpoints as C
-    from nap_newton.rl.runner import load_train_cfg
 
     known = {
         "clean": PassCfg("clean"),
@@ -46,17 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         print("error: give at least one pass and a --val-fraction below 1", file=sys.stderr)
         return 2
     try:
-        cfg, task_cfg = load_train_cfg("distill", args.config)
-        ckpt = C.latest_checkpoint(args.latent)
-        summary = collect(
-            ckpt,
-            args.library or task_cfg.motion_library,
-            Path(args.out),
-            cfg,
-            task_cfg,
-            CollectCfg(passes=passes, val_fraction=args.val_fraction),
-            args.device,
-        )
+        summary = _collect(args, CollectCfg(passes=passes, val_fraction=args.val_fraction))
     except (ConfigError, FileNotFoundError, ValueError, C.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, nonneg_float, positive_float, positive_int, writable_file
+from nap_newton.paths import latest_checkpoint
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -38,10 +39,10 @@ def prior_rollouts(ckpt: Path, device: str, episodes: int, num_envs: int, second
     """(b): z ~ p(z | s) every frame, decoded from the live state, from `stand`'s initial poses (no pushes)."""
     import dataclasses
 
-    from nap_newton.compose import make_env
+    from nap_newton.compose import load_train_cfg, make_env
     from nap_newton.eval.episodes import run_episodes
     from nap_newton.eval.policies import zero_policy
-    from nap_newton.rl.runner import load_train_cfg, seed_everything
+    from nap_newton.rl.runner import seed_everything
 
     cfg, tcfg = load_train_cfg("stand")
     cfg.num_envs = num_envs
@@ -66,13 +67,11 @@ def kl_per_dimension(ckpt: Path, cfg, task_cfg, device: str, steps: int = 60) ->
     averaged over every visited state."""
     import torch
 
-    from nap_newton.rl import runner as R
+    from nap_newton.compose import load_policy
     from nap_newton.rl.distill import kl_per_dimension as kl_dims
 
-    vec = R.build_env("distill", cfg, task_cfg, device)
-    runner = R.make_runner(vec, cfg, None, device)
-    R.load_checkpoint(runner, ckpt)
-    student = runner.alg.student
+    loaded = load_policy("distill", cfg, task_cfg, device, ckpt)
+    vec, student = loaded.vec, loaded.runner.alg.student
     student.eval()
     obs = vec.get_observations()
     total = None
@@ -87,18 +86,18 @@ def kl_per_dimension(ckpt: Path, cfg, task_cfg, device: str, steps: int = 60) ->
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from nap_newton.cli.eval_track import _evaluate
+    from nap_newton.compose import load_train_cfg
     from nap_newton.config import ConfigError
     from nap_newton.eval.results import json_safe, write_json
     from nap_newton.rl import checkpoints as C
     from nap_newton.rl import ledger as L
-    from nap_newton.rl import runner as R
 
     t0 = time.monotonic()
     try:
-        cfg, task_cfg = R.load_train_cfg("distill", args.config)
+        cfg, task_cfg = load_train_cfg("distill", args.config)
         if cfg.distill is None:
             raise ValueError(f"{args.config}: not a distillation config (no distill: section)")
-        ckpt = C.latest_checkpoint(args.checkpoint)
+        ckpt = latest_checkpoint(args.checkpoint)
         if "student_state_dict" not in C.read(ckpt):
             raise C.CheckpointError(f"{ckpt} is not a distillation checkpoint (no student network)")
     except (ConfigError, FileNotFoundError, ValueError, C.CheckpointError) as e:
@@ -113,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         track = {"student": _evaluate(library, cfg, task_cfg, ckpt, args.device, False, task="distill")}
         if not args.skip_teacher:
-            cfg, task_cfg = R.load_train_cfg("distill", args.config)
+            cfg, task_cfg = load_train_cfg("distill", args.config)
             track["teacher"] = _evaluate(library, cfg, task_cfg, ckpt, args.device, False, teacher=True, task="distill")
         result["tracking"] = track
         if args.files:
@@ -125,13 +124,13 @@ def main(argv: list[str] | None = None) -> int:
             with tempfile.TemporaryDirectory() as tmp:
                 held = Path(tmp) / "held_out.npz"
                 save_library([load_motion(f) for f in args.files], held)
-                cfg, task_cfg = R.load_train_cfg("distill", args.config)
+                cfg, task_cfg = load_train_cfg("distill", args.config)
                 result["held_out"] = {
                     "student": _evaluate(str(held), cfg, task_cfg, ckpt, args.device, True, task="distill")
                 }
         n = args.num_envs or min(args.episodes, 1024)
         result["prior_rollouts"] = prior_rollouts(ckpt, args.device, args.episodes, n, args.seconds)
-        cfg, task_cfg = R.load_train_cfg("distill", args.config)
+        cfg, task_cfg = load_train_cfg("distill", args.config)
         cfg.num_envs = min(cfg.num_envs, 64)
         kl = kl_per_dimension(ckpt, cfg, task_cfg, args.device)
         result["kl_per_dim"] = kl

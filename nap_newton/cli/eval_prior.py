@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, positive_float, positive_int, world_counts, writable_file
+from nap_newton.paths import latest_checkpoint
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -45,8 +46,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def _env(args, ckpt: Path, num_envs: int, seconds: float):
     """Flat ground, standing starts without pushes, the NaP layer over the prior and decoder."""
-    from nap_newton.compose import make_env
-    from nap_newton.rl.runner import load_train_cfg
+    from nap_newton.compose import load_train_cfg, make_env
 
     cfg, tcfg = load_train_cfg("stand")
     cfg.num_envs = num_envs
@@ -66,7 +66,6 @@ def main(argv: list[str] | None = None) -> int:
     from nap_newton.eval.results import write_json
     from nap_newton.prior.dataset import LatentDataset
     from nap_newton.prior.load import load_prior
-    from nap_newton.rl import checkpoints as C
     from nap_newton.rl.ledger import device_label
 
     parts = set(args.parts.split(","))
@@ -74,9 +73,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --parts takes a, b and c, got {args.parts!r}", file=sys.stderr)
         return 2
     try:
-        ckpt = C.latest_checkpoint(args.checkpoint)
+        ckpt = latest_checkpoint(args.checkpoint)
         model, stats = load_prior(ckpt, args.device)
-        C.latest_checkpoint(args.latent)
+        latest_checkpoint(args.latent)
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

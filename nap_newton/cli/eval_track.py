@@ -10,6 +10,7 @@ import tempfile
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, writable_file
+from nap_newton.paths import latest_checkpoint
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -45,39 +46,34 @@ def _evaluate(
 ) -> dict:
     """Every usable clip of ``library`` from its start, one world each. ``ckpt`` None: the reference-PD baseline;
     a distillation checkpoint: its student (z = encoder mean), or with ``teacher`` the teacher it holds."""
+    from nap_newton.compose import load_policy
+    from nap_newton.envs.clips import one_world_per_clip
     from nap_newton.eval.policies import reference_pd_policy
-    from nap_newton.eval.track import eval_config, evaluate_clips, summarise
+    from nap_newton.eval.track import evaluate_clips, summarise
     from nap_newton.motion.library import MotionLibrary
     from nap_newton.motion.quality import usable_clips
-    from nap_newton.rl import runner as R
 
     lib = MotionLibrary(library)
     clips, flagged = usable_clips(lib, [] if include_flagged else task_cfg.exclude_flags)
     left_out = [{"clip": Path(lib.sources[c]).stem, "why": why} for c, why in flagged.items()]
-    cfg, tcfg = eval_config(cfg, task_cfg, library, clips)
-    vec = R.build_env(task, cfg, tcfg, device)
-    if ckpt is None:
-        policy = reference_pd_policy(vec.unwrapped)
-    else:
-        runner = R.make_runner(vec, cfg, None, device)
-        R.load_checkpoint(runner, ckpt)
-        policy = R.inference_policy(runner, device, teacher=teacher)
-    rows = evaluate_clips(vec.unwrapped, policy, clips, record)
+    cfg, tcfg = one_world_per_clip(cfg, task_cfg, library, clips)
+    loaded = load_policy(task, cfg, tcfg, device, ckpt, scripted=reference_pd_policy, teacher=teacher)
+    rows = evaluate_clips(loaded.env, loaded.policy, clips, record)
     return {"library": str(library), **summarise(rows), "left_out": left_out, "per_clip": rows}
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from nap_newton.compose import load_train_cfg
     from nap_newton.config import ConfigError
     from nap_newton.rl import checkpoints as C
     from nap_newton.rl import ledger as L
-    from nap_newton.rl import runner as R
 
     try:
-        cfg, task_cfg = R.load_train_cfg("track", args.config)
+        cfg, task_cfg = load_train_cfg("track", args.config)
         if (args.checkpoint is None) == (args.baseline is None):
             raise ValueError("give either --checkpoint or --baseline")
-        ckpt = C.latest_checkpoint(args.checkpoint) if args.checkpoint else None
+        ckpt = latest_checkpoint(args.checkpoint) if args.checkpoint else None
     except (ConfigError, FileNotFoundError, ValueError, C.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -104,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
             with tempfile.TemporaryDirectory() as tmp:
                 held = Path(tmp) / "held_out.npz"
                 save_library([load_motion(f) for f in args.files], held)
-                cfg, task_cfg = R.load_train_cfg("track", args.config)
+                cfg, task_cfg = load_train_cfg("track", args.config)
                 result["held_out"] = _evaluate(
                     str(held),
                     cfg,

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from nap_newton.cli.args import writable_file
+from nap_newton.paths import latest_checkpoint
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -24,7 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     from nap_newton.rl import checkpoints as C
 
     try:
-        src = C.latest_checkpoint(args.checkpoint)
+        src = latest_checkpoint(args.checkpoint)
         dst = export_compact_prior(src, args.out) if is_prior_checkpoint(src) else C.export_compact(src, args.out)
     except (FileNotFoundError, ValueError, C.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)

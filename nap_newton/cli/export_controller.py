@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from nap_newton.cli.args import positive_int
+from nap_newton.paths import latest_checkpoint
 
 OBS_LAYOUTS = {
     "goal": "proprioception (358, docs/state_layouts.md), then the pelvis goal minus the pelvis in the heading "
@@ -36,23 +37,22 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from nap_newton.compose import load_policy, load_train_cfg
     from nap_newton.config import ConfigError
     from nap_newton.deploy.export import ChunkDecision, DecoderStep, export_controller
     from nap_newton.paths import file_id
     from nap_newton.rl import checkpoints as C
     from nap_newton.rl import ledger as L
-    from nap_newton.rl import runner as R
 
     try:
-        cfg, task_cfg = R.load_train_cfg(args.task, args.config)
+        cfg, task_cfg = load_train_cfg(args.task, args.config)
         if cfg.action.get("name") != "nap":
             raise ConfigError(f"action.name is {cfg.action.get('name')!r}: only NaP controllers are exported")
-        ckpt = C.latest_checkpoint(args.checkpoint)
+        ckpt = latest_checkpoint(args.checkpoint)
         cfg.num_envs = 1
-        vec = R.build_env(args.task, cfg, task_cfg, "cpu")
-        runner = R.make_runner(vec, cfg, None, "cpu")
-        R.load_checkpoint(runner, ckpt)
-        policy = runner.alg.get_policy().as_onnx()
+        loaded = load_policy(args.task, cfg, task_cfg, "cpu", ckpt)
+        vec = loaded.vec
+        policy = loaded.runner.alg.get_policy().as_onnx()
     except (ConfigError, FileNotFoundError, ValueError, NotImplementedError, C.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -86,8 +86,8 @@ def check(chunk, decoder, paths, obs_dim: int, history: int, batch: int) -> dict
     import onnxruntime as ort
     import torch
 
-    from nap_newton.deploy.export import FRAME_DIM
     from nap_newton.humanoid.features import PROPRIO_DIM
+    from nap_newton.prior.tokens import FRAME_DIM
 
     g = torch.Generator().manual_seed(0)
     obs = torch.randn(batch, obs_dim, generator=g)

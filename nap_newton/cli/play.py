@@ -11,6 +11,7 @@ import sys
 from nap_newton.cli.args import device_arg, positive_float, positive_int, world_counts, writable_file
 from nap_newton.config import ConfigError
 from nap_newton.envs.registry import TASKS
+from nap_newton.paths import latest_checkpoint
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -54,6 +55,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from nap_newton.compose import load_policy, load_train_cfg
     from nap_newton.eval.commands import VelocityCommander, WaypointCommander, parse_points, parse_velocities
     from nap_newton.eval.episodes import loop_frames_per_s, run_episodes
     from nap_newton.eval.policies import SCRIPTED
@@ -63,8 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     from nap_newton.rl import runner as R
 
     try:
-        cfg, task_cfg = R.load_train_cfg(args.task, args.config, args.overlay)
-        ckpt = C.latest_checkpoint(args.checkpoint) if args.checkpoint else None
+        cfg, task_cfg = load_train_cfg(args.task, args.config, args.overlay)
+        ckpt = latest_checkpoint(args.checkpoint) if args.checkpoint else None
     except (ConfigError, FileNotFoundError, C.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -74,12 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     def build(num_envs: int):
         """The env at ``num_envs`` worlds and the policy acting in it (the checkpoint's, or a scripted one)."""
         cfg.num_envs = num_envs
-        vec = R.build_env(args.task, cfg, task_cfg, args.device)
-        if ckpt is None:
-            return vec.unwrapped, SCRIPTED[args.policy](vec.unwrapped)
-        runner = R.make_runner(vec, cfg, None, args.device)
-        R.load_checkpoint(runner, ckpt)
-        return vec.unwrapped, R.inference_policy(runner, args.device)
+        loaded = load_policy(args.task, cfg, task_cfg, args.device, ckpt, scripted=SCRIPTED[args.policy])
+        return loaded.env, loaded.policy
 
     try:
         env, policy = build(cfg.num_envs)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import nap_newton.render  # noqa: F401  (chooses the GL backend before mujoco is imported)
 from nap_newton.cli.args import positive_float, positive_int
+from nap_newton.paths import latest_checkpoint
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -58,21 +59,18 @@ def _rollout_trajectory(
 ):
     import torch
 
+    from nap_newton.compose import load_policy, load_train_cfg
     from nap_newton.render.record import TrajectoryRecorder
-    from nap_newton.rl import checkpoints as C
     from nap_newton.rl import runner as R
 
-    cfg, task_cfg = R.load_train_cfg(task)
+    cfg, task_cfg = load_train_cfg(task)
     cfg.num_envs = 1
     if terrain:
         cfg.env.terrain, cfg.env.terrain_seed = terrain, terrain_seed
     R.seed_everything(seed)
-    vec = R.build_env(task, cfg, task_cfg, "cpu")
-    runner = R.make_runner(vec, cfg, None, "cpu")
-    ckpt = C.latest_checkpoint(checkpoint)
-    R.load_checkpoint(runner, ckpt)
-    policy = R.inference_policy(runner, "cpu")
-    env = vec.unwrapped
+    ckpt = latest_checkpoint(checkpoint)
+    loaded = load_policy(task, cfg, task_cfg, "cpu", ckpt)
+    env, policy = loaded.env, loaded.policy
     frames = round((seconds or cfg.env.episode_length_s) / env.frame_env.frame_dt)
     rec = TrajectoryRecorder(env.frame_env, max_frames=frames)
     obs = env.observations()

@@ -15,7 +15,7 @@ from pathlib import Path
 from nap_newton.cli.args import device_arg, positive_float, positive_int
 from nap_newton.config import ConfigError
 from nap_newton.envs.registry import TASKS
-from nap_newton.paths import RUNS_DIR
+from nap_newton.paths import RUNS_DIR, latest_checkpoint
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -54,11 +54,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from nap_newton.rl import checkpoints as C
+    from nap_newton.compose import load_train_cfg
     from nap_newton.rl import runner as R
 
     try:
-        cfg, task_cfg = R.load_train_cfg(args.task, args.config, args.overlay)
+        cfg, task_cfg = load_train_cfg(args.task, args.config, args.overlay)
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     iterations = args.max_iterations if args.max_iterations is not None else cfg.max_iterations
     if args.resume:
         try:
-            newest = C.latest_checkpoint(args.resume)
+            newest = latest_checkpoint(args.resume)
         except FileNotFoundError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
@@ -104,6 +104,7 @@ def _session(args, cfg, task_cfg, iterations: int, run_dir: Path, rank: int, wor
     """Build, train and report, with the run folder claimed and locked."""
     import torch
 
+    from nap_newton.compose import build_env
     from nap_newton.rl import checkpoints as C
     from nap_newton.rl import ledger as L
     from nap_newton.rl import runner as R
@@ -119,7 +120,7 @@ def _session(args, cfg, task_cfg, iterations: int, run_dir: Path, rank: int, wor
         + (f" rank={rank}/{world}" if world > 1 else "")
     )
     try:
-        vec = R.build_env(args.task, cfg, task_cfg, device)
+        vec = build_env(args.task, cfg, task_cfg, device)
     except (FileNotFoundError, ValueError, C.CheckpointError) as e:  # e.g. the NaP layer's prior or latent model
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -138,11 +139,11 @@ def _session(args, cfg, task_cfg, iterations: int, run_dir: Path, rank: int, wor
         try:
             if teacher is None:
                 raise C.CheckpointError("distillation needs a teacher: pass --teacher CHECKPOINT (a tracker run)")
-            load_teacher(runner, C.latest_checkpoint(teacher))
+            load_teacher(runner, latest_checkpoint(teacher))
         except (C.CheckpointError, FileNotFoundError) as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
-        print(f"[train] teacher: {C.latest_checkpoint(teacher)}")
+        print(f"[train] teacher: {latest_checkpoint(teacher)}")
     ledger = None
     if rank == 0:
         ledger = L.TrainingLedger(
@@ -170,7 +171,7 @@ def _session(args, cfg, task_cfg, iterations: int, run_dir: Path, rank: int, wor
     if rank == 0:
         print(
             f"[train] {done} iterations in {time.monotonic() - t0:.1f} s; "
-            f"last checkpoint: {C.latest_checkpoint(run_dir)}"
+            f"last checkpoint: {latest_checkpoint(run_dir)}"
         )
         total = L.load_ledger(run_dir)
         print(

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from nap_newton.cli.args import device_arg, positive_float, positive_int
 from nap_newton.config import one_of, ranged
+from nap_newton.paths import latest_checkpoint
 
 
 @dataclass
@@ -68,7 +69,6 @@ def main(argv: list[str] | None = None) -> int:
     from nap_newton.prior.dataset import LatentDataset
     from nap_newton.prior.diffusion import DENOISER_PRESETS, CausalDenoiser, DenoiserCfg
     from nap_newton.prior.tokens import TokenStats
-    from nap_newton.rl import checkpoints as C
 
     try:
         cfg = load(PriorTrainCfg, Path(args.config) if args.config else CONFIG_DIR / "prior.yaml")
@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     stats: TokenStats
     if args.resume:
         try:
-            ckpt = C.latest_checkpoint(args.resume)
+            ckpt = latest_checkpoint(args.resume)
             state = torch.load(ckpt, map_location=args.device, weights_only=False)
             model.load_state_dict(state["model"])
             if state.get("optimizer") is not None:  # a compact checkpoint (export_checkpoint.py) has none

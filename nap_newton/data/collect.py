@@ -6,7 +6,6 @@ counted and listed; the rest are written as one shard per pass (prior/dataset.py
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import time
@@ -15,12 +14,12 @@ from pathlib import Path
 
 import torch
 
-from nap_newton.compose import make_env
 from nap_newton.config import ranged
-from nap_newton.motion.library import MotionLibrary
-from nap_newton.motion.quality import usable_clips
+from nap_newton.envs.chunked import ChunkedEnv
+from nap_newton.envs.clips import run_clips
 from nap_newton.prior.dataset import save_shard
-from nap_newton.prior.latent import PROPRIO_DIM, load_latent_model
+from nap_newton.prior.latent import PROPRIO_DIM, LatentActionModel
+from nap_newton.prior.tokens import FRAME_FIELDS, state_record
 
 
 @dataclass
@@ -49,91 +48,23 @@ def is_validation_clip(name: str, fraction: float) -> bool:
 
 
 def collect(
-    latent_ckpt: Path,
-    library: str,
+    env: ChunkedEnv,
+    model: LatentActionModel,
+    clips: list[int],
     out: Path,
-    cfg,
-    task_cfg,
     collect_cfg: CollectCfg,
-    device: str = "cpu",
+    summary: dict,
     progress: bool = True,
 ) -> dict:
-    """Run every pass of ``collect_cfg`` over the usable clips of ``library``; returns the summary it writes to
-    ``out/summary.json``. ``cfg``/``task_cfg``: the distillation config (absolute actions, the tracking task)."""
-    lib = MotionLibrary(library)
-    clips, flagged = usable_clips(lib, task_cfg.exclude_flags)
-    names = [Path(lib.sources[c]).stem + ("_mirror" if lib.mirrored[c] else "") for c in clips]
-    model = load_latent_model(latent_ckpt, device)
-    cfg.num_envs = len(clips)
-    tcfg = dataclasses.replace(
-        task_cfg, motion_library=str(library), start_at_clip_begin=True, clips=clips, residual_actions=False
-    )
-    env = make_env("distill", cfg, tcfg, device)
-    fe, task = env.frame_env, env.frame_env.task
-    ids = torch.arange(len(clips), device=fe.device)
-    lengths = (task.lib.clip_length[torch.tensor(clips, device=fe.device)] - 1).tolist()
-    summary: dict = {
-        "latent": str(latent_ckpt),
-        "library": str(library),
-        "left_out": {Path(lib.sources[c]).stem: why for c, why in flagged.items()},
-        "passes": {},
-    }
+    """Run every pass of ``collect_cfg`` over ``clips`` in ``env`` (one world per clip, absolute actions:
+    ``envs.clips.one_world_per_clip``) with the latent ``model``; writes one shard per pass and
+    ``out/summary.json`` (``summary`` holds what the caller knows: the files, the clips left out) and returns it."""
+    task = env.frame_env.task
+    names = [Path(task.lib.sources[c]).stem + ("_mirror" if task.lib.mirrored[c] else "") for c in clips]
+    summary = {**summary, "passes": {}}
     t0 = time.monotonic()
     for p in collect_cfg.passes:
-        gen = torch.Generator(device=fe.device).manual_seed(p.seed)
-        task.reset_to(ids, torch.tensor(clips, device=fe.device), torch.zeros(len(clips), device=fe.device))
-        fe.frame_count.zero_()
-        env.layer.reset(ids, fe)
-        s = fe.scene
-        if p.perturb:
-            dof = s.dof_pos + torch.randn(s.dof_pos.shape, generator=gen, device=fe.device) * 0.1
-            kick = (torch.rand(len(clips), 3, generator=gen, device=fe.device) * 2 - 1) * 0.5
-            kick[:, 2] = 0
-            s.reset(ids, s.root_pos.clone(), s.root_rot.clone(), dof, root_lin_vel=s.root_lin_vel + kick,
-                    root_ang_vel=s.root_ang_vel.clone(), dof_vel=s.dof_vel.clone())  # fmt: skip
-        rec: dict[str, list[torch.Tensor]] = {k: [] for k in ("z", "root_pos", "root_rot", "root_lin_vel",
-                                                              "root_ang_vel", "dof_pos", "dof_vel")}  # fmt: skip
-        active = torch.ones(len(clips), dtype=torch.bool, device=fe.device)
-        failed = torch.zeros_like(active)
-        alive_frames = torch.zeros(len(clips), dtype=torch.long, device=fe.device)
-        obs = env.observations()
-        last = time.monotonic()
-        with torch.no_grad():
-            for frame in range(max(lengths)):
-                x = obs["policy"]
-                z, _ = model.encode(x[:, :PROPRIO_DIM], x[:, PROPRIO_DIM:])
-                action = model.decode(x[:, :PROPRIO_DIM], z)
-                if p.action_noise > 0:
-                    action = action + torch.randn(action.shape, generator=gen, device=fe.device) * p.action_noise
-                step = env.step(action)
-                # the state after the step, before an auto-reset overwrote it, is what the task judged: for worlds
-                # that ended, their sequence stops at the previous frame (a failed one is dropped anyway)
-                done = step.done
-                failed |= active & done & ~step.time_out
-                keep = active & ~done
-                state = {"z": z, "root_pos": s.root_pos, "root_rot": s.root_rot, "root_lin_vel": s.root_lin_vel,
-                         "root_ang_vel": s.root_ang_vel, "dof_pos": s.dof_pos, "dof_vel": s.dof_vel}  # fmt: skip
-                for k, v in state.items():
-                    rec[k].append(v.clone())
-                alive_frames += keep.long()
-                active &= ~done
-                obs = step.observations
-                if progress and time.monotonic() - last > 10:
-                    last = time.monotonic()
-                    print(f"[collect] {p.name}: frame {frame}/{max(lengths)}, {int(active.sum())} of {len(clips)} "
-                          f"clips still tracking, {last - t0:.0f} s", flush=True)  # fmt: skip
-                if not bool(active.any()):
-                    break
-        stacked = {k: torch.stack(v, 1).cpu().numpy() for k, v in rec.items()}  # (worlds, frames, ...)
-        seqs, seq_clips, seq_val, dropped = [], [], [], []
-        for i, name in enumerate(names):
-            n = int(alive_frames[i])
-            if bool(failed[i]) or n < 2:
-                dropped.append(name)
-                continue
-            seqs.append({k: v[i, :n] for k, v in stacked.items()})
-            seq_clips.append(name)
-            seq_val.append(is_validation_clip(name.removesuffix("_mirror"), collect_cfg.val_fraction))
+        seqs, seq_clips, seq_val, dropped = _one_pass(env, model, clips, names, p, collect_cfg, progress)
         save_shard(out / f"{p.name}.npz", seqs, seq_clips, seq_val)
         frames = sum(len(q["z"]) for q in seqs)
         summary["passes"][p.name] = {
@@ -151,3 +82,54 @@ def collect(
     summary["wall_s"] = round(time.monotonic() - t0, 1)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+@torch.no_grad()
+def _one_pass(env: ChunkedEnv, model: LatentActionModel, clips: list[int], names: list[str], p: PassCfg,
+              collect_cfg: CollectCfg, progress: bool):  # fmt: skip
+    """One pass: every clip's frame records (the latent executed, the state after it) while it tracks; a clip
+    whose episode failed, or that tracked under 2 frames, is dropped."""
+    fe = env.frame_env
+    s = fe.scene
+    gen = torch.Generator(device=fe.device).manual_seed(p.seed)
+
+    def perturb(ids: torch.Tensor) -> None:
+        dof = s.dof_pos + torch.randn(s.dof_pos.shape, generator=gen, device=fe.device) * 0.1
+        kick = (torch.rand(len(ids), 3, generator=gen, device=fe.device) * 2 - 1) * 0.5
+        kick[:, 2] = 0
+        s.reset(ids, s.root_pos.clone(), s.root_rot.clone(), dof, root_lin_vel=s.root_lin_vel + kick,
+                root_ang_vel=s.root_ang_vel.clone(), dof_vel=s.dof_vel.clone())  # fmt: skip
+
+    rec: dict[str, list[torch.Tensor]] = {k: [] for k in FRAME_FIELDS}
+    alive_frames = torch.zeros(len(clips), dtype=torch.long, device=fe.device)
+    latest: dict[str, torch.Tensor] = {}
+
+    def act(obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        x = obs["policy"]
+        z, _ = model.encode(x[:, :PROPRIO_DIM], x[:, PROPRIO_DIM:])
+        latest["z"] = z
+        action = model.decode(x[:, :PROPRIO_DIM], z)
+        if p.action_noise > 0:
+            action = action + torch.randn(action.shape, generator=gen, device=fe.device) * p.action_noise
+        return action
+
+    def record(step, live: torch.Tensor) -> None:
+        # the state after the step, before an auto-reset overwrote it, is what the task judged: for worlds that
+        # ended, their sequence stops at the previous frame (a failed one is dropped anyway)
+        for k, v in {"z": latest["z"], **state_record(s)}.items():
+            rec[k].append(v.clone())
+        alive_frames.add_(live.long())
+
+    run = run_clips(env, clips, act, record, start=perturb if p.perturb else None,
+                    label=f"collect {p.name}" if progress else "collect")  # fmt: skip
+    stacked = {k: torch.stack(v, 1).cpu().numpy() for k, v in rec.items()}  # (worlds, frames, ...)
+    seqs, seq_clips, seq_val, dropped = [], [], [], []
+    for i, name in enumerate(names):
+        n = int(alive_frames[i])
+        if bool(run.failed[i]) or n < 2:
+            dropped.append(name)
+            continue
+        seqs.append({k: v[i, :n] for k, v in stacked.items()})
+        seq_clips.append(name)
+        seq_val.append(is_validation_clip(name.removesuffix("_mirror"), collect_cfg.val_fraction))
+    return seqs, seq_clips, seq_val, dropped

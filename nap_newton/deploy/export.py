@@ -25,22 +25,17 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from nap_newton.actions.base import action_scale
 from nap_newton.humanoid.features import PROPRIO_DIM, canonical_frame, compact_state
+from nap_newton.humanoid.pd import action_scale
 from nap_newton.prior.diffusion import CausalDenoiser, sample_chunk
 from nap_newton.prior.latent import LatentActionModel
-from nap_newton.prior.tokens import LATENT_DIM, TOKEN_DIM, TokenStats
-
-# one raw history frame: the latent executed, then the state after it, in the world frame
-FRAME_FIELDS = (("z", LATENT_DIM), ("root_pos", 3), ("root_rot", 4), ("root_lin_vel", 3), ("root_ang_vel", 3),
-                ("dof_pos", 69), ("dof_vel", 69))  # fmt: skip
-FRAME_DIM = sum(n for _, n in FRAME_FIELDS)  # 183
+from nap_newton.prior.tokens import FRAME_DIM, FRAME_FIELDS, LATENT_DIM, STATE_FIELDS, TOKEN_DIM, TokenStats
 
 
 def split_frames(frames: torch.Tensor) -> dict[str, torch.Tensor]:
-    """(..., 183) raw frames -> their fields (the layout of ``FRAME_FIELDS``)."""
+    """(..., 183) raw frames -> their fields (the layout of ``prior.tokens.FRAME_FIELDS``)."""
     out, i = {}, 0
-    for name, n in FRAME_FIELDS:
+    for name, n in FRAME_FIELDS.items():
         out[name] = frames[..., i : i + n]
         i += n
     return out
@@ -66,8 +61,7 @@ class ChunkDecision(nn.Module):
         origin, to_canon = canonical_frame(
             f["root_pos"].gather(1, pick.expand(-1, 1, 3))[:, 0], f["root_rot"].gather(1, pick.expand(-1, 1, 4))[:, 0]
         )
-        state = compact_state(f["root_pos"], f["root_rot"], f["root_lin_vel"], f["root_ang_vel"], f["dof_pos"],
-                              f["dof_vel"], origin[:, None], to_canon[:, None])  # fmt: skip
+        state = compact_state(*(f[k] for k in STATE_FIELDS), origin[:, None], to_canon[:, None])
         tok = self.stats.normalise(torch.cat((f["z"], state), dim=-1))
         slot = torch.arange(h, device=frames.device)[None, :]
         return torch.where((slot >= (h - real)[:, None])[..., None], tok, torch.zeros_like(tok))
@@ -125,7 +119,7 @@ def export_controller(chunk_module: ChunkDecision, decoder_module: DecoderStep, 
             "inputs": {
                 "obs": f"(B, {obs_dim}) float32: the policy's observation, {meta['obs_layout']}",
                 "history": f"(B, {h}, {FRAME_DIM}) float32: the last {h} frames, oldest first, each "
-                + ", ".join(f"{name} ({n})" for name, n in FRAME_FIELDS)
+                + ", ".join(f"{name} ({n})" for name, n in FRAME_FIELDS.items())
                 + "; z is the latent executed in that frame, the state the one after it, world frame, "
                 "quaternions xyzw, hinge order docs/state_layouts.md",
                 "real_frames": f"(B,) int64: how many of the {h} are real (0 after a reset; the rest are ignored)",

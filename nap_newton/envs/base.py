@@ -158,6 +158,51 @@ class Task:
         return None
 
 
+class SteerableByGoals:
+    """What a waypoint commander may ask of a task: goals it sets, a flag telling when one is reached, and an
+    episode that goes on after a goal is reached (the commander moves the goal instead). Declared so that a
+    commander is refused by name on a task without goals, rather than failing on a missing attribute."""
+
+    reached: torch.Tensor  # (num_envs,) bool: the goal is reached this frame
+
+    def set_goals(self, env_ids: torch.Tensor, xy: torch.Tensor) -> None:
+        raise NotImplementedError
+
+    def keep_going_after_goals(self) -> None:
+        raise NotImplementedError
+
+
+class SteerableByVelocity:
+    """What a velocity commander may ask of a task: the target ground-plane velocity of some worlds."""
+
+    def set_command(self, env_ids: torch.Tensor, velocity: torch.Tensor) -> None:
+        raise NotImplementedError
+
+
+class PlaysClips:
+    """A task that follows clips of a motion library, what the one-world-per-clip rollout (envs/clips.py) and the
+    reference-PD baseline need: put worlds at a clip time, the reference, and how actions are read."""
+
+    lib: Any  # motion.library.MotionLibrary
+    clip: torch.Tensor  # (num_envs,) the clip each world follows
+
+    def reset_to(self, env_ids: torch.Tensor, clips: torch.Tensor, times: torch.Tensor) -> None:
+        raise NotImplementedError
+
+    def reference(self, offset_frames: int = 0) -> Any:
+        """The reference state (body positions and rotations, joint angles) ``offset_frames`` ahead."""
+        raise NotImplementedError
+
+    def reference_targets(self) -> torch.Tensor:
+        """(num_envs, 69) the reference's joint angles one frame ahead: PD targets that replay the clip."""
+        raise NotImplementedError
+
+    @property
+    def residual_actions(self) -> bool:
+        """True when the env already adds the reference to the policy's targets (action 0 replays the clip)."""
+        raise NotImplementedError
+
+
 class FrameEnv:
     """N worlds of one task, stepped frame by frame; knows nothing of actions beyond PD targets. It owns what
     spans episodes: the frame counter for the time limit, the terrain curriculum, and the end-of-episode

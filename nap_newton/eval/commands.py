@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import torch
 
-from nap_newton.envs.base import FrameEnv
+from nap_newton.envs.base import FrameEnv, SteerableByGoals, SteerableByVelocity
 
 
 def parse_points(text: str) -> list[tuple[float, float]]:
@@ -43,9 +43,9 @@ class WaypointCommander:
 
     def __init__(self, env: FrameEnv, points: list[tuple[float, float]]) -> None:
         task = env.task
-        if not hasattr(task, "set_goals"):
-            raise ValueError(f"waypoints need the far-goal task, not {type(task).__name__}")
-        task.cfg.end_on_success = False
+        if not isinstance(task, SteerableByGoals):
+            raise ValueError(f"waypoints need a task steerable by goals (the far-goal task), not {type(task).__name__}")
+        task.keep_going_after_goals()
         self.env, self.task = env, task
         self.points = torch.tensor(points, dtype=torch.float32, device=env.device)
         n = env.num_envs
@@ -75,8 +75,8 @@ class VelocityCommander:
     """A frame hook setting every world's target velocity from a timed list."""
 
     def __init__(self, env: FrameEnv, commands: list[tuple[float, float, float]]) -> None:
-        if not hasattr(env.task, "set_command"):
-            raise ValueError(f"velocity commands need the velocity task, not {type(env.task).__name__}")
+        if not isinstance(env.task, SteerableByVelocity):
+            raise ValueError(f"velocity commands need a task steerable by velocity, not {type(env.task).__name__}")
         self.env = env
         self.times = torch.tensor([c[0] for c in commands], device=env.device)
         self.values = torch.tensor([c[1:] for c in commands], dtype=torch.float32, device=env.device)

@@ -7,8 +7,9 @@ from collections.abc import Callable
 
 import torch
 
-from nap_newton.actions.base import unscale_targets
+from nap_newton.envs.base import PlaysClips
 from nap_newton.envs.chunked import ChunkedEnv
+from nap_newton.humanoid.pd import unscale_targets
 
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 
@@ -34,11 +35,11 @@ def reference_pd_policy(env: ChunkedEnv) -> Policy:
     """PD targets = the tracking reference's joint angles one frame ahead (open loop: no feedback, no learning),
     the floor a tracker has to beat. With residual actions the env already adds the reference: action 0."""
     task = env.task
-    if not hasattr(task, "lib"):
-        raise ValueError(f"the reference-PD baseline needs a tracking task, not {type(task).__name__}")
-    if task.cfg.residual_actions:
+    if not isinstance(task, PlaysClips):
+        raise ValueError(f"the reference-PD baseline needs a task that plays clips, not {type(task).__name__}")
+    if task.residual_actions:
         return zero_policy(env)
-    return lambda obs: unscale_targets(task.lib.dof_pos(task.clip, task.ref_time(1)))
+    return lambda obs: unscale_targets(task.reference_targets())
 
 
 SCRIPTED: dict[str, Callable[[ChunkedEnv], Policy]] = {

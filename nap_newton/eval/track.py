@@ -7,15 +7,14 @@ L2 per body and frame, mean; failed clips excluded from the mean as the paper do
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from nap_newton.envs.chunked import ChunkedEnv
+from nap_newton.envs.clips import run_clips
 from nap_newton.eval.episodes import Policy, jerk
 
 
@@ -29,36 +28,16 @@ def evaluate_clips(
     fe = env.frame_env
     task = fe.task
     n = fe.num_envs
-    assert n == len(clip_ids), "one world per clip"
-    ids = torch.arange(n, device=fe.device)
-    task.reset_to(ids, torch.tensor(clip_ids, device=fe.device), torch.zeros(n, device=fe.device))
-    fe.frame_count.zero_()
-    env.layer.reset(ids, fe)
-    lengths = (task.lib.clip_length[task.clip] - 1).tolist()
-    active = torch.ones(n, dtype=torch.bool, device=fe.device)
-    failed = torch.zeros(n, dtype=torch.bool, device=fe.device)
-    err_g = [[] for _ in range(n)]
-    err_r = [[] for _ in range(n)]
-    poses = [[] for _ in range(n)]
-    rots = [[] for _ in range(n)]
-    refs = [[] for _ in range(n)]
-    obs = env.observations()
-    t0 = last = time.monotonic()
-    for frame in range(max(lengths)):
-        if time.monotonic() - last > 10.0:
-            last = time.monotonic()
-            print(
-                f"[eval] frame {frame}/{max(lengths)}, {int(active.sum())} of {n} clips still tracking, "
-                f"{last - t0:.0f} s",
-                flush=True,
-            )
-        out = env.step(policy(obs))
-        obs, done = out.observations, out.done
-        # the state the frame was judged on is gone after an auto-reset: use the task's last error for the
-        # ending worlds, and the live state for the others
+    err_g: list[list[float]] = [[] for _ in range(n)]
+    err_r: list[list[float]] = [[] for _ in range(n)]
+    poses: list[list[np.ndarray]] = [[] for _ in range(n)]
+    rots: list[list[np.ndarray]] = [[] for _ in range(n)]
+    refs: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in range(n)]
+
+    def measure(step, live: torch.Tensor) -> None:
+        # the state a frame was judged on is gone after an auto-reset: only worlds still on their clip count
         s = fe.scene
         r = task.reference()
-        live = active & ~done.bool()
         gpos, rpos = s.body_pos, r.body_pos
         eg = (gpos - rpos).norm(dim=-1).mean(-1)
         er = ((gpos - gpos[:, :1]) - (rpos - rpos[:, :1])).norm(dim=-1).mean(-1)
@@ -69,11 +48,9 @@ def evaluate_clips(
             if record is not None:
                 rots[i].append(s.body_rot[i].cpu().numpy().copy())
                 refs[i].append((r.body_pos[i].cpu().numpy().copy(), r.body_rot[i].cpu().numpy().copy()))
-        ended = active & done.bool()
-        failed |= ended & ~out.time_out
-        active &= ~ended
-        if not bool(active.any()):
-            break
+
+    run = run_clips(env, clip_ids, policy, measure, label="eval")
+    lengths, failed = run.lengths, run.failed
     if record is not None:
         from nap_newton.render.trajectory import Trajectory
 
@@ -120,10 +97,3 @@ def summarise(rows: list[dict]) -> dict:
         "jerk_success_only": mean("jerk", ok),
         "failed": [Path(r["source"]).stem for r in rows if not r["success"]],
     }
-
-
-def eval_config(cfg, task_cfg, library: str, clips: list[int]):
-    """The tracking config set up for evaluation: the given clips, each from its start, one world per clip."""
-    task_cfg = dataclasses.replace(task_cfg, motion_library=library, start_at_clip_begin=True, clips=list(clips))
-    cfg.num_envs = len(clips)
-    return cfg, task_cfg

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from nap_newton.prior.tokens import TOKEN_DIM, RawFrames, TokenStats, tokens
+from nap_newton.prior.tokens import FRAME_FIELDS, TOKEN_DIM, TokenStats, record_tokens
 
-FIELDS = ("z", "root_pos", "root_rot", "root_lin_vel", "root_ang_vel", "dof_pos", "dof_vel")
+FIELDS = tuple(FRAME_FIELDS)
 SEQ_FIELDS = ("seq_start", "seq_len", "seq_clip", "seq_val")
 
 
@@ -89,11 +89,7 @@ class LatentDataset:
     def raw(self, starts: torch.Tensor) -> torch.Tensor:
         """Raw (un-normalised) canonical tokens (B, W, 254) of the windows starting at ``starts``."""
         idx = starts[:, None] + torch.arange(self.window, device=starts.device)
-        f = {k: v[idx] for k, v in self.frames.items()}
-        frames = RawFrames(
-            f["root_pos"], f["root_rot"], f["root_lin_vel"], f["root_ang_vel"], f["dof_pos"], f["dof_vel"]
-        )
-        return tokens(f["z"], frames)
+        return record_tokens({k: v[idx] for k, v in self.frames.items()})
 
     def statistics(self, max_windows: int = 20_000, seed: int = 0) -> TokenStats:
         """Per-dimension mean and std over (up to ``max_windows``) training windows' tokens."""

@@ -7,7 +7,10 @@ ground projection at the origin, heading along +y) and z-scored per dimension wi
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 
@@ -40,6 +43,30 @@ class RawFrames:
     root_ang_vel: torch.Tensor  # (..., T, 3)
     dof_pos: torch.Tensor  # (..., T, 69)
     dof_vel: torch.Tensor  # (..., T, 69)
+
+
+# One frame record, the dataset's and the NaP history's unit (docs/state_layouts.md): the latent executed, then
+# the world-frame state after it (RawFrames' fields, in their order), with each field's width.
+STATE_FIELDS: dict[str, int] = {"root_pos": 3, "root_rot": 4, "root_lin_vel": 3, "root_ang_vel": 3, "dof_pos": 69,
+                                "dof_vel": 69}  # fmt: skip
+FRAME_FIELDS: dict[str, int] = {"z": LATENT_DIM, **STATE_FIELDS}
+FRAME_DIM = sum(FRAME_FIELDS.values())  # 183
+assert tuple(f.name for f in dataclasses.fields(RawFrames)) == tuple(STATE_FIELDS)
+
+
+def state_record(source: Any) -> dict[str, torch.Tensor]:
+    """The state fields of a frame record read off anything that holds them by name (the simulator's scene)."""
+    return {k: getattr(source, k) for k in STATE_FIELDS}
+
+
+def raw_frames(record: Mapping[str, torch.Tensor]) -> RawFrames:
+    """A frame record's (or a batch of records') state fields as ``RawFrames``."""
+    return RawFrames(**{k: record[k] for k in STATE_FIELDS})
+
+
+def record_tokens(record: Mapping[str, torch.Tensor]) -> torch.Tensor:
+    """Raw tokens (..., T, 254) of frame records (..., T): ``tokens(z, states)``."""
+    return tokens(record["z"], raw_frames(record))
 
 
 def canonical_states(frames: RawFrames) -> torch.Tensor:

@@ -1,5 +1,6 @@
-"""Checkpoints: found in run folders, written atomically, read with errors that name the file, checked against
-what the run expects (task, action layer, observation and action sizes, network widths), and made compact.
+"""Checkpoints (``paths.checkpoints`` finds them): written atomically, read with errors that name the file,
+checked against what the run expects (task, action layer, observation and action sizes, network widths), and
+made compact.
 
 A checkpoint is rsl-rl's dict (``actor_state_dict``, ``critic_state_dict``, ``optimizer_state_dict``, ``iter``,
 ``infos``); ``infos["nap"]`` records what it was made for.
@@ -9,16 +10,11 @@ from __future__ import annotations
 
 import os
 import pickle
-import re
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import torch
-
-from nap_newton.paths import RUNS_DIR
-
-_CKPT = re.compile(r"model_(\d+)\.pt$")
 
 
 class CheckpointError(RuntimeError):
@@ -27,26 +23,6 @@ class CheckpointError(RuntimeError):
 
 class UnreadableCheckpoint(CheckpointError):
     """Truncated, corrupt, or not a checkpoint at all (a YAML passed by mistake)."""
-
-
-def checkpoints(run: str | Path) -> list[Path]:
-    """``run`` as a file, or the ``model_N.pt`` files of a run folder, newest (highest N) first."""
-    p = Path(run)
-    if not p.exists() and not p.is_absolute() and (RUNS_DIR / run).exists():
-        p = RUNS_DIR / run
-    if p.is_file():
-        return [p]
-    if not p.is_dir():
-        raise FileNotFoundError(f"no checkpoint or run directory at '{run}'")
-    found = sorted(((int(m.group(1)), f) for f in p.glob("model_*.pt") if (m := _CKPT.search(f.name))), reverse=True)
-    if not found:
-        raise FileNotFoundError(f"run directory '{p}' holds no model_N.pt checkpoint")
-    return [f for _, f in found]
-
-
-def latest_checkpoint(run: str | Path) -> Path:
-    """``run`` may be a checkpoint file or a run directory (the highest ``model_N.pt`` inside is taken)."""
-    return checkpoints(run)[0]
 
 
 def read(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:

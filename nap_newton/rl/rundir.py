@@ -12,7 +12,7 @@ import os
 import socket
 from pathlib import Path
 
-from nap_newton.rl.checkpoints import checkpoints
+from nap_newton.paths import checkpoints
 
 
 class RunDirError(RuntimeError):

@@ -1,4 +1,6 @@
-"""Glue between configs, envs and rsl-rl's OnPolicyRunner: build, train in resumable chunks, load checkpoints."""
+"""rsl-rl's OnPolicyRunner for this project: the config translated into its dict, checkpoints stamped and
+checked, training in resumable chunks. What to train (config, environment) comes from the composition root
+(``compose.py``); this module only trains and loads."""
 
 from __future__ import annotations
 
@@ -15,64 +17,18 @@ import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from nap_newton.actions.registry import layer_config
-from nap_newton.compose import make_env
-from nap_newton.config import ConfigError, from_dict, load_yaml, merge, to_dict
-from nap_newton.envs.registry import get_task, task_config
-from nap_newton.paths import CONFIG_DIR
+from nap_newton.config import ConfigError, to_dict
+from nap_newton.paths import checkpoints
 from nap_newton.rl import checkpoints as C
 from nap_newton.rl.config import ModelCfg, TrainCfg
 from nap_newton.rl.ledger import TrainingLedger
 from nap_newton.rl.vecenv import RslRlVecEnv
-
-# Set once, elsewhere: the world count at the top level (and --num-envs), the device by --device.
-_SCENE_KEYS_SET_ELSEWHERE = {"num_envs": "the top-level 'num_envs' (or --num-envs)", "device": "--device"}
-
-
-def default_config_path(task: str) -> Path:
-    return CONFIG_DIR / get_task(task).config
-
-
-def load_train_cfg(
-    task: str, path: str | Path | None = None, overlays: list[str | Path] | tuple = ()
-) -> tuple[TrainCfg, Any]:
-    """The task's training config and its validated task config; the action section is validated too. Each of
-    ``overlays`` (YAML, e.g. rsl_configs/eval_goal.yaml: the paper's evaluation distribution) is merged on top,
-    so one evaluation setting serves every method. Errors name the file and key."""
-    path = Path(path) if path else default_config_path(task)
-    data = load_yaml(path)
-    for extra in overlays:
-        data = merge(data, load_yaml(extra))
-    scene = (data.get("env") or {}).get("scene") or {}
-    for key, where in _SCENE_KEYS_SET_ELSEWHERE.items():
-        if key in scene:
-            raise ConfigError(f"{path}: env.scene.{key} is not set here; it comes from {where}")
-    try:
-        cfg = from_dict(TrainCfg, data)
-    except ConfigError as e:
-        names = ", ".join(str(p) for p in (path, *overlays))
-        raise ConfigError(f"{names}: {e}") from e
-    try:
-        tcfg = task_config(task, cfg.task)
-        layer_config(cfg.action)
-    except ConfigError as e:
-        raise ConfigError(f"{path}: {e}") from e
-    return cfg, tcfg
 
 
 def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)
     torch.manual_seed(seed)
-
-
-def build_env(task: str, cfg: TrainCfg, task_cfg: Any, device: str) -> RslRlVecEnv:
-    """The composition root's environment (``compose.make_env``) wrapped for rsl-rl's runner."""
-    return RslRlVecEnv(
-        make_env(task, cfg, task_cfg, device),
-        cfg={"task": task, "train": to_dict(cfg), "task_cfg": to_dict(task_cfg)},
-        normalize_rewards=cfg.reward_normalization,
-    )
 
 
 def algorithm_dict(cfg: TrainCfg) -> dict[str, Any]:
@@ -290,7 +246,7 @@ def resume(runner: Runner, run: str | Path) -> Path:
     """Load the newest readable checkpoint of ``run`` (a folder or a file); an unreadable newest one (what a kill
     during a non-atomic save leaves) is named and skipped, the next older one is taken. Returns the one loaded;
     tensorboard will drop the steps logged after it."""
-    candidates = C.checkpoints(run)
+    candidates = checkpoints(run)
     last: C.UnreadableCheckpoint | None = None
     for i, path in enumerate(candidates):
         try:

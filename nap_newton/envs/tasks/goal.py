@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import torch
 
 from nap_newton.config import ranged
-from nap_newton.envs.base import PredictedMotion
+from nap_newton.envs.base import PredictedMotion, SteerableByGoals
 from nap_newton.envs.tasks.common import (
     ControlTask,
     HoldTimer,
@@ -68,7 +68,7 @@ class GoalCfg(StartCfg):
                 raise ValueError(f"task.{key}: the low end {lo} exceeds the high end {hi}")
 
 
-class GoalTask(ControlTask):
+class GoalTask(ControlTask, SteerableByGoals):
     cfg: GoalCfg
 
     def __init__(self, cfg: GoalCfg, env) -> None:
@@ -76,6 +76,7 @@ class GoalTask(ControlTask):
         n, dev = env.num_envs, env.device
         self.goal = torch.zeros(n, 3, device=dev)
         self.hold = HoldTimer(n, hold_frames(cfg.hold_s, env.frame_dt), dev)
+        self.end_on_success = cfg.end_on_success  # a waypoint commander turns it off (keep_going_after_goals)
         self.reached = torch.zeros(n, dtype=torch.bool, device=dev)  # held long enough this frame
         self.done = torch.zeros(n, dtype=torch.bool, device=dev)  # succeeded this episode
 
@@ -126,7 +127,11 @@ class GoalTask(ControlTask):
         return (motion.root_pos - self.goal[env_ids, None]).norm(dim=-1).mean(-1)
 
     def completed(self) -> torch.Tensor:
-        return self.reached if self.cfg.end_on_success else torch.zeros_like(self.reached)
+        return self.reached if self.end_on_success else torch.zeros_like(self.reached)
+
+    def keep_going_after_goals(self) -> None:
+        """A reached goal no longer ends the episode: a waypoint commander moves the goal on instead."""
+        self.end_on_success = False
 
     def set_goals(self, env_ids: torch.Tensor, xy: torch.Tensor, height: float = 0.91) -> None:
         """Put the goal of worlds ``env_ids`` at ``xy`` (m, 2), ``height`` above the ground there (a steering

@@ -23,9 +23,8 @@ from pathlib import Path
 
 import torch
 
-from nap_newton.actions.base import unscale_targets
 from nap_newton.config import ranged
-from nap_newton.envs.base import Task
+from nap_newton.envs.base import PlaysClips, Task
 from nap_newton.geometry.rotations import (
     heading_angle,
     quat_conj,
@@ -36,6 +35,7 @@ from nap_newton.geometry.rotations import (
     yaw_quat,
 )
 from nap_newton.humanoid import spec
+from nap_newton.humanoid.pd import unscale_targets
 from nap_newton.motion.library import MotionLibrary, MotionState, read_seats
 from nap_newton.paths import project_path
 
@@ -83,7 +83,7 @@ def _rel(state_pos, state_rot, root_pos, heading_inv):
     return quat_rotate(h, state_pos - root_pos[:, None]), quat_mul(h, state_rot)
 
 
-class TrackTask(Task):
+class TrackTask(Task, PlaysClips):
     cfg: TrackCfg
 
     @staticmethod
@@ -155,6 +155,13 @@ class TrackTask(Task):
     def reference(self, offset_frames: int = 0) -> MotionState:
         return self.lib.state(self.clip, self.ref_time(offset_frames))
 
+    def reference_targets(self) -> torch.Tensor:
+        return self.lib.dof_pos(self.clip, self.ref_time(1))
+
+    @property
+    def residual_actions(self) -> bool:
+        return self.cfg.residual_actions
+
     def reset(self, env_ids: torch.Tensor) -> None:
         n = len(env_ids)
         weights = (self.fail_rate + self.cfg.fail_weight_floor) * self.usable.float()
@@ -207,7 +214,7 @@ class TrackTask(Task):
         self._ref = None
 
     def pd_offset(self) -> torch.Tensor | None:
-        return self.lib.dof_pos(self.clip, self.ref_time(1)) if self.cfg.residual_actions else None
+        return self.reference_targets() if self.cfg.residual_actions else None
 
     def _current_ref(self) -> MotionState:
         if self._ref is None:
@@ -236,7 +243,7 @@ class TrackTask(Task):
         obs = torch.cat(feats, dim=-1)
         out = {"policy": obs, "critic": obs}
         if self.cfg.offset_observation:
-            out["pd_offset"] = unscale_targets(self.lib.dof_pos(self.clip, self.ref_time(1)))
+            out["pd_offset"] = unscale_targets(self.reference_targets())
         return out
 
     def reward(self) -> dict[str, torch.Tensor]:

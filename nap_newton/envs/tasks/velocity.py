@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import torch
 
 from nap_newton.config import ranged
-from nap_newton.envs.base import PredictedMotion
+from nap_newton.envs.base import PredictedMotion, SteerableByVelocity
 from nap_newton.envs.tasks.common import ControlTask, StartCfg, heading, standing_start, to_heading_frame, unit_xy
 
 
@@ -40,7 +40,7 @@ class VelocityCfg(StartCfg):
             raise ValueError(f"task.change_every_s: the low end {self.change_every_s[0]} exceeds the high end")
 
 
-class VelocityTask(ControlTask):
+class VelocityTask(ControlTask, SteerableByVelocity):
     cfg: VelocityCfg
 
     def __init__(self, cfg: VelocityCfg, env) -> None:
