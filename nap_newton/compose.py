@@ -119,3 +119,33 @@ def load_policy(
     runner = make_runner(vec, cfg, None, device)
     load_checkpoint(runner, checkpoint)
     return LoadedPolicy(vec, inference_policy(runner, device, teacher=teacher), runner)
+
+
+def evaluate_tracking(
+    task: str,
+    config: str | Path | None,
+    library: str | Path | None,
+    checkpoint: Path | None,
+    device: str,
+    include_flagged: bool = False,
+    record: str | Path | None = None,
+    teacher: bool = False,
+) -> dict:
+    """Every usable clip of ``library`` (default: the config's) from its start, one world each, under the
+    ``checkpoint``'s policy (None: the reference-PD baseline; a distillation checkpoint: its student, z = the
+    encoder mean, or with ``teacher`` the teacher it holds); eval/track.py's summary and per-clip rows."""
+    from nap_newton.envs.clips import one_world_per_clip
+    from nap_newton.eval.policies import reference_pd_policy
+    from nap_newton.eval.track import evaluate_clips, summarise
+    from nap_newton.motion.library import MotionLibrary
+    from nap_newton.motion.quality import usable_clips
+
+    cfg, task_cfg = load_train_cfg(task, config)
+    library = str(library or task_cfg.motion_library)
+    lib = MotionLibrary(library)
+    clips, flagged = usable_clips(lib, [] if include_flagged else task_cfg.exclude_flags)
+    left_out = [{"clip": Path(lib.sources[c]).stem, "why": why} for c, why in flagged.items()]
+    cfg, tcfg = one_world_per_clip(cfg, task_cfg, library, clips)
+    loaded = load_policy(task, cfg, tcfg, device, checkpoint, scripted=reference_pd_policy, teacher=teacher)
+    rows = evaluate_clips(loaded.env, loaded.policy, clips, record)
+    return {"library": library, **summarise(rows), "left_out": left_out, "per_clip": rows}

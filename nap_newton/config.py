@@ -88,6 +88,8 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
     if _is_dataclass_type(tp):
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: expected a mapping for {tp.__name__}, got {type(value).__name__}")
+        if hasattr(tp, "from_section"):  # a section whose ``name`` picks its dataclass (rl/algorithm.py)
+            return tp.from_section(value, where)
         return from_dict(tp, value, where)
     if origin in (list, tuple):
         if not isinstance(value, list | tuple):

@@ -4,7 +4,9 @@ that rule lives."""
 
 from __future__ import annotations
 
+import os
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -50,3 +52,13 @@ def checkpoints(run: str | Path) -> list[Path]:
 def latest_checkpoint(run: str | Path) -> Path:
     """``run`` may be a checkpoint file or a run directory (the highest ``model_N.pt`` inside is taken)."""
     return checkpoints(run)[0]
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """``write(tmp)`` then rename onto ``path``: a kill during the write leaves the previous file and no partial
+    one (checkpoints of every kind are written this way)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    write(tmp)
+    os.replace(tmp, path)
+    return path

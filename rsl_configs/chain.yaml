@@ -30,7 +30,7 @@ stages:
     reserve_minutes: 2.0  # student and teacher over every clip, 100 learned-prior rollouts
     overrides:
       runner: {save_interval: 25}
-      distill:
+      algorithm:
         # between the CPU preset (small) and PULSE's (reference: 17 M parameters, 34 MB in fp16): 2 M parameters,
         # a 7 MB compact checkpoint with the teacher, for a 31-minute library
         model: {encoder_dims: [512, 256], prior_dims: [512, 256], decoder_dims: [1024, 512]}

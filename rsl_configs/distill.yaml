@@ -17,7 +17,9 @@ runner:
   obs_groups:
     student: [policy]
     teacher: [policy]
-distill:
+algorithm:
+  _replace: true  # not track.yaml's PPO section: distillation's own keys (rl/distill.py)
+  name: distill
   preset: small  # reference: PULSE's sizes (encoder/prior [1536, 1024, 512], decoder [3096, 2048, 1024])
   learning_rate: 5.0e-4
   num_learning_epochs: 6

@@ -1,6 +1,6 @@
 # What the four NaP tasks share (nap_<task>.yaml sets the task, its episode and chunk): the policy's action is
 # the initial noise of the frozen diffusion prior (action layer "nap"), trained by PPO with the bound loss.
-# PPO settings are the paper's (../shared/specs/nap_method.md "PPO for the noise policy"; prior_design.md s. 4).
+# PPO settings are the paper's (Table 7 and Eq. 8: docs/method.md section 6).
 # CPU-sized by default; on a GPU e.g. --device cuda:0 --num-envs 4096 (the mini-batch stays 4096 samples).
 #   python scripts/train.py --task goal [--device cuda:0 --num-envs 4096 --max-minutes 9]
 seed: 1
@@ -38,7 +38,7 @@ runner:
     actor: [policy]
     critic: [critic]
 algorithm:
-  class_name: nap_newton.rl.ppo:BoundPPO
+  name: bound_ppo  # PPO with the paper's bound loss (rl/ppo.py)
   bound_loss_coef: 10.0
   action_bound: 1.0
   num_learning_epochs: 8

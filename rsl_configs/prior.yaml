@@ -1,4 +1,4 @@
-# The diffusion prior (scripts/train_prior.py): ../shared/specs/prior_design.md section 3.
+# The diffusion prior (scripts/train_prior.py): docs/method.md section 5.
 #   python scripts/train_prior.py --data runs/dataset/<name> [--device cuda:0 --max-minutes 9]
 seed: 0
 preset: small  # width 256, depth 4, heads 4 (3.4 M parameters); paper: 12 x 768 x 8 (67 M); tiny: tests

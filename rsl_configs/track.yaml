@@ -36,7 +36,7 @@ runner:
     actor: [policy]
     critic: [critic]
 algorithm:
-  class_name: PPO
+  name: ppo  # rl/registry.py: ppo | bound_ppo | distill
   num_learning_epochs: 5
   num_mini_batches: 4
   clip_param: 0.2

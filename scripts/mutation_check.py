@@ -1,12 +1,353 @@
 #!/usr/bin/env python3
-"""See `python scripts/mutation_check.py --help` (the code lives in nap_newton/cli/)."""
+"""Plant plausible bugs one at a time in a temporary copy of the checkout, run the tests that should catch each,
+and print which survive. A test suite that lets a plant survive does not test what it claims to.
 
+Each mutation replaces one exact snippet of one file (it must occur exactly once, so a refactor that moves the
+code makes the mutation fail loudly rather than pass silently). Exit status 1 when fewer than --min-caught of
+the mutations are caught. Developer tooling: it lives in scripts/, not in the installed package.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
 import sys
+import tempfile
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runs from a clone without an install
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
-from nap_newton.cli.mutation_check import main
+
+@dataclass(frozen=True)
+class Mutation:
+    name: str
+    area: str
+    file: str
+    old: str
+    new: str
+    tests: tuple[str, ...]  # pytest arguments: files, node ids, -k expressions
+
+
+M = Mutation
+MUTATIONS: tuple[Mutation, ...] = (
+    # the six the issue found surviving
+    M("knees swapped in the SMPL name table", "humanoid", "nap_newton/humanoid/spec.py",
+      '    "L_Knee",\n    "R_Knee",\n', '    "R_Knee",\n    "L_Knee",\n',
+      ("tests/test_values.py::test_smpl_order_and_maps_are_the_literal_tables",)),
+    M("tracking angular-velocity kernel with its exponent's sign flipped", "tasks", "nap_newton/envs/tasks/track.py",
+      "c.w_ang * torch.exp(-c.k_ang * dw)", "c.w_ang * torch.exp(c.k_ang * dw)",
+      ("tests/test_track.py", "-k", "by_hand")),
+    M("knee's 5-rad action scale on the Z hinge", "humanoid", "nap_newton/humanoid/spec.py",
+      "scale[3 * (BODY_NAMES.index(name) - 1) + 1] = 5.0", "scale[3 * (BODY_NAMES.index(name) - 1) + 2] = 5.0",
+      ("tests/test_values.py", "-k", "action_scale")),
+    M("proprioception in the full root frame, not the heading frame", "features", "nap_newton/humanoid/features.py",
+      "heading_inv = yaw_quat(-heading_angle(root_rot))[:, None, :]", "heading_inv = quat_conj(root_rot)[:, None, :]",
+      ("tests/test_values.py", "-k", "proprioception")),
+    M("tracking observation's reference-minus-current reversed", "tasks", "nap_newton/envs/tasks/track.py",
+      "(ref_pos - cur_pos).reshape(n, -1)", "(cur_pos - ref_pos).reshape(n, -1)",
+      ("tests/test_track.py", "-k", "sign_and_frame")),
+    M("compact state's joint rotations as tan-norm instead of 6-D", "features", "nap_newton/humanoid/features.py",
+      "joints = quat_to_6d(local_rotations(dof_pos))", "joints = quat_to_tan_norm(local_rotations(dof_pos))",
+      ("tests/test_values.py", "-k", "compact_state")),
+    # simulation
+    M("a fixed-base humanoid's hinge views offset by the free root's coordinates", "sim", "nap_newton/sim/scene.py",
+      "self._rq, self._rqd = (0, 0) if self.fixed_base else (ROOT_Q, ROOT_QD)",
+      "self._rq, self._rqd = (ROOT_Q, ROOT_QD)",
+      ("tests/test_values.py", "-k", "holding")),
+    M("left toe gains copied from the ankle row", "humanoid", "nap_newton/humanoid/spec.py",
+      '1000.0, 500, 50),\n    BodySpec("R_Hip"', '1000.0, 800, 80),\n    BodySpec("R_Hip"',
+      ("tests/test_humanoid.py", "-k", "spec_table")),
+    M("one of the ten extra collision exclusions dropped", "humanoid", "nap_newton/humanoid/spec.py",
+      '    ("L_Knee", "R_Toe"),\n', "",
+      ("tests/test_humanoid.py", "-k", "compiled_model")),
+    M("physics substep one fifth of the control step, not a quarter", "sim", "nap_newton/sim/scene.py",
+      "self.sim_dt = self.control_dt / cfg.substeps", "self.sim_dt = self.control_dt / (cfg.substeps + 1)",
+      ("tests/test_values.py", "-k", "free_fall")),
+    M("the task's PD offset not added", "sim", "nap_newton/envs/base.py",
+      "self.scene.pd_targets.copy_(pd_targets if offset is None else pd_targets + offset)",
+      "self.scene.pd_targets.copy_(pd_targets)",
+      ("tests/test_track.py", "-k", "action_zero_means")),
+    M("divergence guard needs every symptom at once", "sim", "nap_newton/envs/base.py",
+      "return ~finite | fast | far | s.overflowed()", "return ~finite & fast & far & s.overflowed()",
+      ("tests/test_env.py", "-k", "diverged")),
+    M("a diverged world's NaN reward passed on", "sim", "nap_newton/envs/base.py",
+      "terms = {k: torch.where(diverged, 0.0, v) for k, v in self.task.reward().items()}",
+      "terms = dict(self.task.reward())",
+      ("tests/test_env.py", "-k", "diverged")),
+    # features
+    M("proprioception's velocities left in the world frame", "features", "nap_newton/humanoid/features.py",
+      "lin = quat_rotate(heading_inv, body_lin_vel)", "lin = body_lin_vel",
+      ("tests/test_values.py", "-k", "proprioception")),
+    M("canonical frame origin keeps the root height", "features", "nap_newton/humanoid/features.py",
+      "origin[..., 2] = 0.0", "origin[..., 2] = origin[..., 2]",
+      ("tests/test_values.py", "-k", "compact_state")),
+    # tasks
+    M("tracking reference clock frozen", "tasks", "nap_newton/envs/tasks/track.py",
+      "self.frame += 1", "self.frame += 0",
+      ("tests/test_track.py", "-k", "fresh_run")),
+    M("tracking termination threshold doubled", "tasks", "nap_newton/envs/tasks/track.py",
+      "return self.error > self.cfg.max_error", "return self.error > 2 * self.cfg.max_error",
+      ("tests/test_track.py", "-k", "termination")),
+    M("failure-rate EMA moves one step however many episodes ended", "tasks", "nap_newton/envs/tasks/track.py",
+      "keep = self.cfg.fail_weight_momentum**count", "keep = self.cfg.fail_weight_momentum ** count.clamp(max=1)",
+      ("tests/test_track.py", "-k", "failing_clips")),
+    M("stand's stillness kernel ten times softer", "tasks", "nap_newton/envs/tasks/stand.py",
+      "torch.exp(-2.0 * (s.root_lin_vel[:, :2] ** 2)", "torch.exp(-0.2 * (s.root_lin_vel[:, :2] ** 2)",
+      ("tests/test_values.py", "-k", "stand_reward")),
+    M("pushes spin the root instead of moving it", "tasks", "nap_newton/envs/tasks/stand.py",
+      "self.scene.joint_qd[due, 0:2] += dv", "self.scene.joint_qd[due, 3:5] += dv",
+      ("tests/test_values.py", "-k", "push")),
+    M("success taken from the time-out, not the task's rule", "tasks", "nap_newton/envs/chunked.py",
+      "success=fe.task.success(ids, fell[ids]),", "success=~fell[ids],",
+      ("tests/test_compose.py", "-k", "success")),
+    M("task's static geometry never added", "tasks", "nap_newton/envs/base.py",
+      "statics.append(lambda b: task_cls.add_static(task_cfg, b, self.num_envs))", "pass",
+      ("tests/test_compose.py", "-k", "box")),
+    # chunking
+    M("frames inside a chunk discounted by gamma per frame", "chunking", "nap_newton/envs/chunked.py",
+      "reward += self.frame_weights[i] * live * out.reward", "reward += self.gamma**i * live * out.reward",
+      ("tests/test_env.py", "-k", "chunk_of_four")),
+    M("a world keeps collecting reward after it ended mid-chunk", "chunking", "nap_newton/envs/chunked.py",
+      "            alive &= ~ended\n", "            alive = alive\n",
+      ("tests/test_env.py", "-k", "stops_accumulating")),
+    # rsl-rl bridge
+    M("observations handed to rsl-rl without a copy", "rl", "nap_newton/rl/vecenv.py",
+      "{k: v.clone() for k, v in obs.items()}", "{k: v for k, v in obs.items()}",
+      ("tests/test_env.py", "tests/test_terrain.py", "-k", "clones or spawns_on_tiles")),
+    M("random initial lengths written in chunks, not frames", "rl", "nap_newton/rl/vecenv.py",
+      "fe.frame_count.copy_(value.to(fe.frame_count) * self.unwrapped.chunk)",
+      "fe.frame_count.copy_(value.to(fe.frame_count))",
+      ("tests/test_env.py", "-k", "episode_length_buf")),
+    M("tensorboard steps of a killed run kept", "rl", "nap_newton/rl/runner.py",
+      "runner.purge_step = runner.current_learning_iteration", "runner.purge_step = None",
+      ("tests/test_reliability.py", "-k", "tensorboard")),
+    M("ledger counts iterations as samples", "rl", "nap_newton/rl/ledger.py",
+      "env_frames=iterations * self.frames_per_iteration,", "env_frames=iterations,",
+      ("tests/test_train.py", "-k", "two_iterations")),
+    M("config ranges never checked", "rl", "nap_newton/config.py",
+      "            check_range(kwargs[key], bounds, path)\n", "            pass\n",
+      ("tests/test_config_and_cli.py", "-k", "out_of_range_numbers")),
+    # motion
+    M("resampling snaps to the nearest frame", "motion", "nap_newton/motion/retarget.py",
+      "a = (t - i0)[:, None]", "a = np.round(t - i0)[:, None]",
+      ("tests/test_values.py", "-k", "non_integer")),
+    M("library linear velocities of the body origins, not the centres of mass", "motion",
+      "nap_newton/humanoid/features.py",
+      "v = torch.stack(lin_origin, dim=-2) + torch.cross(w, quat_rotate(rot, com.expand_as(pos)), dim=-1)",
+      "v = torch.stack(lin_origin, dim=-2)",
+      ("tests/test_motion.py", "-k", "velocities")),
+    M("ASF/AMC reader lets nan through", "motion", "nap_newton/motion/asf_amc.py",
+      "if not all(math.isfinite(v) for v in vals):", "if False:",
+      ("tests/test_motion.py", "-k", "asf_amc_errors")),
+    # terrain
+    M("height-map samples at cell corners, not centres", "terrain", "nap_newton/terrain/heightmap.py",
+      "g = (np.arange(n) + 0.5) * spacing - size / 2", "g = np.arange(n) * spacing - size / 2",
+      ("tests/test_values.py", "-k", "height_map_offsets")),
+    M("terrain slopes of any steepness accepted", "terrain", "nap_newton/terrain/spec.py",
+      'if k == "slope_deg" and max(abs(v) for v in rng) > MAX_SLOPE_DEG:', "if False:",
+      ("tests/test_terrain.py", "-k", "malformed")),
+    # evaluation
+    M("jerk from the second difference", "eval", "nap_newton/eval/episodes.py",
+      "d3 = body_pos[3:] - 3 * body_pos[2:-1] + 3 * body_pos[1:-2] - body_pos[:-3]",
+      "d3 = body_pos[3:] - 2 * body_pos[2:-1] + body_pos[1:-2] - 0 * body_pos[:-3]",
+      ("tests/test_values.py", "-k", "jerk")),
+    M("running jerk meter counts frames after the episode ended", "eval", "nap_newton/eval/episodes.py",
+      "use = alive & (self.count >= 3)", "use = self.count >= 3",
+      ("tests/test_compose.py", "-k", "jerk_meter")),
+    # NaP: PPO with the bound loss, the tasks
+    M("bound loss on the excess's absolute value, not its square", "nap", "nap_newton/rl/ppo.py",
+      "return (over.square() + under.square()).sum(dim=-1).mean()",
+      "return (over.abs() + under.abs()).sum(dim=-1).mean()",
+      ("tests/test_nap_ppo.py", "-k", "by_hand")),
+    M("bound loss applied with a small coefficient where 0 was asked", "nap", "nap_newton/rl/ppo.py",
+      "self.symmetry = BoundLoss(bound_loss_coef, action_bound)",
+      "self.symmetry = BoundLoss(bound_loss_coef + 1e-3, action_bound)",
+      ("tests/test_nap_ppo.py", "-k", "bit_for_bit")),
+    M("no LayerNorm before the middle layers", "nap", "nap_newton/rl/models.py",
+      "layers += [nn.LayerNorm(a), nn.Linear(a, b), resolve_nn_activation(activation)]",
+      "layers += [nn.Linear(a, b), resolve_nn_activation(activation)]",
+      ("tests/test_nap_ppo.py", "-k", "layout")),
+    M("far-goal stability penalty outside 6 m too", "nap", "nap_newton/envs/tasks/goal.py",
+      "torch.where(d < c.far_radius, c.beta2, 0.0)", "torch.where(d < c.far_radius, c.beta2, c.beta2)",
+      ("tests/test_nap_tasks.py", "-k", "goal")),
+    M("far-goal speed threshold ignored", "nap", "nap_newton/envs/tasks/goal.py",
+      "torch.where(v > c.v_threshold, v, 0.0)", "v",
+      ("tests/test_nap_tasks.py", "-k", "goal_reward")),
+    M("hold timer does not restart after a break", "nap", "nap_newton/envs/tasks/common.py",
+      "self.count = torch.where(condition, self.count + 1, torch.zeros_like(self.count))",
+      "self.count = self.count + condition.long()",
+      ("tests/test_nap_tasks.py", "-k", "fifteenth")),
+    M("velocity reward's heading weight without the 0.05", "nap", "nap_newton/envs/tasks/velocity.py",
+      "lam = e / (e + c.heading_eps)", "lam = e",
+      ("tests/test_nap_tasks.py", "-k", "velocity_reward")),
+    M("velocity error counted during the transition", "nap", "nap_newton/envs/tasks/velocity.py",
+      "after = self.env.frame_count > c.transition_frames", "after = self.env.frame_count >= 0",
+      ("tests/test_nap_tasks.py", "-k", "transition")),
+    M("sofa behind the character on the wrong side", "nap", "nap_newton/envs/tasks/sit.py",
+      "xy=dist[:, None] * unit_xy(yaw)", "xy=-dist[:, None] * unit_xy(yaw)",
+      ("tests/test_nap_tasks.py", "-k", "sofa_placement")),
+    # motion clean-up
+    M("planting adds the slip instead of removing it", "motion", "nap_newton/motion/contacts.py",
+      "step = -np.where(total > 0, mean * np.minimum(total, 1.0), 0.0)",
+      "step = np.where(total > 0, mean * np.minimum(total, 1.0), 0.0)",
+      ("tests/test_contacts.py", "-k", "pinned")),
+    M("contact speed threshold ignored", "motion", "nap_newton/motion/contacts.py",
+      "feet.append((p[:, 2] - floor < height_m) & (_speed(p, fps) < speed_m_s) & on_floor)",
+      "feet.append((p[:, 2] - floor < height_m) & on_floor)",
+      ("tests/test_contacts.py", "-k", "synthetic_step")),
+    M("swing feet never lifted", "motion", "nap_newton/motion/contacts.py",
+      "lift = np.where(contacts.astype(bool), 0.0, np.maximum(clearance_m - low[..., 2], 0.0))",
+      "lift = np.zeros_like(low[..., 2])",
+      ("tests/test_contacts.py", "-k", "skimming")),
+    M("seat top at the pelvis alone, the thighs left out", "motion", "nap_newton/motion/seats.py",
+      'SITTING_BODIES = [spec.BODY_NAMES.index(n) for n in ("Pelvis", "L_Hip", "R_Hip")]',
+      'SITTING_BODIES = [spec.BODY_NAMES.index(n) for n in ("Pelvis",)]',
+      ("tests/test_seats.py", "-k", "thighs")),
+    M("seats never put in the tracking scene", "motion", "nap_newton/envs/tasks/track.py",
+      "for i, (centre, half) in enumerate(cls.seat_boxes(cfg)):",
+      "for i, (centre, half) in enumerate(cls.seat_boxes(cfg)[:0]):",
+      ("tests/test_seats.py", "-k", "tracking_world")),
+    M("hinge decomposition without the second branch", "motion", "nap_newton/motion/retarget.py",
+      "cands[:, 0], cands[:, 1], cands[:, 2] = one, other, one",
+      "cands[:, 0], cands[:, 1], cands[:, 2] = one, one, one",
+      ("tests/test_motion.py", "-k", "singularity")),
+    M("skating counted at a lift-off step (one frame on the floor is enough)", "motion", "nap_newton/motion/quality.py",
+      "both = low & np.concatenate(([False], low[:-1]))", "both = low",
+      ("tests/test_contacts.py", "-k", "skating_counts")),
+    M("hinge branches chosen greedily (the Viterbi pass never looks back)", "motion", "nap_newton/motion/retarget.py",
+      "back[t] = total.argmin(0)", "back[t] = cost.argmin(0)[None].expand_as(back[t])",
+      ("tests/test_motion.py", "-k", "180_degrees or singularity")),
+    M("a reset keeps the solver's warm start of a diverged world", "sim", "nap_newton/sim/scene.py",
+      "self.solver.reset(self.state, world_mask=self._solver_reset_mask, flags=0)", "pass",
+      ("tests/test_reliability.py", "-k", "cleanly")),
+    # the diffusion prior's internals and the NaP layer's hand-over (issue 27)
+    M("history tokens at level 0, not scaled to their stabilisation level", "prior", "nap_newton/prior/diffusion.py",
+      "context = history * sch.alpha_bar(stab).sqrt()", "context = history",
+      ("tests/test_prior_math.py", "-k", "stabilisation")),
+    M("one noise level per window instead of per frame", "prior", "nap_newton/prior/diffusion.py",
+      "k = torch.randint(0, model.cfg.steps, (b, t), generator=generator, device=x0.device)",
+      "k = torch.randint(0, model.cfg.steps, (b, 1), generator=generator, device=x0.device).expand(b, t)",
+      ("tests/test_prior_math.py", "-k", "independently")),
+    M("loss weight SNR without the clip at 5", "prior", "nap_newton/prior/diffusion.py",
+      "weight = model.schedule.snr(k).clamp(max=model.cfg.snr_clip)", "weight = model.schedule.snr(k)",
+      ("tests/test_prior_math.py", "-k", "min_snr")),
+    M("DDIM step re-noises to the current level instead of the next", "prior", "nap_newton/prior/diffusion.py",
+      "x = ab_next.sqrt() * x0 + (1 - ab_next).sqrt() * eps", "x = ab.sqrt() * x0 + (1 - ab).sqrt() * eps",
+      ("tests/test_prior_math.py", "-k", "oracle")),
+    M("token statistics' std without the mean removed", "prior", "nap_newton/prior/dataset.py",
+      "std = (s2 / n - mean**2).clamp_min(0).sqrt()", "std = (s2 / n).clamp_min(0).sqrt()",
+      ("tests/test_prior_math.py", "-k", "statistics")),
+    M("tokens with the state before the latent", "prior", "nap_newton/prior/tokens.py",
+      "return torch.cat((z, canonical_states(frames)), dim=-1)",
+      "return torch.cat((canonical_states(frames), z), dim=-1)",
+      ("tests/test_prior_math.py", "-k", "layout")),
+    M("the decoder given normalised latents", "prior", "nap_newton/actions/nap.py",
+      "lat[ids], pred[ids] = out[..., Z], out", "lat[ids], pred[ids] = x[..., Z], out",
+      ("tests/test_prior_math.py", "-k", "decoder")),
+    M("the first chunk skipped (no prior without two real frames)", "prior", "nap_newton/actions/nap.py",
+      "for length in range(h + 1):  # one batched call", "for length in range(2, h + 1):  # one batched call",
+      ("tests/test_prior.py", "-k", "decodes_the_priors")),
+    # reliability (issue 28)
+    M("a fresh run accepted into a folder holding a run", "reliability", "nap_newton/rl/rundir.py",
+      "    if resume is None:\n        raise RunDirError(", "    if False:\n        raise RunDirError(",
+      ("tests/test_reliability.py", "-k", "fresh_run")),
+    M("the ledger keeps the iterations of an unreadable checkpoint", "reliability", "nap_newton/cli/train.py",
+      "        ledger.keep_until(runner.current_learning_iteration)", "        pass",
+      ("tests/test_reliability.py", "-k", "truncated")),
+    M("a root faster than 50 m/s let through", "reliability", "nap_newton/motion/skeleton.py",
+      "bad = np.flatnonzero(~np.isfinite(speed) | (speed > MAX_SPEED))", "bad = np.flatnonzero(~np.isfinite(speed))",
+      ("tests/test_motion.py", "-k", "absurd")),
+    M("a NaP policy's chunk and prior not checked on load", "reliability", "nap_newton/rl/checkpoints.py",
+      "if k in made and made[k] != v}", "if k in made and made[k] != v and not k.endswith(('_id', 'chunk'))}",
+      ("tests/test_nap_tasks.py", "-k", "another_chunk")),
+    # faithful to the paper (issue 27)
+    M("terrain curriculum by survival, not by the task's verdict", "faithful", "nap_newton/envs/base.py",
+      "self.curriculum.update(env_ids, self.task.success(env_ids, failed))",
+      "self.curriculum.update(env_ids, ~failed)",
+      ("tests/test_nap_terrain.py", "-k", "verdict")),
+    M("far-goal distance not growing with the terrain level", "faithful", "nap_newton/envs/tasks/goal.py",
+      "dist = dist * cur.level_fraction(env_ids)", "dist = dist",
+      ("tests/test_nap_terrain.py", "-k", "verdict")),
+    M("velocity targets never change within an episode", "faithful", "nap_newton/envs/tasks/velocity.py",
+      "ids = (self.env.frame_count >= self.next_change)", "ids = (self.env.frame_count < 0)",
+      ("tests/test_nap_tasks.py", "-k", "change_within")),
+    M("autoregressive guidance blind to the finished frames", "faithful", "nap_newton/prior/guidance.py",
+      "cost(torch.cat((done.clone(), x0), 1))", "cost(x0)",
+      ("tests/test_prior_math.py", "-k", "identity")),
+)  # fmt: skip
+
+
+def _copy_checkout(dst: Path) -> None:
+    files = subprocess.run(["git", "ls-files"], cwd=REPO_ROOT, capture_output=True, text=True, check=True).stdout
+    for rel in files.splitlines():
+        src = REPO_ROOT / rel
+        if src.is_file():
+            (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dst / rel)
+
+
+def run_one(m: Mutation, copy: Path, timeout: float) -> tuple[str, float]:
+    """'caught', 'survived', 'timeout' or 'stale' (the snippet is not in the file exactly once)."""
+    path = copy / m.file
+    text = path.read_text()
+    if text.count(m.old) != 1:
+        return "stale", 0.0
+    path.write_text(text.replace(m.old, m.new))
+    env = {**os.environ, "NAP_SHARED": str(REPO_ROOT.parent / "shared"), "PYTHONDONTWRITEBYTECODE": "1"}
+    t0 = time.monotonic()
+    try:
+        r = subprocess.run(
+            [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly", *m.tests],
+            cwd=copy,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=env,
+        )
+        outcome = "survived" if r.returncode == 0 else "caught"
+        if r.returncode == 5:  # no test collected: the mutation's test list is wrong
+            outcome = "stale"
+    except subprocess.TimeoutExpired:
+        outcome = "timeout"
+    finally:
+        path.write_text(text)
+    return outcome, time.monotonic() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--only", nargs="*", default=None, help="substrings of mutation names or areas to run")
+    p.add_argument("--list", action="store_true", help="list the mutations and exit")
+    p.add_argument("--timeout", type=float, default=300.0, help="seconds per mutation's test run")
+    p.add_argument("--min-caught", type=float, default=0.9, help="fraction that must be caught (exit 1 below it)")
+    args = p.parse_args(argv)
+    chosen = [m for m in MUTATIONS if not args.only or any(s in m.name or s == m.area for s in args.only)]
+    if args.list:
+        for m in chosen:
+            print(f"[{m.area}] {m.name}: {m.file} -> {' '.join(m.tests)}")
+        return 0
+    if not chosen:
+        print("error: no mutation matches --only", file=sys.stderr)
+        return 2
+    results: list[tuple[Mutation, str, float]] = []
+    with tempfile.TemporaryDirectory(prefix="nap-mutation-") as tmp:
+        copy = Path(tmp)
+        _copy_checkout(copy)
+        for i, m in enumerate(chosen, 1):
+            outcome, secs = run_one(m, copy, args.timeout)
+            results.append((m, outcome, secs))
+            print(f"[{i}/{len(chosen)}] {outcome:>8}  {secs:5.1f} s  [{m.area}] {m.name}", flush=True)
+    caught = sum(o == "caught" for _, o, _ in results)
+    bad = [(m, o) for m, o, _ in results if o != "caught"]
+    print(f"\ncaught {caught} of {len(results)} ({caught / len(results):.0%})")
+    for m, o in bad:
+        print(f"  {o}: [{m.area}] {m.name} ({m.file})")
+    return 0 if caught / len(results) >= args.min_caught else 1
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -16,12 +16,17 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from types import SimpleNamespace
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def probes(tmp: Path) -> list[tuple[str, list[str], str]]:
-    """(what, argv, a phrase the error must contain)."""
+Probe = tuple[str, list[str], str]  # (what, argv, a phrase the error must contain)
+
+
+def fixtures(tmp: Path) -> SimpleNamespace:
+    """The bad inputs the probes pass: a garbage checkpoint, a text file named .npz, configs naming them, a run
+    folder that already holds a run, an AMC take with a 1e30 root translation."""
     garbage = tmp / "model_3.pt"
     garbage.write_bytes(b"\x00not a checkpoint")
     text_lib = tmp / "lib.npz"
@@ -47,57 +52,72 @@ def probes(tmp: Path) -> list[tuple[str, list[str], str]]:
     (tmp / "s_01.amc").write_text(
         ":FULLY-SPECIFIED\n:DEGREES\n1\nroot 0 20 0 0 0 0\nupper 0 0 0\n2\nroot 1e30 20 0 0 0 0\nupper 0 0 0\n"
     )
-    t, pl = "scripts/train.py", "scripts/play.py"
-    two = ["--num-envs", "2"]
+    names = ("garbage", "text_lib", "bad_yaml", "lib_yaml", "track", "nap", "swapped", "held")
+    return SimpleNamespace(**{k: v for k, v in locals().items() if k in names})
+
+
+def train_probes(tmp: Path, x: SimpleNamespace) -> list[Probe]:
+    t, two = "scripts/train.py", ["--num-envs", "2"]
     return [
-        ("train: unknown config key", [t, "--task", "stand", "--config", str(bad_yaml)], "runnr"),
+        ("train: unknown config key", [t, "--task", "stand", "--config", str(x.bad_yaml)], "runnr"),
         ("train: no such config", [t, "--task", "stand", "--config", str(tmp / "none.yaml")], "not found"),
         ("train: unknown task", [t, "--task", "fly"], "fly"),
         ("train: zero worlds", [t, "--task", "stand", "--num-envs", "0"], "must be >= 1"),
         ("train: a GPU this machine lacks", [t, "--task", "stand", "--device", "cuda:7"], "cuda:7"),
         (
             "train: a fresh run into a run's folder",
-            [t, "--task", "stand", *two, "--run-dir", str(held)],
+            [t, "--task", "stand", *two, "--run-dir", str(x.held)],
             "already holds a run",
         ),
-        ("train: resume from a garbage file", [t, "--task", "stand", *two, "--resume", str(garbage)], "model_3.pt"),
+        ("train: resume from a garbage file", [t, "--task", "stand", *two, "--resume", str(x.garbage)], "model_3.pt"),
         (
             "train: a text file as motion library",
-            [t, "--task", "track", *two, "--config", str(lib_yaml), "--run-dir", str(tmp / "r1")],
+            [t, "--task", "track", *two, "--config", str(x.lib_yaml), "--run-dir", str(tmp / "r1")],
             "not a readable motion library",
         ),
         (
             "train: NaP with a garbage prior",
-            [t, "--task", "goal", *two, "--config", str(nap), "--run-dir", str(tmp / "r2")],
+            [t, "--task", "goal", *two, "--config", str(x.nap), "--run-dir", str(tmp / "r2")],
             "cannot read prior checkpoint",
         ),
         (
             "train: NaP with a policy as prior",
-            [t, "--task", "goal", *two, "--config", str(swapped), "--run-dir", str(tmp / "r3")],
+            [t, "--task", "goal", *two, "--config", str(x.swapped), "--run-dir", str(tmp / "r3")],
             "is not a prior checkpoint",
         ),
-        ("play: a garbage checkpoint", [pl, "--task", "stand", "--checkpoint", str(garbage)], "model_3.pt"),
+    ]
+
+
+def play_probes(tmp: Path, x: SimpleNamespace) -> list[Probe]:
+    pl = "scripts/play.py"
+    return [
+        ("play: a garbage checkpoint", [pl, "--task", "stand", "--checkpoint", str(x.garbage)], "model_3.pt"),
         (
             "play: a tracker played as stand",
-            [pl, "--task", "stand", "--checkpoint", str(track), "--episodes", "1"],
+            [pl, "--task", "stand", "--checkpoint", str(x.track), "--episodes", "1"],
             "was made for",
         ),
         (
             "play: --out under a file",
-            [pl, "--task", "stand", "--policy", "zero", "--out", str(garbage / "x.json")],
+            [pl, "--task", "stand", "--policy", "zero", "--out", str(x.garbage / "x.json")],
             "is not a folder",
         ),
         (
             "play: a text file as motion library",
-            [pl, "--task", "track", "--policy", "zero", "--config", str(lib_yaml), "--episodes", "1"],
+            [pl, "--task", "track", "--policy", "zero", "--config", str(x.lib_yaml), "--episodes", "1"],
             "not a readable motion library",
         ),
+    ]
+
+
+def other_probes(tmp: Path, x: SimpleNamespace) -> list[Probe]:
+    return [
         (
             "eval_track: a text file as library",
-            ["scripts/eval_track.py", "--checkpoint", str(track), "--library", str(text_lib)],
+            ["scripts/eval_track.py", "--checkpoint", str(x.track), "--library", str(x.text_lib)],
             "not a readable motion library",
         ),
-        ("motion_report: a text file", ["scripts/motion_report.py", str(text_lib)], "not a readable motion library"),
+        ("motion_report: a text file", ["scripts/motion_report.py", str(x.text_lib)], "not a readable motion library"),
         (
             "build library: no such folder",
             ["scripts/build_motion_library.py", str(tmp / "nowhere"), "--out", str(tmp / "l.npz")],
@@ -111,25 +131,25 @@ def probes(tmp: Path) -> list[tuple[str, list[str], str]]:
         ("train_prior: no dataset", ["scripts/train_prior.py", "--data", str(tmp / "nodata")], "nodata"),
         (
             "collect: a garbage latent model",
-            ["scripts/collect_latent_dataset.py", "--latent", str(garbage), "--out", str(tmp / "ds")],
+            ["scripts/collect_latent_dataset.py", "--latent", str(x.garbage), "--out", str(tmp / "ds")],
             "model_3.pt",
         ),
-        ("eval_latent: a tracker as latent model", ["scripts/eval_latent.py", str(track)], "not a distillation"),
+        ("eval_latent: a tracker as latent model", ["scripts/eval_latent.py", str(x.track)], "not a distillation"),
         (
             "eval_prior: a garbage prior",
-            ["scripts/eval_prior.py", str(garbage), "--latent", str(track), "--out", str(tmp / "p.json")],
+            ["scripts/eval_prior.py", str(x.garbage), "--latent", str(x.track), "--out", str(tmp / "p.json")],
             "model_3.pt",
         ),
         (
             "export: a YAML as checkpoint",
-            ["scripts/export_checkpoint.py", str(bad_yaml), "--out", str(tmp / "c.pt")],
+            ["scripts/export_checkpoint.py", str(x.bad_yaml), "--out", str(tmp / "c.pt")],
             "bad.yaml",
         ),
         ("chain: an unknown stage", ["scripts/chain.py", "run", "fly"], "needs a stage"),
         ("chain: land a missing folder", ["scripts/chain.py", "land", str(tmp / "nothing")], "land needs"),
         (
             "render: an unknown output type",
-            ["scripts/render.py", "--motion", str(text_lib), "--out", str(tmp / "x.txt")],
+            ["scripts/render.py", "--motion", str(x.text_lib), "--out", str(tmp / "x.txt")],
             ".mp4 or .gif",
         ),
         (
@@ -139,6 +159,11 @@ def probes(tmp: Path) -> list[tuple[str, list[str], str]]:
         ),
         ("bench_sim: zero worlds", ["scripts/bench_sim.py", "--num-envs", "0"], "must be >= 1"),
     ]
+
+
+def probes(tmp: Path) -> list[Probe]:
+    x = fixtures(tmp)
+    return train_probes(tmp, x) + play_probes(tmp, x) + other_probes(tmp, x)
 
 
 def main(argv: list[str] | None = None) -> int:

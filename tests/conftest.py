@@ -72,7 +72,7 @@ def latent_setup(tmp_path_factory):
     distill = tmp / "distill.yaml"
     distill.write_text(
         f"base: {root / 'distill.yaml'}\nnum_envs: 8\ntask:\n  motion_library: {lib}\n  perturb_fraction: 0.0\n"
-        "runner:\n  num_steps_per_env: 16\n  save_interval: 10\ndistill:\n  learning_rate: 1.0e-3\n"
+        "runner:\n  num_steps_per_env: 16\n  save_interval: 10\nalgorithm:\n  learning_rate: 1.0e-3\n"
     )
     return {"tmp": tmp, "teacher": teacher, "distill": distill, "lib": lib}
 

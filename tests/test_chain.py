@@ -116,10 +116,12 @@ def test_stage_config_is_self_contained_and_names_committed_inputs(tmp_path):
     assert goal["action"]["latent"] == "checkpoints/distill/model.pt"
     assert goal["num_envs"] == 4096 and goal["runner"]["save_interval"] == 10
     distill = yaml.safe_load(ch.write_config("distill", tmp_path / "distill.yaml").read_text())
-    assert distill["distill"]["teacher"] == "checkpoints/track/model.pt"
-    assert distill["distill"]["model"]["decoder_dims"] == [1024, 512]
+    alg = distill["algorithm"]
+    assert alg["name"] == "distill" and alg["teacher"] == "checkpoints/track/model.pt"
+    assert alg["model"]["decoder_dims"] == [1024, 512]
     assert distill["task"]["motion_library"] == "runs/motion/cmu.npz"
-    assert distill["distill"]["loss"]["ar1_weight"] == 0.005  # distill.yaml's own keys survive the merge
+    assert alg["loss"]["ar1_weight"] == 0.005  # distill.yaml's own keys survive the merge
+    assert "clip_param" not in alg and "_replace" not in alg  # track.yaml's PPO section replaced, not mixed in
 
 
 def test_eval_flags():

@@ -101,23 +101,25 @@ def test_layernorm_mlp_layout():
 
 
 def test_bound_keys_need_bound_ppo(tmp_path):
+    """The bound loss's keys belong to the bound_ppo algorithm: under plain ppo they are unknown keys, named."""
     from nap_newton.compose import load_train_cfg
     from nap_newton.config import ConfigError
 
     path = tmp_path / "bad.yaml"
     path.write_text("base: " + str(load_train_cfg.__globals__["CONFIG_DIR"] / "stand.yaml") + "\n"
                     "algorithm:\n  bound_loss_coef: 10.0\n")  # fmt: skip
-    with pytest.raises(ConfigError, match=r"bound_loss_coef/action_bound need class_name nap_newton\.rl\.ppo:BoundPPO"):
+    with pytest.raises(ConfigError, match=r"unknown config key 'algorithm\.bound_loss_coef'; valid keys here: .*gamma"):
         load_train_cfg("stand", path)
 
 
 def test_paper_ppo_settings_are_the_nap_defaults():
     from nap_newton.compose import load_train_cfg
-    from nap_newton.rl.runner import algorithm_dict
+    from nap_newton.rl.runner import rsl_dict
 
     cfg, _ = load_train_cfg("goal")
     cfg.num_envs = 4096
-    d = algorithm_dict(cfg)
+    d = rsl_dict(cfg)["algorithm"]
+    assert d["class_name"] == "nap_newton.rl.ppo:BoundPPO"
     paper = {
         "learning_rate": 2e-5, "schedule": "fixed", "gamma": 0.99, "lam": 0.95, "clip_param": 0.2,
         "num_learning_epochs": 8, "value_loss_coef": 5.0, "bound_loss_coef": 10.0, "action_bound": 1.0,

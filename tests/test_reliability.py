@@ -20,7 +20,8 @@ from conftest import stand_cfg
 from nap_newton.cli.train import main as train_main
 from nap_newton.compose import build_env
 from nap_newton.eval.policies import random_policy
-from nap_newton.rl.checkpoints import CheckpointError, UnreadableCheckpoint, latest_checkpoint
+from nap_newton.paths import latest_checkpoint
+from nap_newton.rl.checkpoints import CheckpointError, UnreadableCheckpoint
 from nap_newton.rl.runner import load_checkpoint, make_runner
 
 ROOT = Path(__file__).resolve().parents[1]

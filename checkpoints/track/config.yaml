@@ -36,7 +36,7 @@ runner:
     critic:
     - critic
 algorithm:
-  class_name: PPO
+  name: ppo  # (written as class_name: PPO before the algorithm registry of 2026-12-17; the same settings)
   num_learning_epochs: 5
   num_mini_batches: 4
   clip_param: 0.2

@@ -1,4 +1,4 @@
-"""The guidance baseline (UniPhys-style; ../shared/specs/nap_method.md "Baselines"): the NaP layer's prior and
+"""The guidance baseline (UniPhys-style; docs/method.md section 8): the NaP layer's prior and
 decoder with random initial noise, steered at test time by the gradient of the task's differentiable cost on
 the predicted clean chunk (``prior/guidance.py``) instead of by a trained policy. No training: the "policy" is
 empty (0 actions; run it with ``play.py --policy zero``).

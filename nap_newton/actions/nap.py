@@ -1,6 +1,6 @@
 """The NaP action layer: the policy's action is the initial noise of the frozen diffusion prior.
 
-Per chunk (../shared/specs/prior_design.md section 4): the action w (254 numbers, state and latent parts; or 32
+Per chunk (docs/method.md section 6): the action w (254 numbers, state and latent parts; or 32
 with ``noise: latent_only``) is clamped to +-1 and repeated k times as the chunk's initial noise; the prior
 denoises it (DDIM, ``ddim_steps``) given each world's history of h frames; the k latents are de-normalised and go
 through the frozen decoder one per frame, from the simulator's real proprioception; the k frames run open loop

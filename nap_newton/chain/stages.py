@@ -208,7 +208,7 @@ class Chain:
         if st.kind in ("track", "distill", "policy") and "task" in data and "motion_library" in (data["task"] or {}):
             fixed["task"] = {"motion_library": self.cfg.library}
         if st.kind == "distill":
-            fixed["distill"] = {"teacher": self.rel(self.model("track"))}
+            fixed["algorithm"] = {"teacher": self.rel(self.model("track"))}
         if st.kind == "policy":
             act = {k: self.rel(self.model(n)) for k, n in (("prior", "prior"), ("latent", "distill")) if n in st.needs}
             if act:

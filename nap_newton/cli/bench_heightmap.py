@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, positive_int
+from nap_newton.cli.errors import command
 from nap_newton.paths import REPO_ROOT as ROOT
 
 
@@ -96,6 +97,7 @@ def write(rows: list[dict], jp: Path, md: Path) -> None:
     )
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")

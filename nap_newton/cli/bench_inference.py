@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, positive_int, world_counts
+from nap_newton.cli.errors import command
 from nap_newton.paths import REPO_ROOT
 
 POLICY_HIDDEN = [2048, 1024, 512]  # the paper's NaP / PPO actor (rsl_configs/nap_base.yaml)
@@ -135,6 +136,7 @@ def methods(prior_preset: str, device, batch: int):
     return prior.num_parameters(), out
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     import torch
 

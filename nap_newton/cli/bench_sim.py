@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, nonneg_float, positive_float, positive_int
+from nap_newton.cli.errors import command
 from nap_newton.paths import REPO_ROOT as ROOT
 
 DEFAULT_SOLVER = "it 20, ls 10, tol 1e-8, pyramidal, jac auto"  # rows measured before the column existed
@@ -111,6 +112,7 @@ def write(results: list[dict], json_path: Path, md_path: Path) -> None:
     write_table(md_path, "sim_throughput", table, "## Simulation throughput (scripts/bench_sim.py)")
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from nap_newton.cli.args import device_arg, positive_int
 from nap_newton.cli.bench_inference import device_label, plain_mlp, sync
+from nap_newton.cli.errors import command
 from nap_newton.paths import REPO_ROOT
 
 # (name, observation size, action size, hidden layers, LayerNorm, worlds, steps per env, mini-batches, epochs)
@@ -51,6 +52,7 @@ def update(actor, critic, opt, obs, act, adv, ret, old_logp, batches: int, epoch
             opt.step()
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     import torch
 

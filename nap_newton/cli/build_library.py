@@ -17,6 +17,7 @@ from contextlib import nullcontext
 from pathlib import Path
 
 from nap_newton.cli.args import positive_float, positive_int, writable_file
+from nap_newton.cli.errors import command, error_exit
 from nap_newton.motion.loaders import SUFFIXES, cmu_descriptions, load_motion
 
 
@@ -29,9 +30,9 @@ def find_files(sources: list[str]) -> list[Path]:
         elif p.is_file():
             files.append(p)
         else:
-            raise SystemExit(f"error: no such file or folder: {s}")
+            raise FileNotFoundError(f"no such file or folder: {s}")
     if not files:
-        raise SystemExit(f"error: no motion files ({', '.join(SUFFIXES)}) under {', '.join(sources)}")
+        raise FileNotFoundError(f"no motion files ({', '.join(SUFFIXES)}) under {', '.join(sources)}")
     return files
 
 
@@ -69,7 +70,7 @@ def _load(job: tuple) -> tuple[object, str | None]:
         return None, str(e)
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("sources", nargs="+", help="motion files or folders (searched recursively)")
     p.add_argument("--out", type=writable_file, required=True, help="library file to write (.npz)")
@@ -86,23 +87,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--no-plant", action="store_true", help="skip the contact clean-up (feet on the floor, lifted, planted)"
     )
-    args = p.parse_args(argv)
+    return p.parse_args(argv)
 
-    from nap_newton.motion.library import MotionLibrary, save_library
+
+def _index(args: argparse.Namespace, files: list[Path]) -> Path | None:
+    """--index, else a cmu_index.csv next to or above the first source."""
+    if args.index:
+        return Path(args.index)
+    return next((q / "cmu_index.csv" for f in files[:1] for q in [f.parent, *f.parents]
+                 if (q / "cmu_index.csv").is_file()), None)  # fmt: skip
+
+
+def _load_all(args: argparse.Namespace, files: list[Path], desc: dict[str, str], t0: float):
+    """Every file loaded on ``--workers`` processes, in order: (clips, skipped files with their reasons). A file
+    that fails ends the build (``ValueError``) unless --skip-bad."""
     from nap_newton.motion.retarget import mirror
 
-    files = find_files(args.sources)
-    index = (
-        Path(args.index)
-        if args.index
-        else next(
-            (q / "cmu_index.csv" for f in files[:1] for q in [f.parent, *f.parents] if (q / "cmu_index.csv").is_file()),
-            None,
-        )
-    )
-    desc = cmu_descriptions(index) if index else {}
     clips, skipped = [], []
-    t0 = time.monotonic()
     jobs = [(f, args.bone_map, args.fps, desc.get(f.stem, ""), not args.no_plant) for f in files]
     workers = min(args.workers, len(files))
     with ProcessPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
@@ -112,10 +113,9 @@ def main(argv: list[str] | None = None) -> int:
             if err is not None:
                 if not args.skip_bad:
                     sys.stderr.write("\n")
-                    print(f"error: {err}", file=sys.stderr)
                     if pool is not None:
                         pool.shutdown(cancel_futures=True)
-                    return 2
+                    raise ValueError(err)
                 skipped.append((f, err))
                 continue
             clips.append(clip)
@@ -123,15 +123,24 @@ def main(argv: list[str] | None = None) -> int:
                 clips.append(mirror(clip))
     progress(len(files), len(files), "done", t0)
     sys.stderr.write("\n")
+    return clips, skipped
+
+
+@command
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from nap_newton.motion.library import MotionLibrary, save_library
+
+    files = find_files(args.sources)
+    index = _index(args, files)
+    t0 = time.monotonic()
+    clips, skipped = _load_all(args, files, cmu_descriptions(index) if index else {}, t0)
     if not clips:
-        print("error: no clip loaded", file=sys.stderr)
-        return 2
+        return error_exit("no clip loaded")
     save_library(clips, args.out)
     lib = MotionLibrary(args.out)
-    print(
-        f"wrote {args.out}: {lib.num_clips} clips from {len(files) - len(skipped)} files, "
-        f"{lib.total_duration / 60:.1f} min at {args.fps:g} fps ({time.monotonic() - t0:.0f} s)"
-    )
+    print(f"wrote {args.out}: {lib.num_clips} clips from {len(files) - len(skipped)} files, "
+          f"{lib.total_duration / 60:.1f} min at {args.fps:g} fps ({time.monotonic() - t0:.0f} s)")  # fmt: skip
     print("root horizontal speed over all frames:")
     print(speed_histogram(lib))
     if skipped:

@@ -14,11 +14,11 @@ export_every_s seconds while it trains, so a command stopped at its limit still 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, positive_float
+from nap_newton.cli.errors import command, error_exit
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -40,40 +40,32 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from nap_newton.chain.config import load_chain
     from nap_newton.chain.stages import Chain, StageError, land
-    from nap_newton.config import ConfigError
     from nap_newton.paths import CONFIG_DIR, REPO_ROOT
 
     start = time.time()
     deadline = start + args.minutes * 60
-    try:
-        cfg = load_chain(Path(args.config) if args.config else CONFIG_DIR / "chain.yaml")
-    except ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    cfg = load_chain(Path(args.config) if args.config else CONFIG_DIR / "chain.yaml")
     if args.command == "land":
         if not args.stage or not Path(args.stage).is_dir():
-            print(f"error: land needs the folder a device command brought back, got {args.stage!r}", file=sys.stderr)
-            return 2
+            return error_exit(f"land needs the folder a device command brought back, got {args.stage!r}")
         try:
             written = land(Path(args.stage), REPO_ROOT, cfg.checkpoints)
-        except (ValueError, OSError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
+        except OSError as e:
+            return error_exit(e)
         print("\n".join(f"landed {w}" for w in written) or f"nothing to land in {args.stage}")
         return 0
     chain = Chain(cfg, REPO_ROOT, args.device, Path(args.out) if args.out else None, args.scale, not args.no_eval)
     if args.command in ("run", "eval") and args.stage not in cfg.stages:
-        print(f"error: {args.command} needs a stage: one of {', '.join(cfg.stages)}", file=sys.stderr)
-        return 2
+        return error_exit(f"{args.command} needs a stage: one of {', '.join(cfg.stages)}")
     only = [s for s in (args.only or "").split(",") if s]
     unknown = [s for s in only if s not in cfg.stages]
     if unknown:
-        print(f"error: --only: unknown stage(s) {', '.join(unknown)}; stages: {', '.join(cfg.stages)}", file=sys.stderr)
-        return 2
+        return error_exit(f"--only: unknown stage(s) {', '.join(unknown)}; stages: {', '.join(cfg.stages)}")
     try:
         if args.command == "status":
             for name in cfg.stages:
@@ -87,8 +79,8 @@ def main(argv: list[str] | None = None) -> int:
             chain.run(args.stage, deadline, train=False)
         else:
             return _next(chain, cfg, deadline, only)
-    except StageError as e:
-        print(f"error: {e}", file=sys.stderr)
+    except StageError as e:  # a stage that ran and failed: exit 1, not a refused command
+        error_exit(e)
         return 1
     return 0
 

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, nonneg_float
+from nap_newton.cli.errors import command, error_exit
 from nap_newton.paths import latest_checkpoint
 
 
@@ -49,30 +50,23 @@ def _collect(args: argparse.Namespace, collect_cfg) -> dict:
     return collect(env, model, clips, Path(args.out), collect_cfg, header)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from nap_newton.config import ConfigError
     from nap_newton.data.collect import CollectCfg, PassCfg
-    from nap_newton.rl import checkpoints as C
 
     known = {
         "clean": PassCfg("clean"),
         "noisy": PassCfg("noisy", action_noise=args.action_noise, seed=1),
         "perturbed": PassCfg("perturbed", perturb=True, seed=2),
     }
-    try:
-        passes = [known[n] for n in args.passes.split(",") if n]
-    except KeyError as e:
-        print(f"error: --passes: unknown pass {e}; valid: {', '.join(known)}", file=sys.stderr)
-        return 2
+    unknown = [n for n in args.passes.split(",") if n and n not in known]
+    if unknown:
+        return error_exit(f"--passes: unknown pass {unknown}; valid: {', '.join(known)}")
+    passes = [known[n] for n in args.passes.split(",") if n]
     if not passes or args.val_fraction >= 1:
-        print("error: give at least one pass and a --val-fraction below 1", file=sys.stderr)
-        return 2
-    try:
-        summary = _collect(args, CollectCfg(passes=passes, val_fraction=args.val_fraction))
-    except (ConfigError, FileNotFoundError, ValueError, C.CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return error_exit("give at least one pass and a --val-fraction below 1")
+    summary = _collect(args, CollectCfg(passes=passes, val_fraction=args.val_fraction))
     total = sum(p["frames"] for p in summary["passes"].values())
     print(f"wrote {args.out}: {total} frames ({total / 1800:.1f} min) in {len(passes)} passes, {summary['wall_s']} s")
     return 0

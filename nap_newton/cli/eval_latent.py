@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, nonneg_float, positive_float, positive_int, writable_file
+from nap_newton.cli.errors import command
 from nap_newton.paths import latest_checkpoint
 
 
@@ -83,75 +84,68 @@ def kl_per_dimension(ckpt: Path, cfg, task_cfg, device: str, steps: int = 60) ->
     return (total / steps).tolist()
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from nap_newton.cli.eval_track import _evaluate
     from nap_newton.compose import load_train_cfg
-    from nap_newton.config import ConfigError
-    from nap_newton.eval.results import json_safe, write_json
+    from nap_newton.eval.results import write_json
     from nap_newton.rl import checkpoints as C
     from nap_newton.rl import ledger as L
 
     t0 = time.monotonic()
-    try:
-        cfg, task_cfg = load_train_cfg("distill", args.config)
-        if cfg.distill is None:
-            raise ValueError(f"{args.config}: not a distillation config (no distill: section)")
-        ckpt = latest_checkpoint(args.checkpoint)
-        if "student_state_dict" not in C.read(ckpt):
-            raise C.CheckpointError(f"{ckpt} is not a distillation checkpoint (no student network)")
-    except (ConfigError, FileNotFoundError, ValueError, C.CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    library = args.library or task_cfg.motion_library
-    result: dict = {
-        "checkpoint": str(ckpt),
-        "device": L.device_label(args.device),
-        "training": L.load_ledger(ckpt.parent),
-    }
-    try:
-        track = {"student": _evaluate(library, cfg, task_cfg, ckpt, args.device, False, task="distill")}
-        if not args.skip_teacher:
-            cfg, task_cfg = load_train_cfg("distill", args.config)
-            track["teacher"] = _evaluate(library, cfg, task_cfg, ckpt, args.device, False, teacher=True, task="distill")
-        result["tracking"] = track
-        if args.files:
-            import tempfile
-
-            from nap_newton.motion.library import save_library
-            from nap_newton.motion.loaders import load_motion
-
-            with tempfile.TemporaryDirectory() as tmp:
-                held = Path(tmp) / "held_out.npz"
-                save_library([load_motion(f) for f in args.files], held)
-                cfg, task_cfg = load_train_cfg("distill", args.config)
-                result["held_out"] = {
-                    "student": _evaluate(str(held), cfg, task_cfg, ckpt, args.device, True, task="distill")
-                }
-        n = args.num_envs or min(args.episodes, 1024)
-        result["prior_rollouts"] = prior_rollouts(ckpt, args.device, args.episodes, n, args.seconds)
-        cfg, task_cfg = load_train_cfg("distill", args.config)
-        cfg.num_envs = min(cfg.num_envs, 64)
-        kl = kl_per_dimension(ckpt, cfg, task_cfg, args.device)
-        result["kl_per_dim"] = kl
-        result["collapsed_dims"] = [i for i, v in enumerate(kl) if v < args.collapsed_kl]
-    except (FileNotFoundError, ValueError, C.CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    cfg, _ = load_train_cfg("distill", args.config)
+    if cfg.algorithm.name != "distill":
+        raise ValueError(f"{args.config}: not a distillation config (algorithm.name is {cfg.algorithm.name})")
+    ckpt = latest_checkpoint(args.checkpoint)
+    if "student_state_dict" not in C.read(ckpt):
+        raise C.CheckpointError(f"{ckpt} is not a distillation checkpoint (no student network)")
+    result: dict = {"checkpoint": str(ckpt), "device": L.device_label(args.device),
+                    "training": L.load_ledger(ckpt.parent)}  # fmt: skip
+    result.update(_tracking(args, ckpt))
+    n = args.num_envs or min(args.episodes, 1024)
+    result["prior_rollouts"] = prior_rollouts(ckpt, args.device, args.episodes, n, args.seconds)
+    cfg, task_cfg = load_train_cfg("distill", args.config)
+    cfg.num_envs = min(cfg.num_envs, 64)
+    kl = kl_per_dimension(ckpt, cfg, task_cfg, args.device)
+    result["kl_per_dim"] = kl
+    result["collapsed_dims"] = [i for i, v in enumerate(kl) if v < args.collapsed_kl]
     result["wall_s"] = round(time.monotonic() - t0, 1)
+    _report(result)
+    if args.out:
+        write_json(args.out, result)
+    return 0
+
+
+def _tracking(args: argparse.Namespace, ckpt: Path) -> dict:
+    """(a): the student (and its teacher) on the library, the student on held-out files."""
+    from nap_newton.compose import evaluate_tracking
+    from nap_newton.motion.loaders import library_of_files
+
+    def evaluate(library, include_flagged: bool = False, teacher: bool = False) -> dict:
+        return evaluate_tracking("distill", args.config, library, ckpt, args.device, include_flagged, teacher=teacher)
+
+    out: dict = {"tracking": {"student": evaluate(args.library)}}
+    if not args.skip_teacher:
+        out["tracking"]["teacher"] = evaluate(args.library, teacher=True)
+    if args.files:
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            out["held_out"] = {"student": evaluate(library_of_files(args.files, Path(tmp) / "held_out.npz"), True)}
+    return out
+
+
+def _report(result: dict) -> None:
+    from nap_newton.eval.results import json_safe
+
     s, p = result["tracking"]["student"], result["prior_rollouts"]
     line = f"student: success {s['success_rate']:.3f}, MPJPE {s['mpjpe_mm']:.1f} mm"
     if "teacher" in result["tracking"]:
         t = result["tracking"]["teacher"]
         line += f"; teacher: success {t['success_rate']:.3f}, MPJPE {t['mpjpe_mm']:.1f} mm"
     print(line)
-    print(
-        f"prior rollouts: {p['stay_up_fraction']:.3f} stay up for {p['episode_s']:g} s, mean fall-free "
-        f"{p['mean_fall_free_s']:.2f} s, jerk {json_safe(p['jerk'])}; collapsed dims: {result['collapsed_dims']}"
-    )
-    if args.out:
-        write_json(args.out, result)
-    return 0
+    print(f"prior rollouts: {p['stay_up_fraction']:.3f} stay up for {p['episode_s']:g} s, mean fall-free "
+          f"{p['mean_fall_free_s']:.2f} s, jerk {json_safe(p['jerk'])}; collapsed dims: {result['collapsed_dims']}")
 
 
 if __name__ == "__main__":

@@ -14,11 +14,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, positive_float, positive_int, world_counts, writable_file
+from nap_newton.cli.errors import command, error_exit
 from nap_newton.paths import latest_checkpoint
 
 
@@ -57,104 +57,51 @@ def _env(args, ckpt: Path, num_envs: int, seconds: float):
     return make_env("stand", cfg, tcfg, args.device)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     import torch
 
-    from nap_newton.eval.episodes import loop_frames_per_s, run_episodes
-    from nap_newton.eval.prior import PredictionMeter, chunk_latency_ms, gaussian_noise_policy, x0_errors
+    from nap_newton.eval import prior as E
     from nap_newton.eval.results import write_json
-    from nap_newton.prior.dataset import LatentDataset
     from nap_newton.prior.load import load_prior
     from nap_newton.rl.ledger import device_label
 
     parts = set(args.parts.split(","))
     if not parts <= {"a", "b", "c"}:
-        print(f"error: --parts takes a, b and c, got {args.parts!r}", file=sys.stderr)
-        return 2
-    try:
-        ckpt = latest_checkpoint(args.checkpoint)
-        model, stats = load_prior(ckpt, args.device)
-        latest_checkpoint(args.latent)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return error_exit(f"--parts takes a, b and c, got {args.parts!r}")
+    ckpt = latest_checkpoint(args.checkpoint)
+    model, stats = load_prior(ckpt, args.device)
+    latest_checkpoint(args.latent)
     meta = torch.load(ckpt, map_location="cpu", weights_only=False)
-    result: dict = {
-        "checkpoint": str(ckpt),
-        "step": meta.get("step"),
-        "parameters": model.num_parameters(),
-        "model": meta.get("model_cfg"),
-        "device": device_label(args.device),
-        "chunk": args.chunk,
-        "ddim_steps": args.ddim_steps,
-    }
+    result: dict = {"checkpoint": str(ckpt), "step": meta.get("step"), "parameters": model.num_parameters(),
+                    "model": meta.get("model_cfg"), "device": device_label(args.device), "chunk": args.chunk,
+                    "ddim_steps": args.ddim_steps}  # fmt: skip
     torch.manual_seed(args.seed)
     if "a" in parts:
-        folder = args.data or (meta.get("data") or {}).get("folder")
-        try:
-            data = LatentDataset(folder, meta["train_cfg"]["window"], meta["train_cfg"]["stride"], args.device)
-        except (FileNotFoundError, ValueError, TypeError) as e:
-            print(f"error: (a) needs the dataset (--data): {e}", file=sys.stderr)
-            return 2
-        err = x0_errors(model, stats, data, args.windows, args.seed)
-        result["x0_error"] = {"levels": list(range(model.cfg.steps)), "split": "validation", **err}
-        bands = {
-            lo: sum(err["all"][lo : lo + 10]) / len(err["all"][lo : lo + 10]) for lo in range(0, len(err["all"]), 10)
-        }
-        print("(a) x0 error (normalised MSE) by noise level: "
-              + ", ".join(f"{lo}-{lo + 9}: {v:.4f}" for lo, v in bands.items()), flush=True)  # fmt: skip
+        result["x0_error"] = E.x0_part(model, stats, _dataset(args, meta), args.windows, args.seed)
     if "b" in parts:
-        n = args.num_envs or min(args.episodes, 4096)
-        env = _env(args, ckpt, n, args.seconds)
-        recorder = None
-        if args.record:
-            from nap_newton.render.record import TrajectoryRecorder
-
-            recorder = TrajectoryRecorder(env.frame_env, world=0, max_frames=round(args.seconds * 30))
-        meter = PredictionMeter(env)
-        noise = gaussian_noise_policy(env, args.seed)
-
-        def policy(obs):  # run_episodes calls it before each step: compare the last chunk, then start one
-            meter.end()
-            meter.begin()
-            return noise(obs)
-
-        try:
-            stats_b = run_episodes(env, policy, args.episodes)
-        finally:
-            meter.close()
-        result["closed_loop"] = {
-            "episodes": stats_b["episodes"],
-            "seconds": args.seconds,
-            "schedule": args.schedule,
-            "stay_up_fraction": stats_b["success_rate"],
-            "mean_length_s": stats_b["mean_length_s"],
-            "jerk": stats_b["jerk"],
-            "prediction_error": meter.summary(),
-            "num_envs": n,
-            "wall_s": stats_b["wall_s"],
-        }
-        print(f"(b) stay up {args.seconds:g} s: {stats_b['success_rate']:.3f} of {stats_b['episodes']} episodes, "
-              f"jerk {stats_b['jerk']:.1f}, prediction error {json.dumps(meter.summary())}", flush=True)  # fmt: skip
-        if recorder is not None:
-            recorder.trajectory(label=f"prior {ckpt.name}, random noise").save(args.record)
+        env = _env(args, ckpt, args.num_envs or min(args.episodes, 4096), args.seconds)
+        result["closed_loop"] = E.closed_loop_part(env, args.episodes, args.seconds, args.schedule, args.seed,
+                                                   args.record, label=f"prior {ckpt.name}")  # fmt: skip
     if "c" in parts:
-        speed = []
-        for batch in args.batches:
-            row = {"batch": batch}
-            for schedule in ("full_sequence", "autoregressive"):
-                row[f"chunk_ms_{schedule}"] = chunk_latency_ms(model, batch, args.chunk, 4, args.ddim_steps, schedule)
-            env = _env(args, ckpt, batch, 1e4)
-            row["loop_frames_per_s"] = loop_frames_per_s(env, gaussian_noise_policy(env, args.seed))
-            speed.append(row)
-            print(f"(c) batch {batch}: chunk {row['chunk_ms_full_sequence']:.2f} ms full sequence, "
-                  f"{row['chunk_ms_autoregressive']:.2f} ms autoregressive; loop "
-                  f"{row['loop_frames_per_s']:,.0f} frames/s ({args.schedule})", flush=True)  # fmt: skip
-        result["speed"] = {"device": device_label(args.device), "rows": speed}
+        rows = E.speed_part(model, lambda batch: _env(args, ckpt, batch, 1e4), args.batches, args.chunk,
+                            args.ddim_steps, args.schedule, args.seed)  # fmt: skip
+        result["speed"] = {"device": device_label(args.device), "rows": rows}
     write_json(args.out, result)
     print(f"wrote {args.out}")
     return 0
+
+
+def _dataset(args: argparse.Namespace, meta: dict):
+    """(a)'s dataset: --data, else the folder the checkpoint was trained on, with its window and stride."""
+    from nap_newton.prior.dataset import LatentDataset
+
+    folder = args.data or (meta.get("data") or {}).get("folder")
+    try:
+        return LatentDataset(folder, meta["train_cfg"]["window"], meta["train_cfg"]["stride"], args.device)
+    except (FileNotFoundError, ValueError, TypeError) as e:
+        raise ValueError(f"(a) needs the dataset (--data): {e}") from e
 
 
 if __name__ == "__main__":

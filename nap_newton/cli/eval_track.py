@@ -10,6 +10,7 @@ import tempfile
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, writable_file
+from nap_newton.cli.errors import command, error_exit
 from nap_newton.paths import latest_checkpoint
 
 
@@ -33,94 +34,35 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def _evaluate(
-    library: str,
-    cfg,
-    task_cfg,
-    ckpt,
-    device: str,
-    include_flagged: bool,
-    record=None,
-    teacher: bool = False,
-    task: str = "track",
-) -> dict:
-    """Every usable clip of ``library`` from its start, one world each. ``ckpt`` None: the reference-PD baseline;
-    a distillation checkpoint: its student (z = encoder mean), or with ``teacher`` the teacher it holds."""
-    from nap_newton.compose import load_policy
-    from nap_newton.envs.clips import one_world_per_clip
-    from nap_newton.eval.policies import reference_pd_policy
-    from nap_newton.eval.track import evaluate_clips, summarise
-    from nap_newton.motion.library import MotionLibrary
-    from nap_newton.motion.quality import usable_clips
-
-    lib = MotionLibrary(library)
-    clips, flagged = usable_clips(lib, [] if include_flagged else task_cfg.exclude_flags)
-    left_out = [{"clip": Path(lib.sources[c]).stem, "why": why} for c, why in flagged.items()]
-    cfg, tcfg = one_world_per_clip(cfg, task_cfg, library, clips)
-    loaded = load_policy(task, cfg, tcfg, device, ckpt, scripted=reference_pd_policy, teacher=teacher)
-    rows = evaluate_clips(loaded.env, loaded.policy, clips, record)
-    return {"library": str(library), **summarise(rows), "left_out": left_out, "per_clip": rows}
-
-
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from nap_newton.compose import load_train_cfg
-    from nap_newton.config import ConfigError
-    from nap_newton.rl import checkpoints as C
+    from nap_newton.compose import evaluate_tracking
+    from nap_newton.motion.loaders import library_of_files
     from nap_newton.rl import ledger as L
 
-    try:
-        cfg, task_cfg = load_train_cfg("track", args.config)
-        if (args.checkpoint is None) == (args.baseline is None):
-            raise ValueError("give either --checkpoint or --baseline")
-        ckpt = latest_checkpoint(args.checkpoint) if args.checkpoint else None
-    except (ConfigError, FileNotFoundError, ValueError, C.CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    if (args.checkpoint is None) == (args.baseline is None):
+        return error_exit("give either --checkpoint or --baseline")
+    ckpt = latest_checkpoint(args.checkpoint) if args.checkpoint else None
     result: dict = {
         "checkpoint": str(ckpt) if ckpt else None,
         "baseline": args.baseline,
         "device": L.device_label(args.device),
         "training": L.load_ledger(ckpt.parent) if ckpt else None,  # samples, wall-clock and devices behind it
     }
-    try:
-        result["library"] = _evaluate(
-            args.library or task_cfg.motion_library,
-            cfg,
-            task_cfg,
-            ckpt,
-            args.device,
-            args.include_flagged,
-            args.record,
-        )
-        if args.files:
-            from nap_newton.motion.library import save_library
-            from nap_newton.motion.loaders import load_motion
-
-            with tempfile.TemporaryDirectory() as tmp:
-                held = Path(tmp) / "held_out.npz"
-                save_library([load_motion(f) for f in args.files], held)
-                cfg, task_cfg = load_train_cfg("track", args.config)
-                result["held_out"] = _evaluate(
-                    str(held),
-                    cfg,
-                    task_cfg,
-                    ckpt,
-                    args.device,
-                    args.include_flagged,
-                    Path(args.record) / "held_out" if args.record else None,
-                )
-    except (FileNotFoundError, ValueError, C.CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    result["library"] = evaluate_tracking("track", args.config, args.library, ckpt, args.device,
+                                          args.include_flagged, args.record)  # fmt: skip
+    if args.files:
+        with tempfile.TemporaryDirectory() as tmp:
+            held = library_of_files(args.files, Path(tmp) / "held_out.npz")
+            result["held_out"] = evaluate_tracking("track", args.config, held, ckpt, args.device, args.include_flagged,
+                                                   Path(args.record) / "held_out" if args.record else None)  # fmt: skip
     for key in ("library", "held_out"):
         if key in result:
             r = result[key]
-            print(
-                f"{key}: {r['clips']} clips, success {r['success_rate']:.3f}, MPJPE {r['mpjpe_mm']:.1f} mm "
-                f"(root-relative {r['mpjpe_root_rel_mm']:.1f}), jerk {r['jerk_success_only']:.0f}; "
-                f"left out {len(r['left_out'])}: {', '.join(x['clip'] for x in r['left_out']) or 'none'}"
-            )
+            print(f"{key}: {r['clips']} clips, success {r['success_rate']:.3f}, MPJPE {r['mpjpe_mm']:.1f} mm "
+                  f"(root-relative {r['mpjpe_root_rel_mm']:.1f}), jerk {r['jerk_success_only']:.0f}; "
+                  f"left out {len(r['left_out'])}: {', '.join(x['clip'] for x in r['left_out']) or 'none'}")
     if args.out:
         from nap_newton.eval.results import write_json
 

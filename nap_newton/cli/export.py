@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from nap_newton.cli.args import writable_file
+from nap_newton.cli.errors import command
 from nap_newton.paths import latest_checkpoint
 
 
@@ -19,17 +20,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from nap_newton.prior.load import export_compact_prior, is_prior_checkpoint
     from nap_newton.rl import checkpoints as C
 
-    try:
-        src = latest_checkpoint(args.checkpoint)
-        dst = export_compact_prior(src, args.out) if is_prior_checkpoint(src) else C.export_compact(src, args.out)
-    except (FileNotFoundError, ValueError, C.CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    src = latest_checkpoint(args.checkpoint)
+    dst = export_compact_prior(src, args.out) if is_prior_checkpoint(src) else C.export_compact(src, args.out)
     print(f"wrote {dst} ({dst.stat().st_size / 1e6:.1f} MB) from {src} ({Path(src).stat().st_size / 1e6:.1f} MB)")
     return 0
 

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from nap_newton.cli.args import positive_int
+from nap_newton.cli.errors import command, error_exit
 from nap_newton.paths import latest_checkpoint
 
 OBS_LAYOUTS = {
@@ -35,27 +36,26 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from nap_newton.compose import load_policy, load_train_cfg
     from nap_newton.config import ConfigError
     from nap_newton.deploy.export import ChunkDecision, DecoderStep, export_controller
     from nap_newton.paths import file_id
-    from nap_newton.rl import checkpoints as C
     from nap_newton.rl import ledger as L
 
+    cfg, task_cfg = load_train_cfg(args.task, args.config)
+    if cfg.action.get("name") != "nap":
+        raise ConfigError(f"action.name is {cfg.action.get('name')!r}: only NaP controllers are exported")
+    ckpt = latest_checkpoint(args.checkpoint)
+    cfg.num_envs = 1
+    loaded = load_policy(args.task, cfg, task_cfg, "cpu", ckpt)
+    vec = loaded.vec
     try:
-        cfg, task_cfg = load_train_cfg(args.task, args.config)
-        if cfg.action.get("name") != "nap":
-            raise ConfigError(f"action.name is {cfg.action.get('name')!r}: only NaP controllers are exported")
-        ckpt = latest_checkpoint(args.checkpoint)
-        cfg.num_envs = 1
-        loaded = load_policy(args.task, cfg, task_cfg, "cpu", ckpt)
-        vec = loaded.vec
         policy = loaded.runner.alg.get_policy().as_onnx()
-    except (ConfigError, FileNotFoundError, ValueError, NotImplementedError, C.CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    except NotImplementedError as e:  # a network rsl-rl cannot export
+        return error_exit(e)
     layer = vec.unwrapped.layer
     lc = layer.cfg
     chunk = ChunkDecision(policy, layer.prior, layer.stats, lc.chunk, lc.history, lc.ddim_steps, lc.schedule,

@@ -10,6 +10,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from nap_newton.cli.args import nonneg_float, writable_file
+from nap_newton.cli.errors import command
 from nap_newton.motion.categories import CATEGORIES, added_take_descriptions, category
 
 
@@ -70,15 +71,16 @@ def markdown_table(summary: dict[str, dict], clips: list[dict], before: dict | N
     return "\n".join(rows) + "\n"
 
 
-def main(argv: list[str] | None = None) -> int:
-    from nap_newton.motion.quality import Thresholds, library_quality
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    from nap_newton.motion.quality import Thresholds
 
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("library", help="library file from build_motion_library.py")
     p.add_argument("--json", type=writable_file, default=None, help="also write the per-clip numbers here")
     p.add_argument("--tags", default=None,
                    help="a CSV with take and description columns whose descriptions carry '[category: X]' tags "
-                        "(../shared/motions/cmu/added_takes.csv); other clips are categorised by keywords")  # fmt: skip
+                        "(the CMU collection's added_takes.csv, docs/motion_library.md); other clips are categorised "
+                        "by keywords")  # fmt: skip
     p.add_argument(
         "--markdown", type=writable_file, default=None, help="also write the per-category table (markdown) here"
     )
@@ -89,40 +91,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     for f in fields(Thresholds):
         p.add_argument(f"--{f.name.replace('_', '-')}", type=nonneg_float, default=f.default, help="threshold")
-    args = p.parse_args(argv)
-    from nap_newton.motion.library import MotionLibrary
+    return p.parse_args(argv)
 
-    try:
-        lib = MotionLibrary(args.library)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+
+@command
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from nap_newton.motion.library import MotionLibrary
+    from nap_newton.motion.quality import Thresholds, library_quality
+
+    lib = MotionLibrary(args.library)
     th = Thresholds(**{f.name: getattr(args, f.name) for f in fields(Thresholds)})
     rows = library_quality(lib, th)
-    print(f"{'clip':<28} {'dur s':>6} {'speed':>6} {'pen m':>6} {'skate':>6} {'jnt r/s':>8} {'air s':>6}  flags")
-    for r in rows:
-        name = Path(r.source).stem + (" (mirror)" if lib.mirrored[r.clip] else "")
-        print(
-            f"{name:<28} {r.duration_s:6.1f} {r.mean_speed_m_s:6.2f} {r.penetration_m:6.3f} {r.skating_m_s:6.2f} "
-            f"{r.peak_joint_speed_rad_s:8.1f} {r.longest_airborne_s:6.1f}  {'; '.join(r.flags)}"
-        )
-    flagged = [r for r in rows if r.flags]
-    total = sum(r.duration_s for r in rows)
-    print(
-        f"\n{len(rows)} clips, {total / 60:.1f} min; {len(flagged)} flagged "
-        f"({sum(r.duration_s for r in flagged) / 60:.1f} min):"
-    )
-    for r in flagged:
-        print(
-            f"  {Path(r.source).stem}{' (mirror)' if lib.mirrored[r.clip] else ''} [{r.description}]: "
-            f"{'; '.join(r.flags)}"
-        )
-    swinging = [r for r in rows if r.hinge_swings]
-    print(f"\nhinge swings (a hinge moves > 1 rad in a frame while its joint turns < 0.3 rad): "
-          f"{sum(r.hinge_swings for r in rows)} in {len(swinging)} clips; with the rotation jumping too (source): "
-          f"{sum(r.rotation_jumps for r in rows)} in {sum(1 for r in rows if r.rotation_jumps)} clips")  # fmt: skip
-    for r in sorted(swinging, key=lambda r: -r.hinge_swings)[:10]:
-        print(f"  {Path(r.source).stem}: {r.hinge_swings} swings, {r.rotation_jumps} jumps")
+    _print_clips(lib, rows)
     tagged = added_take_descriptions(args.tags) if args.tags else {}
     cats = [category(tagged.get(Path(r.source).stem, r.description)) for r in rows]
     summary = category_summary(rows, cats)
@@ -141,6 +122,28 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
         Path(args.markdown).write_text(markdown_table(summary, clips, before, WALKING_SKATING_M_S))
     return 0
+
+
+def _print_clips(lib, rows) -> None:
+    """One line per clip, the flagged ones again with their reasons, and the hinge swings."""
+    print(f"{'clip':<28} {'dur s':>6} {'speed':>6} {'pen m':>6} {'skate':>6} {'jnt r/s':>8} {'air s':>6}  flags")
+    for r in rows:
+        name = Path(r.source).stem + (" (mirror)" if lib.mirrored[r.clip] else "")
+        print(f"{name:<28} {r.duration_s:6.1f} {r.mean_speed_m_s:6.2f} {r.penetration_m:6.3f} {r.skating_m_s:6.2f} "
+              f"{r.peak_joint_speed_rad_s:8.1f} {r.longest_airborne_s:6.1f}  {'; '.join(r.flags)}")  # fmt: skip
+    flagged = [r for r in rows if r.flags]
+    total = sum(r.duration_s for r in rows)
+    print(f"\n{len(rows)} clips, {total / 60:.1f} min; {len(flagged)} flagged "
+          f"({sum(r.duration_s for r in flagged) / 60:.1f} min):")  # fmt: skip
+    for r in flagged:
+        print(f"  {Path(r.source).stem}{' (mirror)' if lib.mirrored[r.clip] else ''} [{r.description}]: "
+              f"{'; '.join(r.flags)}")  # fmt: skip
+    swinging = [r for r in rows if r.hinge_swings]
+    print(f"\nhinge swings (a hinge moves > 1 rad in a frame while its joint turns < 0.3 rad): "
+          f"{sum(r.hinge_swings for r in rows)} in {len(swinging)} clips; with the rotation jumping too (source): "
+          f"{sum(r.rotation_jumps for r in rows)} in {sum(1 for r in rows if r.rotation_jumps)} clips")  # fmt: skip
+    for r in sorted(swinging, key=lambda r: -r.hinge_swings)[:10]:
+        print(f"  {Path(r.source).stem}: {r.hinge_swings} swings, {r.rotation_jumps} jumps")
 
 
 if __name__ == "__main__":

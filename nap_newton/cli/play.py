@@ -9,7 +9,7 @@ import json
 import sys
 
 from nap_newton.cli.args import device_arg, positive_float, positive_int, world_counts, writable_file
-from nap_newton.config import ConfigError
+from nap_newton.cli.errors import command
 from nap_newton.envs.registry import TASKS
 from nap_newton.paths import latest_checkpoint
 
@@ -53,23 +53,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from nap_newton.compose import load_policy, load_train_cfg
-    from nap_newton.eval.commands import VelocityCommander, WaypointCommander, parse_points, parse_velocities
     from nap_newton.eval.episodes import loop_frames_per_s, run_episodes
     from nap_newton.eval.policies import SCRIPTED
     from nap_newton.eval.results import json_safe, write_json
-    from nap_newton.rl import checkpoints as C
     from nap_newton.rl import ledger as L
     from nap_newton.rl import runner as R
 
-    try:
-        cfg, task_cfg = load_train_cfg(args.task, args.config, args.overlay)
-        ckpt = latest_checkpoint(args.checkpoint) if args.checkpoint else None
-    except (ConfigError, FileNotFoundError, C.CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    cfg, task_cfg = load_train_cfg(args.task, args.config, args.overlay)
+    ckpt = latest_checkpoint(args.checkpoint) if args.checkpoint else None
     cfg.num_envs = args.num_envs or min(args.episodes, max(cfg.num_envs, 1))
     R.seed_everything(args.seed)
 
@@ -79,25 +74,8 @@ def main(argv: list[str] | None = None) -> int:
         loaded = load_policy(args.task, cfg, task_cfg, args.device, ckpt, scripted=SCRIPTED[args.policy])
         return loaded.env, loaded.policy
 
-    try:
-        env, policy = build(cfg.num_envs)
-    except (FileNotFoundError, ValueError, C.CheckpointError) as e:  # ConfigError and LibraryError are ValueErrors
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    try:
-        if args.waypoints:
-            WaypointCommander(env.frame_env, parse_points(args.waypoints))
-        if args.velocities:
-            VelocityCommander(env.frame_env, parse_velocities(args.velocities))
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    recorder = None
-    if args.record:
-        from nap_newton.render.record import TrajectoryRecorder
-
-        seconds = args.record_seconds or cfg.env.episode_length_s
-        recorder = TrajectoryRecorder(env.frame_env, world=0, max_frames=round(seconds / env.frame_env.frame_dt))
+    env, policy = build(cfg.num_envs)
+    recorder = _steer_and_record(args, env, cfg.env.episode_length_s)
     stats = run_episodes(env, policy, args.episodes)
     label = ckpt.name if ckpt is not None else f"{args.policy} agent"
     if recorder is not None:
@@ -108,25 +86,35 @@ def main(argv: list[str] | None = None) -> int:
         fps = loop_frames_per_s(*build(batch))
         speed.append({"num_envs": batch, "frames_per_s": fps})
         print(f"[play] whole loop at {batch} worlds: {fps:,.0f} simulated frames/s on {L.device_label(args.device)}")
-    num_envs = env.num_envs
     stats = {
-        "task": args.task,
-        "checkpoint": str(ckpt) if ckpt is not None else None,
-        "policy": args.policy,
-        "config": str(args.config) if args.config else None,
-        "overlays": [str(o) for o in args.overlay],
+        "task": args.task, "checkpoint": str(ckpt) if ckpt is not None else None, "policy": args.policy,
+        "config": str(args.config) if args.config else None, "overlays": [str(o) for o in args.overlay],
         "action": cfg.action.get("name", "identity"),  # the method: nap, identity (raw PPO), latent, guidance
         "action_inputs": env.layer.identity(),  # chunk, and the prior and latent model by content
-        "device": L.device_label(args.device),
-        "num_envs": num_envs,
+        "device": L.device_label(args.device), "num_envs": env.num_envs,
         "training": L.load_ledger(ckpt.parent) if ckpt is not None else None,
-        **stats,
-        **({"speed": speed} if speed else {}),
-    }
+        **stats, **({"speed": speed} if speed else {}),
+    }  # fmt: skip
     print(json.dumps(json_safe(stats), indent=2))
     if args.out:
         write_json(args.out, stats)
     return 0
+
+
+def _steer_and_record(args: argparse.Namespace, env, episode_s: float):
+    """The waypoint and velocity commanders asked for, and the recorder of world 0 (None without --record)."""
+    from nap_newton.eval.commands import VelocityCommander, WaypointCommander, parse_points, parse_velocities
+
+    if args.waypoints:
+        WaypointCommander(env.frame_env, parse_points(args.waypoints))
+    if args.velocities:
+        VelocityCommander(env.frame_env, parse_velocities(args.velocities))
+    if not args.record:
+        return None
+    from nap_newton.render.record import TrajectoryRecorder
+
+    seconds = args.record_seconds or episode_s
+    return TrajectoryRecorder(env.frame_env, world=0, max_frames=round(seconds / env.frame_env.frame_dt))
 
 
 if __name__ == "__main__":

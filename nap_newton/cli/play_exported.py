@@ -10,6 +10,7 @@ import argparse
 import sys
 
 from nap_newton.cli.args import positive_float
+from nap_newton.cli.errors import command
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -22,6 +23,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if args.out:
@@ -29,13 +31,8 @@ def main(argv: list[str] | None = None) -> int:
     from nap_newton.deploy.player import ExportedController, walk
     from nap_newton.eval.commands import parse_points
 
-    try:
-        ctrl = ExportedController(args.controller, 1, args.threads)
-        result = walk(ctrl, parse_points(args.waypoints), args.seconds, record=bool(args.out))
-    except (FileNotFoundError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    r = result
+    ctrl = ExportedController(args.controller, 1, args.threads)
+    r = walk(ctrl, parse_points(args.waypoints), args.seconds, record=bool(args.out))
     print(f"[play] {r.frames} frames in {r.wall_s:.1f} s ({r.frames / r.wall_s:.1f} frames/s with physics; the "
           f"exported decision path alone {r.frames / max(r.decide_s, 1e-9):.1f} frames/s, onnxruntime on the CPU); "
           f"waypoint {r.waypoint} of {r.waypoints}, goal held this frame: {r.holding_goal}")  # fmt: skip

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import nap_newton.render  # noqa: F401  (chooses the GL backend before mujoco is imported)
 from nap_newton.cli.args import positive_float, positive_int
+from nap_newton.cli.errors import command, error_exit
 from nap_newton.paths import latest_checkpoint
 
 
@@ -80,16 +81,15 @@ def _rollout_trajectory(
     return rec.trajectory(label=f"{task} {ckpt.name}")
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from nap_newton.render.renderer import RenderBackendError, TrajectoryRenderer, label, write_video
     from nap_newton.render.trajectory import Trajectory
-    from nap_newton.rl.checkpoints import CheckpointError
 
     for out in args.out:
         if Path(out).suffix.lower() not in (".mp4", ".gif"):
-            print(f"error: {out}: output must end in .mp4 or .gif", file=sys.stderr)
-            return 2
+            return error_exit(f"{out}: output must end in .mp4 or .gif")
     try:
         if args.motion:
             trajs = [_clip_trajectory(m, args.clip, args.seconds, len(args.motion) > 1) for m in args.motion]
@@ -97,8 +97,7 @@ def main(argv: list[str] | None = None) -> int:
             trajs = [Trajectory.load(p) for p in args.trajectory]
         else:
             if not args.task:
-                print("error: --checkpoint needs --task", file=sys.stderr)
-                return 2
+                return error_exit("--checkpoint needs --task")
             trajs = [
                 _rollout_trajectory(
                     args.task, args.checkpoint, args.seconds, args.seed, args.terrain, args.terrain_seed
@@ -111,9 +110,8 @@ def main(argv: list[str] | None = None) -> int:
 
             terrain = generate(load_terrain_cfg(args.terrain), args.terrain_seed)
         renderer = TrajectoryRenderer(trajs, width=args.width, height=args.height, terrain=terrain)
-    except (FileNotFoundError, ValueError, RenderBackendError, CheckpointError) as e:  # ConfigError: a ValueError
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    except RenderBackendError as e:  # no headless GL here: named, like a bad file
+        return error_exit(e)
     frames = [label(f, [t.label for t in trajs]) for f in renderer.frames()]
     renderer.close()
     for out in args.out:

@@ -1,4 +1,4 @@
-"""Write docs/results.md: the paper's results table (../shared/specs/nap_method.md) beside this project's, from
+"""Write docs/results.md: the paper's results table (Tables 3-4; docs/method.md) beside this project's, from
 the evaluation JSONs that play.py writes (docs/results/<method>_<task>.json, <method> one of nap, raw, latent,
 guidance). Every row names its device, checkpoint, training samples and wall-clock; a method not evaluated yet
 is listed as such, never filled in."""
@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from nap_newton.cli.args import writable_file
+from nap_newton.cli.errors import command, error_exit
 
 METHODS = {"nap": "NaP", "latent": "latent PPO (PULSE-style)", "guidance": "guidance (UniPhys-style)",
            "raw": "raw PPO"}  # fmt: skip
@@ -117,6 +118,7 @@ def table(results: Path, checkpoints: Path | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--results", default="docs/results", help="folder of <method>_<task>.json files")
@@ -125,8 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     results = Path(args.results)
     if not results.is_dir():
-        print(f"error: no results folder {results}", file=sys.stderr)
-        return 2
+        return error_exit(f"no results folder {results}")
     text = table(results, Path(args.checkpoints))
     Path(args.out).write_text(text)
     print(text)

@@ -18,6 +18,7 @@ from pathlib import Path
 import yaml
 
 from nap_newton.cli.args import device_arg, positive_int, writable_file
+from nap_newton.cli.errors import command, error_exit
 from nap_newton.paths import CONFIG_DIR, RESULTS_DIR
 
 
@@ -51,6 +52,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from nap_newton.cli.play import main as play_main
@@ -59,8 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     schedules = [s for s in args.schedules.split(",") if s]
     bad = [s for s in schedules if s not in ("full_sequence", "autoregressive")]
     if bad or any(c < 1 for c in args.candidates):
-        print(f"error: schedules are full_sequence and autoregressive (got {bad}); candidates >= 1", file=sys.stderr)
-        return 2
+        return error_exit(f"schedules are full_sequence and autoregressive (got {bad}); candidates >= 1")
     config = args.config or str(CONFIG_DIR / f"guidance_{args.task}.yaml")
     overlays = args.overlay
     if overlays is None:
@@ -85,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
                         cmd += ["--num-envs", str(args.num_envs)]
                     rc = play_main(cmd)
                     if rc != 0:
-                        print(f"error: the evaluation of {setting} failed (exit {rc})", file=sys.stderr)
+                        error_exit(f"the evaluation of {setting} failed (exit {rc})")
                         return rc
                     r = json.loads(result.read_text())
                     row = {**setting, "success_rate": r["success_rate"], "jerk": r["jerk"],

@@ -8,8 +8,10 @@ import sys
 from pathlib import Path
 
 from nap_newton.cli.args import positive_int
+from nap_newton.cli.errors import command
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--config", required=True, help="terrain spec, e.g. terrains/nap_uneven.yaml")
@@ -19,16 +21,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--mesh-stride", type=positive_int, default=1, help="keep every n-th grid point in the mesh")
     args = p.parse_args(argv)
 
-    from nap_newton.config import ConfigError
     from nap_newton.terrain.generator import generate
     from nap_newton.terrain.preview import save_preview
     from nap_newton.terrain.spec import load_terrain_cfg
 
-    try:
-        cfg = load_terrain_cfg(args.config)
-    except ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    cfg = load_terrain_cfg(args.config)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t = generate(cfg, args.seed)

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, positive_float, positive_int
-from nap_newton.config import ConfigError
+from nap_newton.cli.errors import command
 from nap_newton.envs.registry import TASKS
 from nap_newton.paths import RUNS_DIR, latest_checkpoint
 
@@ -47,49 +47,34 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--run-dir", default=None, help="where to write (default runs/<task>/<timestamp>)")
     p.add_argument(
-        "--teacher", default=None, help="distillation (configs with a distill: section): the tracker checkpoint"
+        "--teacher", default=None, help="an algorithm with a teacher (distill): the tracker checkpoint"
     )
     return p.parse_args(argv)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from nap_newton.compose import load_train_cfg
     from nap_newton.rl import runner as R
+    from nap_newton.rl.rundir import RunLock, claim_run_dir
 
-    try:
-        cfg, task_cfg = load_train_cfg(args.task, args.config, args.overlay)
-    except ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    cfg, task_cfg = load_train_cfg(args.task, args.config, args.overlay)
     if args.num_envs is not None:
         cfg.num_envs = args.num_envs
     if args.seed is not None:
         cfg.seed = args.seed
     iterations = args.max_iterations if args.max_iterations is not None else cfg.max_iterations
     if args.resume:
-        try:
-            newest = latest_checkpoint(args.resume)
-        except FileNotFoundError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        run_dir = Path(args.run_dir) if args.run_dir else newest.parent
+        run_dir = Path(args.run_dir) if args.run_dir else latest_checkpoint(args.resume).parent
     else:
         run_dir = Path(args.run_dir) if args.run_dir else RUNS_DIR / args.task / time.strftime("%Y-%m-%d_%H-%M-%S")
     rank, local_rank, world = R.distributed_rank()
-    device = args.device
-    if world > 1 and device.startswith("cuda"):
-        device = f"cuda:{local_rank}"
-    from nap_newton.rl.rundir import RunDirError, RunLock, claim_run_dir
-
+    device = f"cuda:{local_rank}" if world > 1 and args.device.startswith("cuda") else args.device
     with contextlib.ExitStack() as stack:
         if rank == 0:  # rank 0 alone writes the folder
-            try:
-                claim_run_dir(run_dir, args.resume)
-                stack.enter_context(RunLock(run_dir))
-            except RunDirError as e:
-                print(f"error: {e}", file=sys.stderr)
-                return 2
+            claim_run_dir(run_dir, args.resume)
+            stack.enter_context(RunLock(run_dir))
         return _session(args, cfg, task_cfg, iterations, run_dir, rank, world, device)
 
 
@@ -100,62 +85,49 @@ def _gradient_steps(runner) -> int | None:
     return batches * epochs if batches and epochs else None
 
 
+def _runner(args: argparse.Namespace, cfg, task_cfg, run_dir: Path, device: str):
+    """The env and the runner, resumed from ``--resume`` or, for an algorithm with a teacher, given it."""
+    from nap_newton.compose import build_env
+    from nap_newton.rl import checkpoints as C
+    from nap_newton.rl import runner as R
+    from nap_newton.rl.registry import get_algorithm
+
+    vec = build_env(args.task, cfg, task_cfg, device)
+    runner = R.make_runner(vec, cfg, run_dir, device)
+    if args.resume:
+        ckpt = R.resume(runner, args.resume)
+        print(f"[train] resumed from {ckpt} at iteration {runner.current_learning_iteration}")
+    elif (load_teacher := get_algorithm(cfg.algorithm.name).load_teacher) is not None:
+        teacher = args.teacher or cfg.algorithm.teacher_checkpoint()
+        if teacher is None:
+            raise C.CheckpointError(f"algorithm {cfg.algorithm.name} needs a teacher: pass --teacher CHECKPOINT")
+        load_teacher(runner, latest_checkpoint(teacher))
+        print(f"[train] teacher: {latest_checkpoint(teacher)}")
+    return vec, runner
+
+
 def _session(args, cfg, task_cfg, iterations: int, run_dir: Path, rank: int, world: int, device: str) -> int:
     """Build, train and report, with the run folder claimed and locked."""
     import torch
 
-    from nap_newton.compose import build_env
-    from nap_newton.rl import checkpoints as C
     from nap_newton.rl import ledger as L
     from nap_newton.rl import runner as R
 
     torch.set_float32_matmul_precision(cfg.matmul_precision)  # TF32 on a GPU by default (rl/config.py)
     cfg.seed += rank  # different experience per rank, the same initial parameters (rank 0's, broadcast)
     R.seed_everything(cfg.seed)
-    print(
-        f"[train] task={args.task} device={device} envs={cfg.num_envs} iterations={iterations} "
-        f"(chunks of {cfg.runner.save_interval}, a checkpoint after each"
-        + (f", at most {args.max_minutes:g} min" if args.max_minutes else "")
-        + f") dir={run_dir}"
-        + (f" rank={rank}/{world}" if world > 1 else "")
-    )
-    try:
-        vec = build_env(args.task, cfg, task_cfg, device)
-    except (FileNotFoundError, ValueError, C.CheckpointError) as e:  # e.g. the NaP layer's prior or latent model
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    runner = R.make_runner(vec, cfg, run_dir, device)
-    if args.resume:
-        try:
-            ckpt = R.resume(runner, args.resume)
-        except C.CheckpointError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        print(f"[train] resumed from {ckpt} at iteration {runner.current_learning_iteration}")
-    elif cfg.distill is not None:
-        from nap_newton.rl.distill import load_teacher
-
-        teacher = args.teacher or cfg.distill.teacher
-        try:
-            if teacher is None:
-                raise C.CheckpointError("distillation needs a teacher: pass --teacher CHECKPOINT (a tracker run)")
-            load_teacher(runner, latest_checkpoint(teacher))
-        except (C.CheckpointError, FileNotFoundError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        print(f"[train] teacher: {latest_checkpoint(teacher)}")
+    print(f"[train] task={args.task} device={device} envs={cfg.num_envs} iterations={iterations} (chunks of "
+          f"{cfg.runner.save_interval}, a checkpoint after each"
+          + (f", at most {args.max_minutes:g} min" if args.max_minutes else "") + f") dir={run_dir}"
+          + (f" rank={rank}/{world}" if world > 1 else ""))  # fmt: skip
+    vec, runner = _runner(args, cfg, task_cfg, run_dir, device)
     ledger = None
     if rank == 0:
         ledger = L.TrainingLedger(
-            run_dir,
-            device=device,
-            num_envs=cfg.num_envs,
-            steps_per_env=cfg.runner.num_steps_per_env,
-            chunk=vec.unwrapped.chunk,
-            world=world,
-            gradient_steps=_gradient_steps(runner),
+            run_dir, device=device, num_envs=cfg.num_envs, steps_per_env=cfg.runner.num_steps_per_env,
+            chunk=vec.unwrapped.chunk, world=world, gradient_steps=_gradient_steps(runner),
             overlays=[str(o) for o in args.overlay],
-        )
+        )  # fmt: skip
         ledger.keep_until(runner.current_learning_iteration)  # only what a surviving checkpoint holds
     t0 = time.monotonic()
     minutes = args.max_minutes
@@ -169,15 +141,11 @@ def _session(args, cfg, task_cfg, iterations: int, run_dir: Path, rank: int, wor
         if not same:
             return 1
     if rank == 0:
-        print(
-            f"[train] {done} iterations in {time.monotonic() - t0:.1f} s; "
-            f"last checkpoint: {latest_checkpoint(run_dir)}"
-        )
+        print(f"[train] {done} iterations in {time.monotonic() - t0:.1f} s; last checkpoint: "
+              f"{latest_checkpoint(run_dir)}")  # fmt: skip
         total = L.load_ledger(run_dir)
-        print(
-            f"[train] run so far: {total['iterations']} iterations, {total['env_frames']:,} env frames, "
-            f"{total['wall_s']:.0f} s on {', '.join(total['devices'])}"
-        )
+        print(f"[train] run so far: {total['iterations']} iterations, {total['env_frames']:,} env frames, "
+              f"{total['wall_s']:.0f} s on {', '.join(total['devices'])}")  # fmt: skip
     return 0
 
 

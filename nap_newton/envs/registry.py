@@ -26,7 +26,7 @@ TASKS: dict[str, TaskEntry] = {
     "stand": TaskEntry(StandTask, StandCfg, "stand.yaml"),
     "track": TaskEntry(TrackTask, TrackCfg, "track.yaml"),
     "distill": TaskEntry(TrackTask, TrackCfg, "distill.yaml"),  # tracking, trained by distillation
-    # the NaP tasks (../shared/specs/nap_method.md); their configs share rsl_configs/nap_base.yaml
+    # the NaP tasks (docs/method.md section 7); their configs share rsl_configs/nap_base.yaml
     "goal": TaskEntry(GoalTask, GoalCfg, "nap_goal.yaml"),
     "reach": TaskEntry(ReachTask, ReachCfg, "nap_reach.yaml"),
     "velocity": TaskEntry(VelocityTask, VelocityCfg, "nap_velocity.yaml"),

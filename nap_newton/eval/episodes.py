@@ -1,7 +1,7 @@
 """The generic evaluation loop: run a policy for a fixed number of whole episodes of any task and report the
 task's success rule, episode length, return, the task's own metrics and jerk as one JSON-ready dict.
 
-Jerk is the metric of ../shared/specs/nap_method.md: per episode, the world positions of the 24 bodies at the
+Jerk is the metric of docs/method.md section 8: per episode, the world positions of the 24 bodies at the
 frame rate, third forward difference times fps^3, L2 per body and frame, mean over bodies and frames; the mean
 over episodes leaves out failed (fallen) episodes, as the paper does.
 """

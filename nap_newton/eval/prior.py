@@ -131,3 +131,74 @@ def chunk_latency_ms(
         sync(dev)
         times.append((time.perf_counter() - t0) * 1000.0)
     return statistics.median(times)
+
+
+def x0_part(model: CausalDenoiser, stats: TokenStats, data: LatentDataset, windows: int, seed: int) -> dict:
+    """(a) the x0 error at every noise level on validation windows, printed by bands of 10 levels."""
+    err = x0_errors(model, stats, data, windows, seed)
+    bands = {lo: sum(err["all"][lo : lo + 10]) / len(err["all"][lo : lo + 10]) for lo in range(0, len(err["all"]), 10)}
+    print("(a) x0 error (normalised MSE) by noise level: "
+          + ", ".join(f"{lo}-{lo + 9}: {v:.4f}" for lo, v in bands.items()), flush=True)  # fmt: skip
+    return {"levels": list(range(model.cfg.steps)), "split": "validation", **err}
+
+
+def closed_loop_part(env: ChunkedEnv, episodes: int, seconds: float, schedule: str, seed: int,
+                     record: str | None = None, label: str = "prior") -> dict:  # fmt: skip
+    """(b) episodes of ``seconds`` from standing starts with Gaussian noise as the "policy": how often the
+    character stays up, its jerk, and how far the simulated states drift from the prior's predicted ones."""
+    import json
+
+    from nap_newton.eval.episodes import run_episodes
+
+    recorder = None
+    if record:
+        from nap_newton.render.record import TrajectoryRecorder
+
+        recorder = TrajectoryRecorder(env.frame_env, world=0, max_frames=round(seconds * 30))
+    meter = PredictionMeter(env)
+    noise = gaussian_noise_policy(env, seed)
+
+    def policy(obs):  # run_episodes calls it before each step: compare the last chunk, then start one
+        meter.end()
+        meter.begin()
+        return noise(obs)
+
+    try:
+        stats = run_episodes(env, policy, episodes)
+    finally:
+        meter.close()
+    print(f"(b) stay up {seconds:g} s: {stats['success_rate']:.3f} of {stats['episodes']} episodes, jerk "
+          f"{stats['jerk']:.1f}, prediction error {json.dumps(meter.summary())}", flush=True)  # fmt: skip
+    if recorder is not None:
+        recorder.trajectory(label=f"{label}, random noise").save(record)
+    return {
+        "episodes": stats["episodes"],
+        "seconds": seconds,
+        "schedule": schedule,
+        "stay_up_fraction": stats["success_rate"],
+        "mean_length_s": stats["mean_length_s"],
+        "jerk": stats["jerk"],
+        "prediction_error": meter.summary(),
+        "num_envs": env.num_envs,
+        "wall_s": stats["wall_s"],
+    }
+
+
+def speed_part(model: CausalDenoiser, make_env, batches: list[int], chunk: int, ddim_steps: int, schedule: str,
+               seed: int) -> list[dict]:  # fmt: skip
+    """(c) per batch size: the chunk latency of both sampling schedules, and the whole loop's frames per second
+    (``make_env(batch)``: the NaP layer over this prior, Gaussian noise as the policy)."""
+    from nap_newton.eval.episodes import loop_frames_per_s
+
+    rows = []
+    for batch in batches:
+        row: dict = {"batch": batch}
+        for sched in ("full_sequence", "autoregressive"):
+            row[f"chunk_ms_{sched}"] = chunk_latency_ms(model, batch, chunk, 4, ddim_steps, sched)
+        env = make_env(batch)
+        row["loop_frames_per_s"] = loop_frames_per_s(env, gaussian_noise_policy(env, seed))
+        rows.append(row)
+        print(f"(c) batch {batch}: chunk {row['chunk_ms_full_sequence']:.2f} ms full sequence, "
+              f"{row['chunk_ms_autoregressive']:.2f} ms autoregressive; loop "
+              f"{row['loop_frames_per_s']:,.0f} frames/s ({schedule})", flush=True)  # fmt: skip
+    return rows

@@ -1,7 +1,7 @@
 """Tracking evaluation: every clip once from its start, one world per clip, deterministic policy.
 
 Per clip: success (no termination over the whole clip), MPJPE in mm (global, and root-relative), jerk
-(m/s^3, the metric of ../shared/specs/nap_method.md: third difference of the 24 body positions at 30 fps,
+(m/s^3, the metric of docs/method.md section 8: third difference of the 24 body positions at 30 fps,
 L2 per body and frame, mean; failed clips excluded from the mean as the paper does), frames tracked.
 """
 

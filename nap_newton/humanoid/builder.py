@@ -39,6 +39,51 @@ def _z_to(direction: np.ndarray) -> wp.quat:
     return wp.quat_from_axis_angle(wp.vec3(*(axis / s)), float(angle))
 
 
+def _add_geom(builder: newton.ModelBuilder, body: int, b: spec.BodySpec, cfg: HumanoidBuildCfg) -> int:
+    """The body's one collision shape (a box or a capsule) with its density and the configured friction."""
+    shape_cfg = newton.ModelBuilder.ShapeConfig(density=b.density, mu=cfg.friction, restitution=0.0)
+    g = b.geom
+    if isinstance(g, spec.Box):
+        return builder.add_shape_box(
+            body,
+            xform=wp.transform(wp.vec3(*g.center), wp.quat_identity()),
+            hx=g.half[0],
+            hy=g.half[1],
+            hz=g.half[2],
+            cfg=shape_cfg,
+            label=f"{b.name}_geom",
+        )
+    p0, p1 = np.array(g.p0), np.array(g.p1)
+    return builder.add_shape_capsule(
+        body,
+        xform=wp.transform(wp.vec3(*(0.5 * (p0 + p1))), _z_to(p1 - p0)),
+        radius=g.radius,
+        half_height=0.5 * float(np.linalg.norm(p1 - p0)),
+        cfg=shape_cfg,
+        label=f"{b.name}_geom",
+    )
+
+
+def _hinge_axes(i: int, cfg: HumanoidBuildCfg, kp: np.ndarray, kd: np.ndarray, limits: np.ndarray) -> list:
+    """Body ``i``'s three angular D6 axes (X, Y, Z) with their limits, PD gains and actuator settings."""
+    axes = []
+    for k, axis in enumerate((newton.Axis.X, newton.Axis.Y, newton.Axis.Z)):
+        d = 3 * (i - 1) + k
+        axes.append(
+            newton.ModelBuilder.JointDofConfig(
+                axis=axis,
+                limit_lower=float(limits[d, 0]),
+                limit_upper=float(limits[d, 1]),
+                target_ke=float(kp[d] * cfg.kp_scale),
+                target_kd=float(kd[d] * cfg.kd_scale),
+                armature=cfg.armature,
+                effort_limit=cfg.torque_limit,
+                actuator_mode=newton.JointTargetMode.POSITION,
+            )
+        )
+    return axes
+
+
 def add_humanoid(builder: newton.ModelBuilder, cfg: HumanoidBuildCfg | None = None) -> list[int]:
     """Add one humanoid (free root + 23 D6 joints with X, Y, Z angular axes) to ``builder``.
 
@@ -58,28 +103,7 @@ def add_humanoid(builder: newton.ModelBuilder, cfg: HumanoidBuildCfg | None = No
         pos = root if b.parent < 0 else world_pos[b.parent] + np.array(b.offset)
         world_pos.append(pos)
         body = builder.add_link(xform=wp.transform(wp.vec3(*pos), wp.quat_identity()), label=b.name)
-        shape_cfg = newton.ModelBuilder.ShapeConfig(density=b.density, mu=cfg.friction, restitution=0.0)
-        g = b.geom
-        if isinstance(g, spec.Box):
-            shape = builder.add_shape_box(
-                body,
-                xform=wp.transform(wp.vec3(*g.center), wp.quat_identity()),
-                hx=g.half[0],
-                hy=g.half[1],
-                hz=g.half[2],
-                cfg=shape_cfg,
-                label=f"{b.name}_geom",
-            )
-        else:
-            p0, p1 = np.array(g.p0), np.array(g.p1)
-            shape = builder.add_shape_capsule(
-                body,
-                xform=wp.transform(wp.vec3(*(0.5 * (p0 + p1))), _z_to(p1 - p0)),
-                radius=g.radius,
-                half_height=0.5 * float(np.linalg.norm(p1 - p0)),
-                cfg=shape_cfg,
-                label=f"{b.name}_geom",
-            )
+        shape = _add_geom(builder, body, b, cfg)
         if b.parent < 0 and cfg.fixed_base:
             joint = builder.add_joint_fixed(
                 -1, body, parent_xform=wp.transform(wp.vec3(*root), wp.quat_identity()), label=f"{b.name}_root"
@@ -87,25 +111,10 @@ def add_humanoid(builder: newton.ModelBuilder, cfg: HumanoidBuildCfg | None = No
         elif b.parent < 0:
             joint = builder.add_joint_free(body, label=f"{b.name}_root")
         else:
-            axes = []
-            for k, axis in enumerate((newton.Axis.X, newton.Axis.Y, newton.Axis.Z)):
-                d = 3 * (i - 1) + k
-                axes.append(
-                    newton.ModelBuilder.JointDofConfig(
-                        axis=axis,
-                        limit_lower=float(limits[d, 0]),
-                        limit_upper=float(limits[d, 1]),
-                        target_ke=float(kp[d] * cfg.kp_scale),
-                        target_kd=float(kd[d] * cfg.kd_scale),
-                        armature=cfg.armature,
-                        effort_limit=cfg.torque_limit,
-                        actuator_mode=newton.JointTargetMode.POSITION,
-                    )
-                )
             joint = builder.add_joint_d6(
                 parent=bodies[b.parent],
                 child=body,
-                angular_axes=axes,
+                angular_axes=_hinge_axes(i, cfg, kp, kd, limits),
                 label=b.name,
                 parent_xform=wp.transform(wp.vec3(*b.offset), wp.quat_identity()),
                 child_xform=wp.transform_identity(),

@@ -1,4 +1,4 @@
-"""The SMPL-like humanoid as numbers (../shared/specs/smpl_humanoid.md), free of any simulator.
+"""The SMPL-like humanoid as numbers (docs/method.md section 0), free of any simulator.
 
 Everything that knows the body layout reads it from here: the Newton builder, the torch forward kinematics,
 the feature functions and (later) the motion retargeting. Bodies are stored in depth-first order, which is the

@@ -61,6 +61,47 @@ def _rot(angles: np.ndarray, order: str) -> np.ndarray:
     return euler_matrix(angles[..., idx], "".join(reversed(order.upper())))
 
 
+def _bone_field(cur: _Bone, tok: list[str], path: Path, n: int, in_limits: bool) -> bool:
+    """One line of a bone block into ``cur``; returns whether the lines that follow are the block's limits."""
+    key = tok[0]
+    if key == "name":
+        cur.name = tok[1]
+    elif key == "direction":
+        cur.direction = _floats(tok[1:], path, n, 3, "direction")
+    elif key == "length":
+        cur.length = float(_floats(tok[1:], path, n, 1, "length")[0])
+    elif key == "axis":
+        cur.axis = _floats(tok[1:4], path, n, 3, "axis")
+        cur.axis_order = tok[4] if len(tok) > 4 else "XYZ"
+    elif key == "dof":
+        bad = [d for d in tok[1:] if d.lower() not in _DOF]
+        if bad:
+            raise MotionFormatError(path, f"line {n}", f"unknown dof {bad} (valid: {', '.join(_DOF)})")
+        cur.dof = [d.lower() for d in tok[1:]]
+    elif key == "limits":
+        return True
+    elif key != "id" and not in_limits:
+        raise MotionFormatError(path, f"line {n}", f"unknown bone field '{key}'")
+    return in_limits
+
+
+def _depth_first(bones: dict[str, _Bone], children: dict[str, list[str]], path: Path) -> list[str]:
+    """The bones in depth-first order from the root, each given its parent; every bone must be reachable."""
+    order: list[str] = []
+    stack = [("root", c) for c in reversed(children.get("root", []))]
+    while stack:
+        parent, b = stack.pop()
+        if b not in bones:
+            raise MotionFormatError(path, ":hierarchy", f"bone '{b}' (child of '{parent}') has no bonedata")
+        bones[b].parent = parent
+        order.append(b)
+        stack.extend((b, c) for c in reversed(children.get(b, [])))
+    missing = sorted(set(bones) - set(order))
+    if missing:
+        raise MotionFormatError(path, ":hierarchy", f"bones not reachable from root: {', '.join(missing)}")
+    return order
+
+
 def load_asf(path: str | Path) -> AsfSkeleton:
     path = Path(path)
     if not path.is_file():
@@ -106,44 +147,15 @@ def load_asf(path: str | Path) -> AsfSkeleton:
                 cur = None
             elif cur is None:
                 raise MotionFormatError(path, f"line {n}", f"'{key}' outside a begin/end bone block")
-            elif key == "name":
-                cur.name = tok[1]
-            elif key == "direction":
-                cur.direction = _floats(tok[1:], path, n, 3, "direction")
-            elif key == "length":
-                cur.length = float(_floats(tok[1:], path, n, 1, "length")[0])
-            elif key == "axis":
-                cur.axis = _floats(tok[1:4], path, n, 3, "axis")
-                cur.axis_order = tok[4] if len(tok) > 4 else "XYZ"
-            elif key == "dof":
-                bad = [d for d in tok[1:] if d.lower() not in _DOF]
-                if bad:
-                    raise MotionFormatError(path, f"line {n}", f"unknown dof {bad} (valid: {', '.join(_DOF)})")
-                cur.dof = [d.lower() for d in tok[1:]]
-            elif key == "limits":
-                in_limits = True
-            elif key == "id" or in_limits:
-                pass
             else:
-                raise MotionFormatError(path, f"line {n}", f"unknown bone field '{key}'")
+                in_limits = _bone_field(cur, tok, path, n, in_limits)
         elif section == "hierarchy":
             if key in ("begin", "end"):
                 continue
             children.setdefault(key, []).extend(tok[1:])
     if not bones:
         raise MotionFormatError(path, ":bonedata", "no bones")
-    order: list[str] = []
-    stack = [("root", c) for c in reversed(children.get("root", []))]
-    while stack:
-        parent, b = stack.pop()
-        if b not in bones:
-            raise MotionFormatError(path, ":hierarchy", f"bone '{b}' (child of '{parent}') has no bonedata")
-        bones[b].parent = parent
-        order.append(b)
-        stack.extend((b, c) for c in reversed(children.get(b, [])))
-    missing = sorted(set(bones) - set(order))
-    if missing:
-        raise MotionFormatError(path, ":hierarchy", f"bones not reachable from root: {', '.join(missing)}")
+    order = _depth_first(bones, children, path)
     return AsfSkeleton(
         str(path), 0.0254 / length_unit, degrees, root_order, root_axis, root_pos, root_ori, bones, order
     )

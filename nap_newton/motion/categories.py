@@ -1,9 +1,10 @@
 """Motion categories from clip descriptions, for reports by kind of motion (walk, run, turn, sit, ...).
 
-CMU's descriptions are free text ("walk, veer left", "sit on high stool, stand up"); ../shared/motions/cmu's
-added_takes.csv tags its takes ("[category: walk_turn_veer]"). ``category`` takes a tag when the description
-carries one and otherwise the first keyword rule that matches, in the order below (so "run and turn" is a turn,
-"walk to sit" a sit). The rules are deliberately few and printed in docs/motion_library.md.
+CMU's descriptions are free text ("walk, veer left", "sit on high stool, stand up"); the development
+collection's added_takes.csv (docs/data.md) tags its takes ("[category: walk_turn_veer]"). ``category`` takes
+a tag when the description carries one and otherwise the first keyword rule that matches, in the order below
+(so "run and turn" is a turn, "walk to sit" a sit).
+The rules are deliberately few and printed in docs/motion_library.md.
 """
 
 from __future__ import annotations

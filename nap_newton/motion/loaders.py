@@ -102,3 +102,12 @@ def cmu_descriptions(index_csv: str | Path) -> dict[str, str]:
             out[f"{s:02d}_{t:02d}"] = desc
             out[f"{s:03d}_{t:02d}"] = desc
     return out
+
+
+def library_of_files(files: list[str | Path], path: str | Path) -> Path:
+    """Motion files (any format ``load_motion`` reads) written as one library at ``path``: how held-out files
+    are evaluated as a set of their own."""
+    from nap_newton.motion.library import save_library
+
+    save_library([load_motion(f) for f in files], path)
+    return Path(path)

@@ -1,4 +1,4 @@
-"""The diffusion prior (stage 5, ../shared/specs/prior_design.md section 3), pure torch: a causal transformer over
+"""The diffusion prior (stage 5, docs/method.md section 5), pure torch: a causal transformer over
 one token per frame, trained with diffusion forcing (an independent noise level per frame), predicting x0, and a
 DDIM sampler that denoises k future frames given a history of real ones.
 

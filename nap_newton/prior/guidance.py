@@ -1,4 +1,4 @@
-"""Cost-guided DDIM (UniPhys-style test-time guidance; ../shared/specs/prior_design.md section 3): the baseline
+"""Cost-guided DDIM (UniPhys-style test-time guidance; docs/method.md section 8): the baseline
 NaP replaces. At every denoising step the denoiser's clean prediction x0 is pushed down the gradient of a
 differentiable task cost, x0' = x0 - scale * d cost / d x_k, and the DDIM update continues from x0'. With
 ``candidates`` > 1 each world samples several noises and keeps the chunk whose final cost is lowest.

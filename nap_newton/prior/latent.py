@@ -1,4 +1,4 @@
-"""The latent action model (PULSE's role, ../shared/specs/prior_design.md section 1), pure torch.
+"""The latent action model (PULSE's role, docs/method.md section 3), pure torch.
 
 encoder q(z | proprioception, tracking observation), learned prior p(z | proprioception), both diagonal Gaussians
 with clamped log-variances; decoder D(proprioception, z) -> 69 normalised PD targets (the action space of the

@@ -8,6 +8,7 @@ from pathlib import Path
 import torch
 
 from nap_newton.config import from_dict
+from nap_newton.paths import atomic_write
 from nap_newton.prior.diffusion import CausalDenoiser, DenoiserCfg
 from nap_newton.prior.tokens import TokenStats
 
@@ -50,10 +51,7 @@ def export_compact_prior(src: str | Path, dst: str | Path) -> Path:
         "compact_from": src.name,
     }
     dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dst.with_name(dst.name + ".tmp")
-    torch.save(out, tmp)
-    tmp.replace(dst)
-    return dst
+    return atomic_write(dst, lambda tmp: torch.save(out, tmp))
 
 
 def is_prior_checkpoint(path: str | Path) -> bool:

@@ -8,13 +8,14 @@ A checkpoint is rsl-rl's dict (``actor_state_dict``, ``critic_state_dict``, ``op
 
 from __future__ import annotations
 
-import os
 import pickle
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import torch
+
+from nap_newton.paths import atomic_write
 
 
 class CheckpointError(RuntimeError):
@@ -41,10 +42,7 @@ def read(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str
 
 def save(data: dict[str, Any], path: str | Path) -> None:
     """Write, then rename: a kill during the save leaves the previous checkpoints intact and no partial file."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(data, tmp)
-    os.replace(tmp, path)
+    atomic_write(path, lambda tmp: torch.save(data, tmp))
 
 
 def describe(meta: dict[str, Any]) -> str:

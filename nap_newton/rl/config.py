@@ -1,7 +1,9 @@
-"""Typed training config (one YAML per task in rsl_configs/): env, task, runner, PPO and networks.
+"""Typed training config (one YAML per task in rsl_configs/): env, task, action layer, runner, algorithm and
+networks.
 
-Field names under ``runner``, ``algorithm``, ``actor`` and ``critic`` are rsl-rl 5.5's own, so the dict handed to
-``OnPolicyRunner`` is a plain ``to_dict`` of these dataclasses.
+Field names under ``runner``, ``actor`` and ``critic`` are rsl-rl 5.5's own, so the dict handed to
+``OnPolicyRunner`` is a plain ``to_dict`` of these dataclasses; ``algorithm.name`` picks the algorithm's own
+dataclass from the registry (rl/registry.py), which also writes its part of that dict.
 """
 
 from __future__ import annotations
@@ -9,9 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from nap_newton.config import one_of, ranged
+from nap_newton.config import one_of, ranged, to_dict
 from nap_newton.envs.base import EnvCfg
-from nap_newton.rl.distill import DistillCfg
+from nap_newton.rl.algorithm import AlgorithmCfg
+from nap_newton.rl.ppo import PPOCfg
 
 
 @dataclass
@@ -33,42 +36,13 @@ class ModelCfg:
     task_groups: list[str] | None = None
     task_hidden_dims: list[int] | None = ranged(None, ge=1)
 
-
-@dataclass
-class AlgorithmCfg:
-    """rsl-rl PPO arguments, passed through unchanged."""
-
-    class_name: str = "PPO"
-    num_learning_epochs: int = ranged(5, ge=1)
-    num_mini_batches: int = ranged(4, ge=1)
-    clip_param: float = ranged(0.2, gt=0.0)
-    # The discount per MDP step (one chunk of k frames); frame i of a chunk is weighted gamma ** (i / k) in the
-    # chunk's reward, i.e. gamma ** (1 / k) per frame throughout (envs/chunked.py).
-    gamma: float = ranged(0.99, gt=0.0, le=1.0)
-    lam: float = ranged(0.95, ge=0.0, le=1.0)
-    value_loss_coef: float = ranged(1.0, ge=0.0)
-    entropy_coef: float = ranged(0.0, ge=0.0)
-    learning_rate: float = ranged(3e-4, gt=0.0)
-    max_grad_norm: float = ranged(1.0, gt=0.0)
-    use_clipped_value_loss: bool = True
-    schedule: str = "adaptive"
-    desired_kl: float = ranged(0.01, gt=0.0)
-    normalize_advantage_per_mini_batch: bool = False
-    # nap_newton.rl.ppo:BoundPPO only: coef x the bound loss on the policy mean beyond +-action_bound (paper: 10, 1)
-    bound_loss_coef: float | None = ranged(None, ge=0.0)
-    action_bound: float | None = ranged(None, gt=0.0)
-    # Samples per mini-batch (paper: 4096). Set, it decides num_mini_batches = num_envs x num_steps_per_env / it,
-    # so the mini-batch stays the same size whatever --num-envs is; it must divide that product (a smaller
-    # product is one mini-batch).
-    mini_batch_size: int | None = ranged(None, ge=1)
-
-    def __post_init__(self) -> None:
-        bound = self.bound_loss_coef is not None or self.action_bound is not None
-        if bound and not self.class_name.endswith("BoundPPO"):
-            raise ValueError(
-                f"algorithm: bound_loss_coef/action_bound need class_name nap_newton.rl.ppo:BoundPPO, "
-                f"not {self.class_name}"
-            )
+    def rsl_dict(self) -> dict[str, Any]:
+        """The network's config as its class takes it: the keys only some classes know left out where unset."""
+        d = to_dict(self)
+        for key in ("task_groups", "task_hidden_dims"):
+            if d[key] is None:
+                del d[key]
+        return d
 
 
 @dataclass
@@ -100,9 +74,8 @@ class TrainCfg:
     # validated against its dataclass
     action: dict[str, Any] = field(default_factory=dict)
     runner: RunnerCfg = field(default_factory=RunnerCfg)
-    algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)
+    # ``name`` picks the algorithm (rl/registry.py: ppo, bound_ppo, distill) and its keys
+    algorithm: AlgorithmCfg = field(default_factory=PPOCfg)
     actor: ModelCfg = field(default_factory=lambda: ModelCfg(distribution_cfg=DistributionCfg()))
+    # PPO's networks; distillation reads ``actor`` as its teacher's network (rl/distill.py)
     critic: ModelCfg = field(default_factory=ModelCfg)
-    # Present: the run distils the tracker (its ``actor`` section is the teacher's network) into the latent action
-    # model instead of running PPO (rl/distill.py).
-    distill: DistillCfg | None = None

@@ -1,6 +1,6 @@
 """Online distillation of the tracker into the latent action model, through rsl-rl 5.5's ``Distillation``.
 
-DAgger as PULSE does it (../shared/specs/prior_design.md section 1): the student acts with its decoder's output
+DAgger as PULSE does it (docs/method.md section 3): the student acts with its decoder's output
 (z sampled from the encoder), the frozen teacher labels every visited state with its mean action; the loss is
 ||D(s, z) - a_teacher|| + beta * KL(q || p) + w * ||mu_t - rho mu_{t-1}|| (consecutive frames of one episode).
 
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from rsl_rl.algorithms import Distillation
@@ -23,7 +23,12 @@ from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 from torch import nn
 
-from nap_newton.config import from_dict, one_of, ranged
+from nap_newton.config import from_dict, one_of, ranged, to_dict
+from nap_newton.rl.algorithm import AlgorithmCfg
+
+if TYPE_CHECKING:
+    from nap_newton.rl.config import TrainCfg
+
 from nap_newton.prior.latent import (
     PRESETS,
     PROPRIO_DIM,
@@ -37,9 +42,11 @@ from nap_newton.prior.latent import (
 
 
 @dataclass
-class DistillCfg:
-    """The YAML ``distill:`` section: present, it turns a training run into distillation from ``teacher``."""
+class DistillCfg(AlgorithmCfg):
+    """The YAML ``algorithm:`` section of a distillation run (``name: distill``): the tracker's actor (the config's
+    ``actor`` section) distilled from ``teacher`` into the latent action model."""
 
+    name: str = "distill"
     teacher: str | None = None  # tracker checkpoint (or run folder); --teacher overrides
     preset: str = one_of("small", tuple(PRESETS))  # LatentModelCfg preset: reference (PULSE's sizes) | small (CPU)
     model: dict[str, Any] = field(default_factory=dict)  # overrides of the preset's LatentModelCfg fields
@@ -49,11 +56,32 @@ class DistillCfg:
     num_mini_batches: int = ranged(4, ge=1)  # split by worlds: each minibatch keeps whole time-ordered rollouts
     max_grad_norm: float = ranged(50.0, gt=0.0)
 
+    def teacher_checkpoint(self) -> str | None:
+        return self.teacher
+
     def model_cfg(self) -> LatentModelCfg:
         if self.preset not in PRESETS:
             raise ValueError(f"distill.preset: unknown preset '{self.preset}'; valid: {', '.join(PRESETS)}")
         base = {k: getattr(PRESETS[self.preset], k) for k in LatentModelCfg.__dataclass_fields__}
-        return from_dict(LatentModelCfg, {**base, **self.model}, "distill.model")
+        return from_dict(LatentModelCfg, {**base, **self.model}, "algorithm.model")
+
+
+def distill_sections(cfg: TrainCfg) -> dict[str, Any]:
+    """rsl-rl's ``algorithm`` (``LatentDistillation``), ``student`` (the latent model) and ``teacher`` (the
+    tracker's actor, as the config's ``actor`` section describes it) sections."""
+    dc = cfg.algorithm
+    return {
+        "algorithm": {
+            "class_name": "nap_newton.rl.distill:LatentDistillation",
+            "num_learning_epochs": dc.num_learning_epochs,
+            "num_mini_batches": dc.num_mini_batches,
+            "learning_rate": dc.learning_rate,
+            "max_grad_norm": dc.max_grad_norm,
+            "loss": to_dict(dc.loss),
+        },
+        "student": {"class_name": "nap_newton.rl.distill:LatentStudent", "model": to_dict(dc.model_cfg())},
+        "teacher": {**cfg.actor.rsl_dict(), "class_name": "nap_newton.rl.distill:OffsetTeacher"},
+    }
 
 
 class LatentStudent(nn.Module):

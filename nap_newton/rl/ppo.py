@@ -1,4 +1,4 @@
-"""PPO with the paper's bound loss: L = L_clip + b1 L_value + b2 L_bound (../shared/specs/prior_design.md s. 4).
+"""PPO with the paper's bound loss: L = L_clip + b1 L_value + b2 L_bound (paper Eq. 8; docs/method.md section 6).
 
 The NaP policy's action is the prior's initial noise, which the layer clamps to +-1 (the range the prior saw in
 training). Nothing else clips the action, so instead of a squashing function the loss pushes the policy *mean*
@@ -12,8 +12,17 @@ untouched: with a coefficient of 0 the update is the parent's, bit for bit (test
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
 import torch
 from rsl_rl.algorithms import PPO
+
+from nap_newton.config import ConfigError, ranged, to_dict
+from nap_newton.rl.algorithm import AlgorithmCfg
+
+if TYPE_CHECKING:
+    from nap_newton.rl.config import TrainCfg
 
 
 def bound_loss(mean: torch.Tensor, bound: float = 1.0) -> torch.Tensor:
@@ -59,3 +68,60 @@ class BoundPPO(PPO):
         losses = super().update()
         losses["bound"] = losses.pop("symmetry")
         return losses
+
+
+@dataclass
+class PPOCfg(AlgorithmCfg):
+    """rsl-rl PPO's arguments, passed through unchanged (``mini_batch_size`` resolved)."""
+
+    name: str = "ppo"
+    num_learning_epochs: int = ranged(5, ge=1)
+    num_mini_batches: int = ranged(4, ge=1)
+    clip_param: float = ranged(0.2, gt=0.0)
+    lam: float = ranged(0.95, ge=0.0, le=1.0)
+    value_loss_coef: float = ranged(1.0, ge=0.0)
+    entropy_coef: float = ranged(0.0, ge=0.0)
+    learning_rate: float = ranged(3e-4, gt=0.0)
+    max_grad_norm: float = ranged(1.0, gt=0.0)
+    use_clipped_value_loss: bool = True
+    schedule: str = "adaptive"
+    desired_kl: float = ranged(0.01, gt=0.0)
+    normalize_advantage_per_mini_batch: bool = False
+    # Samples per mini-batch (paper: 4096). Set, it decides num_mini_batches = num_envs x num_steps_per_env / it,
+    # so the mini-batch stays the same size whatever --num-envs is; it must divide that product (a smaller
+    # product is one mini-batch).
+    mini_batch_size: int | None = ranged(None, ge=1)
+
+
+@dataclass
+class BoundPPOCfg(PPOCfg):
+    """PPO with the paper's bound loss (``BoundPPO``): coef x the loss on the policy mean beyond +-action_bound."""
+
+    name: str = "bound_ppo"
+    bound_loss_coef: float = ranged(10.0, ge=0.0)  # the paper's b2
+    action_bound: float = ranged(1.0, gt=0.0)
+
+
+RSL_CLASSES = {PPOCfg: "PPO", BoundPPOCfg: "nap_newton.rl.ppo:BoundPPO"}
+
+
+def ppo_sections(cfg: TrainCfg) -> dict[str, Any]:
+    """rsl-rl's ``algorithm``, ``actor`` and ``critic`` sections: our keys resolved (``mini_batch_size`` into
+    ``num_mini_batches``, which must then divide the samples of an iteration)."""
+    alg = cfg.algorithm
+    d = to_dict(alg)
+    del d["name"]
+    d["class_name"] = RSL_CLASSES[type(alg)]
+    size = d.pop("mini_batch_size")
+    if size is not None:
+        batch = cfg.num_envs * cfg.runner.num_steps_per_env
+        if batch > size and batch % size:
+            raise ConfigError(
+                f"algorithm.mini_batch_size {size} must divide num_envs x runner.num_steps_per_env = "
+                f"{cfg.num_envs} x {cfg.runner.num_steps_per_env} = {batch}"
+            )
+        d["num_mini_batches"] = max(batch // size, 1)  # a smaller batch (a CPU run) is one mini-batch
+    critic = cfg.critic.rsl_dict()
+    if critic.get("distribution_cfg") is None:
+        critic.pop("distribution_cfg", None)
+    return {"algorithm": d, "actor": cfg.actor.rsl_dict(), "critic": critic}

@@ -17,11 +17,12 @@ import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from nap_newton.config import ConfigError, to_dict
+from nap_newton.config import to_dict
 from nap_newton.paths import checkpoints
 from nap_newton.rl import checkpoints as C
-from nap_newton.rl.config import ModelCfg, TrainCfg
+from nap_newton.rl.config import TrainCfg
 from nap_newton.rl.ledger import TrainingLedger
+from nap_newton.rl.registry import get_algorithm
 from nap_newton.rl.vecenv import RslRlVecEnv
 
 
@@ -31,57 +32,11 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def algorithm_dict(cfg: TrainCfg) -> dict[str, Any]:
-    """``cfg.algorithm`` as the algorithm class takes it: our keys resolved (``mini_batch_size`` into
-    ``num_mini_batches``) and the bound-loss keys only where they are set."""
-    d = to_dict(cfg.algorithm)
-    size = d.pop("mini_batch_size")
-    if size is not None:
-        batch = cfg.num_envs * cfg.runner.num_steps_per_env
-        if batch > size and batch % size:
-            raise ConfigError(
-                f"algorithm.mini_batch_size {size} must divide num_envs x runner.num_steps_per_env = "
-                f"{cfg.num_envs} x {cfg.runner.num_steps_per_env} = {batch}"
-            )
-        d["num_mini_batches"] = max(batch // size, 1)  # a smaller batch (a CPU run) is one mini-batch
-    for key in ("bound_loss_coef", "action_bound"):
-        if d[key] is None:
-            del d[key]
-    return d
-
-
-def model_dict(model: ModelCfg) -> dict[str, Any]:
-    """A network's config as its class takes it: the keys only some classes know left out where unset."""
-    d = to_dict(model)
-    for key in ("task_groups", "task_hidden_dims"):
-        if d[key] is None:
-            del d[key]
-    return d
-
-
 def rsl_dict(cfg: TrainCfg) -> dict[str, Any]:
-    """The dict OnPolicyRunner expects (rsl-rl 5.5 layout): PPO with actor and critic, or, with a ``distill``
-    section, LatentDistillation with the latent student and the tracker's actor as the teacher."""
+    """The dict OnPolicyRunner expects (rsl-rl 5.5 layout): the runner's keys, the seed, and the sections the
+    config's algorithm writes (rl/registry.py)."""
     d = to_dict(cfg.runner)
-    if cfg.distill is not None:
-        dc = cfg.distill
-        d["algorithm"] = {
-            "class_name": "nap_newton.rl.distill:LatentDistillation",
-            "num_learning_epochs": dc.num_learning_epochs,
-            "num_mini_batches": dc.num_mini_batches,
-            "learning_rate": dc.learning_rate,
-            "max_grad_norm": dc.max_grad_norm,
-            "loss": to_dict(dc.loss),
-        }
-        d["student"] = {"class_name": "nap_newton.rl.distill:LatentStudent", "model": to_dict(dc.model_cfg())}
-        d["teacher"] = {**model_dict(cfg.actor), "class_name": "nap_newton.rl.distill:OffsetTeacher"}
-    else:
-        d["algorithm"] = algorithm_dict(cfg)
-        d["actor"] = model_dict(cfg.actor)
-        d["critic"] = model_dict(cfg.critic)
-        if d["critic"].get("distribution_cfg") is None:
-            d["critic"].pop("distribution_cfg", None)
-
+    d.update(get_algorithm(cfg.algorithm.name).rsl_sections(cfg))
     d["seed"] = cfg.seed
     return d
 
@@ -220,7 +175,7 @@ def inference_policy(runner: OnPolicyRunner, device: str, teacher: bool = False)
 
 def make_runner(env: RslRlVecEnv, cfg: TrainCfg, log_dir: str | Path | None, device: str) -> Runner:
     runner = Runner(env, rsl_dict(cfg), log_dir=None if log_dir is None else str(log_dir), device=device)
-    if cfg.actor_output_init_scale is not None and cfg.distill is None:
+    if cfg.actor_output_init_scale is not None and get_algorithm(cfg.algorithm.name).reinforcement:
         last = [m for m in runner.alg.get_policy().modules() if isinstance(m, torch.nn.Linear)][-1]
         with torch.no_grad():
             last.weight.mul_(cfg.actor_output_init_scale)
@@ -286,7 +241,7 @@ def train(
     # (it % save_interval == 0) would also fire on each chunk's first iteration and double the disk use (two
     # 8.5 MB `stand` checkpoints per chunk); it is left to fire at iteration 0 only.
     if getattr(runner.alg, "teacher_loaded", True) is False:
-        raise ValueError("distillation needs a teacher: pass --teacher CHECKPOINT (or set distill.teacher)")
+        raise ValueError("distillation needs a teacher: pass --teacher CHECKPOINT (or set algorithm.teacher)")
     runner.cfg["save_interval"] = sys.maxsize
     start = time.monotonic()
     start_iteration = runner.current_learning_iteration

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The GPU work, one command per device call (../shared/gpu/README.md; the plan for one window: docs/chain.md).
+# The GPU work, one command per device call (the plan for one window: docs/chain.md; the data: docs/data.md).
 #   bash scripts/device/gpu_session.sh STAGE [MINUTES]
 # STAGE: unpack  -> join the bundle that travelled in parts (make_bundle.sh, .dev/b1 .. .dev/bN): the Python
 #                   packages the machine lacks into .dev/site, the motion files into .dev/motions

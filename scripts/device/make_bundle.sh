@@ -1,16 +1,17 @@
 #!/usr/bin/env bash
 # Pack what the offline GPU machine lacks into as few parts as fit one device call each (64 MiB with the tree):
-# the Python packages that ../shared/gpu/fetch_device_wheels.sh downloaded, unzipped, without what no run here
+# the Python packages that the workplace's wheel fetcher (WHEELS_SCRIPT) downloaded, unzipped, without what no run here
 # imports (warp's tests and examples, newton's tests and examples, mujoco's experimental studio: 490 -> ~400 MB),
 # and, when MOTIONS names a folder, the raw motion files (the device builds the library from them on 16 cores:
 # a 94 MB library travels as 45 MB of motion files). One xz stream, split into .dev/b1 .. .dev/bN, each part as
 # large as the working tree leaves room for (the tree grows with the committed checkpoints; N follows).
-#   bash ../shared/gpu/fetch_device_wheels.sh && MOTIONS=../shared/motions/cmu bash scripts/device/make_bundle.sh
+#   MOTIONS=<motion folder> WHEELS_SCRIPT=<wheel fetcher> bash scripts/device/make_bundle.sh   (paths: docs/data.md)
 # Then, back to back on one held machine, one part per call (carry [".dev/b1"] with command `true`, ...), the
 # last call starting with `bash scripts/device/gpu_session.sh unpack && ...` (see gpu_session.sh).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-[ -f .dev/wp1/NAME ] || { echo "run ../shared/gpu/fetch_device_wheels.sh first" >&2; exit 2; }
+if [ ! -f .dev/wp1/NAME ] && [ -n "${WHEELS_SCRIPT:-}" ]; then bash "$WHEELS_SCRIPT"; fi
+[ -f .dev/wp1/NAME ] || { echo "no device wheels in .dev/: set WHEELS_SCRIPT to the wheel fetcher (docs/data.md)" >&2; exit 2; }
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
 whl="$tmp/$(cat .dev/wp1/NAME)"
 cat .dev/wp1/part_00 .dev/wp2/part_01 .dev/wp3/part_02 > "$whl"

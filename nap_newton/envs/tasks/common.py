@@ -1,7 +1,7 @@
 """What the character-control tasks share: a standing start, heading-frame geometry, a hold timer, and one
 observation layout (proprioception followed by the task's own inputs, for actor and critic alike).
 
-The NaP tasks (../shared/specs/nap_method.md "Tasks") follow one pattern: sample a target at reset, observe it in
+The NaP tasks (docs/method.md section 7) follow one pattern: sample a target at reset, observe it in
 the character's heading frame, reward by the paper's equations, and judge success by a distance held for a time.
 """
 

@@ -1,4 +1,4 @@
-"""``goal``: far goal reaching (paper Eq. 3-6; constants in ../shared/specs/nap_method.md).
+"""``goal``: far goal reaching (paper Eq. 3-6; constants in docs/method.md section 7).
 
 A pelvis goal is drawn at reset: at a distance in ``goal_distance`` and a bearing within ``goal_angle_deg`` of
 the initial heading (training: anywhere within 6 m; the paper's evaluation: 5 m within +-45 deg), at a height in

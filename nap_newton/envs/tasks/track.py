@@ -113,8 +113,8 @@ class TrackTask(Task, PlaysClips):
         path = project_path(cfg.motion_library)
         if not path.is_file():
             raise FileNotFoundError(
-                f"motion library {cfg.motion_library} not found; build it first, e.g. "
-                "`python scripts/build_motion_library.py ../shared/motions/cmu --out runs/motion/cmu.npz`"
+                f"motion library {cfg.motion_library} not found; build it first from motion files (docs/data.md), e.g. "
+                "`python scripts/build_motion_library.py data/cmu --out runs/motion/cmu.npz`"
             )
         self.lib = MotionLibrary(path, device=env.device)
         self.usable = self._usable_clips()

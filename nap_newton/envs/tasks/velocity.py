@@ -1,4 +1,4 @@
-"""``velocity``: velocity control (paper Eq. 7; constants in ../shared/specs/nap_method.md).
+"""``velocity``: velocity control (paper Eq. 7; constants in docs/method.md section 7).
 
 Each episode draws a target horizontal velocity: a speed uniform in [0, ``max_speed``] and a direction uniform
 over the circle (d_target; also the heading to hold at speed 0). Per frame, with v the pelvis velocity on the

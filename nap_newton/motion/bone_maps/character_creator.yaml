@@ -1,4 +1,4 @@
-# Character-Creator rig (CC_Base_* bones), as in ../shared/motions/cmu/bvh: centimetres. Its exports differ in
+# Character-Creator rig (CC_Base_* bones), as in the CMU BVH exports of docs/data.md: centimetres. Its exports differ in
 # their world up axis from file to file (Y up or Z up), so it is read off each file (head above the ankles).
 name: character_creator
 up: auto
