@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -33,6 +34,12 @@ def ranged(
     if default_factory is not dataclasses.MISSING:
         return dataclasses.field(default_factory=default_factory, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
+
+
+def section(parse: Callable[[dict[str, Any], str], Any], default_factory: Callable[[], Any]) -> Any:
+    """A dataclass field holding a YAML mapping whose own ``name`` picks its dataclass (an algorithm: rl/registry.py):
+    ``parse(mapping, where)`` validates it; unknown keys are errors naming the picked dataclass's keys."""
+    return dataclasses.field(default_factory=default_factory, metadata={"section": parse})
 
 
 def one_of(default: Any, choices: tuple) -> Any:
@@ -88,8 +95,6 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
     if _is_dataclass_type(tp):
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: expected a mapping for {tp.__name__}, got {type(value).__name__}")
-        if hasattr(tp, "from_section"):  # a section whose ``name`` picks its dataclass (rl/algorithm.py)
-            return tp.from_section(value, where)
         return from_dict(tp, value, where)
     if origin in (list, tuple):
         if not isinstance(value, list | tuple):
@@ -133,7 +138,10 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
         path = f"{where}.{key}" if where else str(key)
         if key not in fields:
             raise ConfigError(f"unknown config key '{path}'; valid keys here: {', '.join(sorted(fields))}")
-        kwargs[key] = _convert(value, hints[key], path)
+        parse = fields[key].metadata.get("section")
+        if parse is not None and not isinstance(value, dict):
+            raise ConfigError(f"{path}: expected a mapping, got {type(value).__name__}")
+        kwargs[key] = parse(value, path) if parse is not None else _convert(value, hints[key], path)
         bounds = fields[key].metadata.get("range")
         if bounds is not None:
             check_range(kwargs[key], bounds, path)

@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     def build(num_envs: int):
         """The env at ``num_envs`` worlds and the policy acting in it (the checkpoint's, or a scripted one)."""
         cfg.num_envs = num_envs
-        loaded = load_policy(args.task, cfg, task_cfg, args.device, ckpt, scripted=SCRIPTED[args.policy])
+        loaded = load_policy(args.task, cfg, task_cfg, args.device, ckpt, scripted=SCRIPTED.get(args.policy))
         return loaded.env, loaded.policy
 
     env, policy = build(cfg.num_envs)

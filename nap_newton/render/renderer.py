@@ -223,8 +223,12 @@ def write_video(frames: Sequence[np.ndarray], path: str | Path, fps: float = 30.
     if path.suffix.lower() == ".gif":
         from PIL import Image
 
-        ims = [Image.fromarray(f).quantize(colors=128, method=Image.Quantize.MEDIANCUT) for f in frames]
-        ims[0].save(path, save_all=True, append_images=ims[1:], duration=round(1000 / fps), loop=0, optimize=True)
+        # one palette of 64 colours from a few frames, no dithering: the renders are flat-shaded, and dithered
+        # per-frame palettes made a 3-second side-by-side GIF 2.2 MB instead of 1.6 (docs/media stays under 2 MB)
+        picks = [frames[i] for i in np.linspace(0, len(frames) - 1, min(4, len(frames))).round().astype(int)]
+        palette = Image.fromarray(np.concatenate(picks, axis=0)).quantize(colors=64, method=Image.Quantize.MEDIANCUT)
+        ims = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+        ims[0].save(path, save_all=True, append_images=ims[1:], duration=round(1000 / fps), loop=0)
     elif path.suffix.lower() == ".mp4":
         try:
             import imageio.v2 as imageio

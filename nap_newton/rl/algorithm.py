@@ -1,18 +1,15 @@
-"""What every training algorithm shares: the YAML ``algorithm:`` section's common keys, and the entry the
-registry (rl/registry.py) keeps for it. ``algorithm.name`` picks the section's dataclass, as ``action.name``
-picks an action layer's and the task name a task's (docs/extending.md)."""
+"""What every training algorithm shares: the YAML ``algorithm:`` section's common keys, what it reads of the
+training config, and the entry the registry (rl/registry.py) keeps for it. ``algorithm.name`` picks the section's
+dataclass, as ``action.name`` picks an action layer's and the task name a task's (docs/extending.md)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from nap_newton.config import ranged
-
-if TYPE_CHECKING:
-    from nap_newton.rl.config import TrainCfg
 
 
 @dataclass
@@ -29,13 +26,15 @@ class AlgorithmCfg:
         """The checkpoint an algorithm that learns from a teacher reads (``--teacher`` overrides); None: none."""
         return None
 
-    @classmethod
-    def from_section(cls, data: dict[str, Any], where: str) -> AlgorithmCfg:
-        """The YAML section as the dataclass its ``name`` registers (default ppo); unknown keys are errors that
-        name the algorithm's valid keys."""
-        from nap_newton.rl.registry import algorithm_config
 
-        return algorithm_config(data, where)
+class TrainConfig(Protocol):
+    """What an algorithm's ``rsl_sections`` reads of the training config (rl/config.TrainCfg)."""
+
+    num_envs: int
+    algorithm: Any  # the algorithm's own dataclass
+    actor: Any  # rl.config.ModelCfg: ``rsl_dict()`` gives rsl-rl's network section
+    critic: Any
+    runner: Any  # rl.config.RunnerCfg
 
 
 @dataclass(frozen=True)
@@ -45,7 +44,7 @@ class AlgorithmEntry:
     distillation)."""
 
     cfg_cls: type[AlgorithmCfg]
-    rsl_sections: Callable[[TrainCfg], dict[str, Any]]
+    rsl_sections: Callable[[TrainConfig], dict[str, Any]]
     reinforcement: bool = True  # rewards and a stochastic actor (PPO); False: imitation of a teacher
     # loads the teacher checkpoint into a fresh run (runner, checkpoint path); None: the algorithm has no teacher
     load_teacher: Callable[[Any, Path], None] | None = None

@@ -11,10 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from nap_newton.config import one_of, ranged, to_dict
+from nap_newton.config import one_of, ranged, section, to_dict
 from nap_newton.envs.base import EnvCfg
 from nap_newton.rl.algorithm import AlgorithmCfg
 from nap_newton.rl.ppo import PPOCfg
+from nap_newton.rl.registry import algorithm_config
 
 
 @dataclass
@@ -75,7 +76,7 @@ class TrainCfg:
     action: dict[str, Any] = field(default_factory=dict)
     runner: RunnerCfg = field(default_factory=RunnerCfg)
     # ``name`` picks the algorithm (rl/registry.py: ppo, bound_ppo, distill) and its keys
-    algorithm: AlgorithmCfg = field(default_factory=PPOCfg)
+    algorithm: AlgorithmCfg = section(algorithm_config, PPOCfg)
     actor: ModelCfg = field(default_factory=lambda: ModelCfg(distribution_cfg=DistributionCfg()))
     # PPO's networks; distillation reads ``actor`` as its teacher's network (rl/distill.py)
     critic: ModelCfg = field(default_factory=ModelCfg)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import torch
 from rsl_rl.algorithms import Distillation
@@ -24,11 +24,6 @@ from tensordict import TensorDict
 from torch import nn
 
 from nap_newton.config import from_dict, one_of, ranged, to_dict
-from nap_newton.rl.algorithm import AlgorithmCfg
-
-if TYPE_CHECKING:
-    from nap_newton.rl.config import TrainCfg
-
 from nap_newton.prior.latent import (
     PRESETS,
     PROPRIO_DIM,
@@ -39,6 +34,7 @@ from nap_newton.prior.latent import (
     kl_per_dim,
     reparameterize,
 )
+from nap_newton.rl.algorithm import AlgorithmCfg, TrainConfig
 
 
 @dataclass
@@ -66,7 +62,7 @@ class DistillCfg(AlgorithmCfg):
         return from_dict(LatentModelCfg, {**base, **self.model}, "algorithm.model")
 
 
-def distill_sections(cfg: TrainCfg) -> dict[str, Any]:
+def distill_sections(cfg: TrainConfig) -> dict[str, Any]:
     """rsl-rl's ``algorithm`` (``LatentDistillation``), ``student`` (the latent model) and ``teacher`` (the
     tracker's actor, as the config's ``actor`` section describes it) sections."""
     dc = cfg.algorithm

@@ -13,16 +13,13 @@ untouched: with a coefficient of 0 the update is the parent's, bit for bit (test
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import torch
 from rsl_rl.algorithms import PPO
 
 from nap_newton.config import ConfigError, ranged, to_dict
-from nap_newton.rl.algorithm import AlgorithmCfg
-
-if TYPE_CHECKING:
-    from nap_newton.rl.config import TrainCfg
+from nap_newton.rl.algorithm import AlgorithmCfg, TrainConfig
 
 
 def bound_loss(mean: torch.Tensor, bound: float = 1.0) -> torch.Tensor:
@@ -105,7 +102,7 @@ class BoundPPOCfg(PPOCfg):
 RSL_CLASSES = {PPOCfg: "PPO", BoundPPOCfg: "nap_newton.rl.ppo:BoundPPO"}
 
 
-def ppo_sections(cfg: TrainCfg) -> dict[str, Any]:
+def ppo_sections(cfg: TrainConfig) -> dict[str, Any]:
     """rsl-rl's ``algorithm``, ``actor`` and ``critic`` sections: our keys resolved (``mini_batch_size`` into
     ``num_mini_batches``, which must then divide the samples of an iteration)."""
     alg = cfg.algorithm
