@@ -26,7 +26,7 @@ from nap_newton.cli.errors import command
 from nap_newton.paths import REPO_ROOT
 
 POLICY_HIDDEN = [2048, 1024, 512]  # the paper's NaP / PPO actor (rsl_configs/nap_base.yaml)
-PROPRIO, TASK_OBS = 358, 5  # proprioception and the far-goal observation (docs/state_layouts.md)
+PROPRIO, TASK_OBS = 358, 3  # proprioception and the far-goal observation: the goal in the heading frame
 
 
 def plain_mlp(dims: list[int], layer_norm: bool):
@@ -70,23 +70,68 @@ def _median_ms(fn, device, repeats: int) -> float:
     return statistics.median(times)
 
 
-def methods(prior_preset: str, device, batch: int):
-    """(method, frames per decision, a function that makes one decision) for one prior size and batch."""
+def random_modules(prior_preset: str, device):
+    """The prior of ``prior_preset``, the PULSE-size decoder and the NaP policy, with random weights (seed 0)."""
     import torch
 
-    from nap_newton.prior.diffusion import DENOISER_PRESETS, CausalDenoiser, sample_chunk
-    from nap_newton.prior.guidance import guided_chunk
+    from nap_newton.prior.diffusion import DENOISER_PRESETS, CausalDenoiser
     from nap_newton.prior.latent import PRESETS, LatentActionModel
-    from nap_newton.prior.tokens import LATENT_DIM, TOKEN_DIM
+    from nap_newton.prior.tokens import TOKEN_DIM
 
     torch.manual_seed(0)
     cfg = dataclasses.replace(DENOISER_PRESETS[prior_preset], dropout=0.0)
     prior = CausalDenoiser(cfg).to(device).eval().requires_grad_(False)
     decoder = LatentActionModel(PRESETS["reference"], task_dim=576).to(device).eval().requires_grad_(False)
+    policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, TOKEN_DIM], True).to(device).eval()
+    return prior, decoder, policy
+
+
+def onnx_rows(prior_preset: str, k: int, repeats: int, loop_s: float, threads: int) -> list[dict]:
+    """NaP (full sequence) exported as the two ONNX graphs (deploy/export.py) and run by onnxruntime on the CPU:
+    the decision path at batch 1 (chunk graph + k decoder calls), and the whole loop with physics: the standalone
+    player (deploy/player.py) walking one Newton humanoid for ``loop_s`` seconds."""
+    import tempfile
+
+    import numpy as np
+
+    from nap_newton.deploy.export import ChunkDecision, DecoderStep, export_controller
+    from nap_newton.deploy.player import ExportedController, walk
+    from nap_newton.prior.tokens import TokenStats
+
+    prior, decoder, policy = random_modules(prior_preset, "cpu")
+    chunk = ChunkDecision(policy, prior, TokenStats(), k, 4, 5, "full_sequence", False)
+    with tempfile.TemporaryDirectory() as tmp:
+        export_controller(chunk, DecoderStep(decoder), Path(tmp), {"task": "goal", "obs_dim": PROPRIO + TASK_OBS,
+                                                                     "obs_layout": "far goal"})  # fmt: skip
+        ctrl = ExportedController(tmp, 1, threads)
+        obs = np.random.default_rng(0).standard_normal((1, PROPRIO + TASK_OBS), dtype=np.float32)
+        proprio = obs[:, :PROPRIO]
+
+        def decide() -> None:
+            ctrl.begin_chunk(obs)
+            for i in range(k):
+                ctrl.targets(i, proprio)
+
+        ms = _median_ms(decide, "cpu", repeats)
+        ctrl.reset(np.array([0]))
+        loop = walk(ctrl, [(3.0, 0.0)], loop_s)
+    name = f"NaP k={k} full_sequence, onnxruntime"
+    return [{"method": name, "ms_per_decision": round(ms, 3), "decision_frames_per_s": round(k / ms * 1000, 1),
+             "loop_frames_per_s": round(loop.frames / loop.wall_s, 1)}]  # fmt: skip
+
+
+def methods(prior_preset: str, device, batch: int):
+    """(method, frames per decision, a function that makes one decision) for one prior size and batch."""
+    import torch
+
+    from nap_newton.prior.diffusion import sample_chunk
+    from nap_newton.prior.guidance import guided_chunk
+    from nap_newton.prior.tokens import LATENT_DIM, TOKEN_DIM
+
+    prior, decoder, nap_policy = random_modules(prior_preset, device)
     obs = torch.randn(batch, PROPRIO + TASK_OBS, device=device)
     proprio = obs[:, :PROPRIO]
     hist = torch.randn(batch, 4, TOKEN_DIM, device=device)
-    nap_policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, TOKEN_DIM], True).to(device).eval()
     latent_policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, LATENT_DIM], True).to(device).eval()
     raw_policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, 69], True).to(device).eval()
     out = []
@@ -147,6 +192,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batches", type=world_counts, default=None, help="default: 1,64 on cpu, 1,4096 on cuda")
     p.add_argument("--priors", default="small,paper", help="prior presets, comma-separated")
     p.add_argument("--repeats", type=positive_int, default=5)
+    p.add_argument("--onnx", action="store_true",
+                   help="also NaP exported to ONNX under onnxruntime (CPU, batch 1): the decision path and the whole "
+                        "loop with physics (the standalone player)")  # fmt: skip
+    p.add_argument("--loop-seconds", type=positive_int, default=10, help="simulated seconds of the --onnx loop")
     p.add_argument("--json", default=str(REPO_ROOT / "docs/results/inference.json"))
     p.add_argument("--markdown", default=str(REPO_ROOT / "docs/benchmarks.md"))
     args = p.parse_args(argv)
@@ -170,23 +219,46 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append(row)
                 print(f"[bench] {row['prior']:16s} batch {batch:5d} {name:38s} {t:9.2f} ms per decision, "
                       f"{row['decision_frames_per_s']:>12,.0f} frames/s ({label})", flush=True)  # fmt: skip
+    if args.onnx:
+        rows += _onnx(args, label)
     path = Path(args.json)
     old = json.loads(path.read_text()) if path.is_file() else []
-    keep = [r for r in old if r["device"] != label]  # this device's rows are replaced, others kept
+    mine = {r["device"] for r in rows}
+    keep = [r for r in old if r["device"] not in mine]  # this device's rows are replaced, others kept
     write_json(path, keep + rows)
     _table(Path(args.markdown), keep + rows)
     print(f"wrote {path} and the table in {args.markdown}")
     return 0
 
 
+def _onnx(args: argparse.Namespace, label: str) -> list[dict]:
+    import torch
+
+    from nap_newton.prior.diffusion import DENOISER_PRESETS, CausalDenoiser
+
+    rows = []
+    threads = torch.get_num_threads()
+    for preset in args.priors.split(","):
+        params = CausalDenoiser(DENOISER_PRESETS[preset]).num_parameters()
+        for k in (8, 4):
+            for r in onnx_rows(preset, k, args.repeats, args.loop_seconds, threads):
+                row = {"device": f"{label}, {threads} onnxruntime threads", "prior": f"{preset} ({params / 1e6:.1f} M)",
+                       "batch": 1, "weights": "random", "date": time.strftime("%Y-%m-%d"), **r}  # fmt: skip
+                rows.append(row)
+                print(f"[bench] {row['prior']:16s} batch 1 {r['method']:38s} {r['ms_per_decision']:9.2f} ms per "
+                      f"decision, {r['decision_frames_per_s']:,.1f} frames/s; whole loop with physics "
+                      f"{r['loop_frames_per_s']:,.1f} frames/s", flush=True)  # fmt: skip
+    return rows
+
+
 def _table(md: Path, rows: list[dict]) -> None:
     from nap_newton.eval.results import write_table
 
-    lines = ["| device | prior | method | batch | ms per decision (median) | decision frames/s | weights | date |",
-             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = ["| device | prior | method | batch | ms per decision (median) | decision frames/s | loop frames/s with "
+             "physics | weights | date |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     lines += [
         f"| {r['device']} | {r['prior']} | {r['method']} | {r['batch']} | {r['ms_per_decision']:,} | "
-        f"{r['decision_frames_per_s']:,.1f} | {r['weights']} | {r['date']} |"
+        f"{r['decision_frames_per_s']:,.1f} | {r.get('loop_frames_per_s', '')} | {r['weights']} | {r['date']} |"
         for r in rows
     ]
     write_table(md, "inference", lines, "## Inference: the decision path (scripts/bench_inference.py)")

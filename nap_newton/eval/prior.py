@@ -16,7 +16,7 @@ from nap_newton.eval.episodes import sync
 from nap_newton.humanoid.features import canonical_frame, compact_state
 from nap_newton.prior.dataset import LatentDataset
 from nap_newton.prior.diffusion import CausalDenoiser, sample_chunk
-from nap_newton.prior.tokens import GROUPS, STATE, TOKEN_DIM, TokenStats
+from nap_newton.prior.tokens import GROUPS, STATE, TOKEN_DIM, TokenStats, state_record
 
 
 @torch.no_grad()
@@ -71,9 +71,7 @@ class PredictionMeter:
         self.frames = []
 
     def _observe(self, fe: FrameEnv, alive: torch.Tensor) -> None:
-        s = fe.scene
-        state = compact_state(s.root_pos, s.root_rot, s.root_lin_vel, s.root_ang_vel, s.dof_pos, s.dof_vel,
-                              self.origin, self.to_canon)  # fmt: skip
+        state = compact_state(*state_record(fe.scene).values(), self.origin, self.to_canon)
         self.frames.append(torch.where(alive[:, None], state, float("nan")))
 
     def end(self) -> None:
