@@ -3,10 +3,12 @@ frames per second the decision path alone can produce, at batch 1 and a large ba
 sampling schedules), test-time guidance (its candidates and DDIM steps, cost gradients through the denoiser),
 latent PPO and raw PPO, with the paper-size prior (12 x 768, 67 M parameters) and the small one. Weights are
 random, of the right shapes (timing does not depend on them; trained checkpoints replace them when they exist).
+With --loop, each method also plays one Newton humanoid at batch 1 (decisions from the live observation, physics
+every frame); with --onnx, NaP exported to ONNX runs under onnxruntime (decision path and standalone player).
 Results merge into docs/results/inference.json and the table in docs/benchmarks.md; every row names its device
-and torch's thread count.
+and thread count.
 
-  python scripts/bench_inference.py                      # CPU: batches 1 and 64
+  python scripts/bench_inference.py --batches 1 --loop --onnx   # CPU: batch 1, whole loops, onnxruntime
   python scripts/bench_inference.py --device cuda:0      # GPU: batches 1 and 4096
 """
 
@@ -19,6 +21,8 @@ import json
 import statistics
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, positive_int, world_counts
@@ -120,65 +124,98 @@ def onnx_rows(prior_preset: str, k: int, repeats: int, loop_s: float, threads: i
              "loop_frames_per_s": round(loop.frames / loop.wall_s, 1)}]  # fmt: skip
 
 
-def methods(prior_preset: str, device, batch: int):
-    """(method, frames per decision, a function that makes one decision) for one prior size and batch."""
+@dataclass
+class Method:
+    """One method's decision path, split where the loop splits it: ``begin(obs)`` once per decision (policy,
+    sampler), ``frame(i, proprio)`` -> PD targets for each of its ``k`` frames (decoder)."""
+
+    name: str
+    k: int
+    begin: Callable
+    frame: Callable
+
+    def decide(self, obs, proprio) -> None:
+        """One whole decision on fixed inputs (the decision-path benchmark)."""
+        self.begin(obs)
+        for i in range(self.k):
+            self.frame(i, proprio)
+
+
+def methods(prior_preset: str, device, batch: int) -> tuple[int, list[Method]]:
+    """Every method's decision path for one prior size and batch, with random weights."""
     import torch
 
+    from nap_newton.humanoid.pd import scale_actions
     from nap_newton.prior.diffusion import sample_chunk
     from nap_newton.prior.guidance import guided_chunk
     from nap_newton.prior.tokens import LATENT_DIM, TOKEN_DIM
 
     prior, decoder, nap_policy = random_modules(prior_preset, device)
-    obs = torch.randn(batch, PROPRIO + TASK_OBS, device=device)
-    proprio = obs[:, :PROPRIO]
     hist = torch.randn(batch, 4, TOKEN_DIM, device=device)
     latent_policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, LATENT_DIM], True).to(device).eval()
     raw_policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, 69], True).to(device).eval()
-    out = []
+    held: dict = {}
 
-    def nap(k: int, schedule: str):
-        def decide():
+    def decoded(i: int, proprio):  # one decoder call per frame, from that frame's proprioception
+        with torch.no_grad():
+            return scale_actions(decoder.decode(proprio, held["z"][:, i]))
+
+    def nap(k: int, schedule: str) -> Method:
+        def begin(obs):
             with torch.no_grad():
                 w = nap_policy(obs).clamp(-1, 1)[:, None].expand(-1, k, -1)
-                z = sample_chunk(prior, hist, w, 5, schedule)[..., :LATENT_DIM]
-                for i in range(k):  # one decoder call per frame, from that frame's state (here: the same)
-                    decoder.decode(proprio, z[:, i])
+                held["z"] = sample_chunk(prior, hist, w, 5, schedule)[..., :LATENT_DIM]
 
-        return decide
+        return Method(f"NaP k={k} {schedule}", k, begin, decoded)
 
-    for k in (8, 4):
-        for schedule in ("full_sequence", "autoregressive"):
-            out.append((f"NaP k={k} {schedule}", k, nap(k, schedule)))
-
-    def guidance(k: int, candidates: int):
+    def guidance(k: int, candidates: int) -> Method:
         hist_n = hist.repeat_interleave(candidates, 0)
 
         def cost(x):  # a differentiable cost of the forecast, like the tasks' (a distance of the root)
             return x[..., 32:35].square().sum(dim=(-1, -2))
 
-        def decide():
+        def begin(obs):
             x0 = torch.randn(batch * candidates, k, TOKEN_DIM, device=device).clamp(-1, 1)
             x = guided_chunk(prior, hist_n, x0, cost, 1.0, 5)
-            with torch.no_grad():
-                z = x.view(batch, candidates, k, TOKEN_DIM)[:, 0, :, :LATENT_DIM]
-                for i in range(k):
-                    decoder.decode(proprio, z[:, i])
+            held["z"] = x.detach().view(batch, candidates, k, TOKEN_DIM)[:, 0, :, :LATENT_DIM]
 
-        return decide
+        return Method(f"guidance k={k}, {candidates} candidate(s)", k, begin, decoded)
 
-    for candidates in (1, 4) if batch <= 64 else (1,):  # gradients of 4 x 4096 chunks exceed a GPU's memory
-        out.append((f"guidance k=8, {candidates} candidate(s)", 8, guidance(8, candidates)))
+    def keep_obs(obs):
+        held["obs"] = obs
 
-    def latent_ppo():
+    def latent_frame(i: int, proprio):
         with torch.no_grad():
-            decoder.decode(proprio, decoder.prior_dist(proprio)[0] + latent_policy(obs))
+            return scale_actions(decoder.decode(proprio, decoder.prior_dist(proprio)[0] + latent_policy(held["obs"])))
 
-    def raw_ppo():
+    def raw_frame(i: int, proprio):
         with torch.no_grad():
-            raw_policy(obs)
+            return scale_actions(raw_policy(held["obs"]))
 
-    out += [("latent PPO", 1, latent_ppo), ("raw PPO", 1, raw_ppo)]
+    out = [nap(k, schedule) for k in (8, 4) for schedule in ("full_sequence", "autoregressive")]
+    out += [guidance(8, c) for c in ((1, 4) if batch <= 64 else (1,))]  # 4 x 4096 chunks' gradients: too much memory
+    out += [Method("latent PPO", 1, keep_obs, latent_frame), Method("raw PPO", 1, keep_obs, raw_frame)]
     return prior.num_parameters(), out
+
+
+def loop_frames_per_s(method: Method, fe, seconds: float) -> float:
+    """The whole loop for one character: ``method`` deciding from the live observation and proprioception, the
+    physics stepping each frame; a fall restarts the episode. Frames simulated per wall-clock second."""
+    import torch
+
+    frames, done = round(seconds / fe.frame_dt), 0
+    ids = torch.tensor([0], device=fe.device)
+    fe.reset(ids)
+    t0 = time.perf_counter()
+    while done < frames:
+        method.begin(fe.observations()["policy"])
+        for i in range(method.k):
+            out = fe.step_frame(method.frame(i, fe.proprioception()))
+            done += 1
+            if bool((out.terminated | out.truncated)[0]):
+                fe.end_episodes(ids, out.terminated, torch.zeros(1, device=fe.device))
+                break
+    return done / (time.perf_counter() - t0)
 
 
 @command
@@ -195,30 +232,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--onnx", action="store_true",
                    help="also NaP exported to ONNX under onnxruntime (CPU, batch 1): the decision path and the whole "
                         "loop with physics (the standalone player)")  # fmt: skip
-    p.add_argument("--loop-seconds", type=positive_int, default=10, help="simulated seconds of the --onnx loop")
+    p.add_argument("--loop", action="store_true",
+                   help="also the whole loop at batch 1: each method deciding for one Newton humanoid, with physics")
+    p.add_argument("--loop-seconds", type=positive_int, default=10, help="simulated seconds of each loop")
     p.add_argument("--json", default=str(REPO_ROOT / "docs/results/inference.json"))
     p.add_argument("--markdown", default=str(REPO_ROOT / "docs/benchmarks.md"))
     args = p.parse_args(argv)
     batches = args.batches or ([1, 4096] if args.device.startswith("cuda") else [1, 64])
-    dev = torch.device(args.device)
     label = f"{device_label(args.device)}, {torch.get_num_threads()} torch threads"
-    rows = []
-    for preset in args.priors.split(","):
-        for batch in batches:
-            params, ms = methods(preset, dev, batch)
-            for name, frames, fn in ms:
-                try:
-                    t = _median_ms(fn, dev, args.repeats)
-                except torch.OutOfMemoryError:
-                    print(f"[bench] {preset} batch {batch} {name}: out of memory, skipped", flush=True)
-                    torch.cuda.empty_cache()
-                    continue
-                row = {"device": label, "prior": f"{preset} ({params / 1e6:.1f} M)", "method": name, "batch": batch,
-                       "ms_per_decision": round(t, 3), "decision_frames_per_s": round(frames * batch / t * 1000, 1),
-                       "weights": "random", "date": time.strftime("%Y-%m-%d")}  # fmt: skip
-                rows.append(row)
-                print(f"[bench] {row['prior']:16s} batch {batch:5d} {name:38s} {t:9.2f} ms per decision, "
-                      f"{row['decision_frames_per_s']:>12,.0f} frames/s ({label})", flush=True)  # fmt: skip
+    frame_env = _one_character(args.device) if args.loop else None
+    rows = [row for preset in args.priors.split(",") for batch in batches
+            for row in _torch_rows(preset, batch, args, label, frame_env if batch == 1 else None)]  # fmt: skip
     if args.onnx:
         rows += _onnx(args, label)
     path = Path(args.json)
@@ -229,6 +253,42 @@ def main(argv: list[str] | None = None) -> int:
     _table(Path(args.markdown), keep + rows)
     print(f"wrote {path} and the table in {args.markdown}")
     return 0
+
+
+def _one_character(device: str):
+    """One far-goal world on ``device`` (Newton), for the whole-loop rows."""
+    from nap_newton.envs.base import EnvCfg, FrameEnv
+    from nap_newton.envs.tasks.goal import GoalCfg, GoalTask
+    from nap_newton.sim.scene import SceneCfg
+
+    return FrameEnv(EnvCfg(scene=SceneCfg(num_envs=1, device=device)), GoalTask, GoalCfg())
+
+
+def _torch_rows(preset: str, batch: int, args: argparse.Namespace, label: str, frame_env) -> list[dict]:
+    """Each method's decision latency at ``batch`` (eager torch), and with ``frame_env`` its whole loop."""
+    import torch
+
+    dev = torch.device(args.device)
+    params, ms = methods(preset, dev, batch)
+    obs = torch.randn(batch, PROPRIO + TASK_OBS, device=dev)
+    rows = []
+    for m in ms:
+        try:
+            t = _median_ms(lambda m=m: m.decide(obs, obs[:, :PROPRIO]), dev, args.repeats)
+            loop = loop_frames_per_s(m, frame_env, args.loop_seconds) if frame_env is not None else None
+        except torch.OutOfMemoryError:
+            print(f"[bench] {preset} batch {batch} {m.name}: out of memory, skipped", flush=True)
+            torch.cuda.empty_cache()
+            continue
+        row = {"device": label, "prior": f"{preset} ({params / 1e6:.1f} M)", "method": m.name, "batch": batch,
+               "ms_per_decision": round(t, 3), "decision_frames_per_s": round(m.k * batch / t * 1000, 1),
+               **({"loop_frames_per_s": round(loop, 1)} if loop is not None else {}),
+               "weights": "random", "date": time.strftime("%Y-%m-%d")}  # fmt: skip
+        rows.append(row)
+        print(f"[bench] {row['prior']:16s} batch {batch:5d} {m.name:38s} {t:9.2f} ms per decision, "
+              f"{row['decision_frames_per_s']:>12,.0f} frames/s" + (f"; loop {loop:,.1f} frames/s" if loop else "")
+              + f" ({label})", flush=True)  # fmt: skip
+    return rows
 
 
 def _onnx(args: argparse.Namespace, label: str) -> list[dict]:
