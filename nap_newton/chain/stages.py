@@ -28,7 +28,7 @@ import yaml
 
 from nap_newton.chain.config import ChainCfg, StageCfg
 from nap_newton.config import load_yaml, merge
-from nap_newton.paths import file_id, latest_checkpoint
+from nap_newton.paths import atomic_write, file_id, latest_checkpoint
 
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 # what the committed train.log keeps of a stage's output (rsl-rl prints ~40 lines per iteration)
@@ -349,13 +349,13 @@ class Chain:
         if not partial and ev.is_file():
             files[self.rel(ev)] = ev
         self.out.mkdir(parents=True, exist_ok=True)
-        tmp = self.out / f"{name}.tgz.partial"
-        with tarfile.open(tmp, "w:gz") as tar:
-            for arc, path in files.items():
-                tar.add(path, arcname=arc)
-        dst = self.out / f"{name}.tgz"
-        tmp.replace(dst)
-        return dst
+
+        def write(tmp: Path) -> None:
+            with tarfile.open(tmp, "w:gz") as tar:
+                for arc, path in files.items():
+                    tar.add(path, arcname=arc)
+
+        return atomic_write(self.out / f"{name}.tgz", write)
 
 
 class _Watcher:

@@ -90,7 +90,7 @@ def random_modules(prior_preset: str, device):
     return prior, decoder, policy
 
 
-def onnx_rows(prior_preset: str, k: int, repeats: int, loop_s: float, threads: int) -> list[dict]:
+def onnx_row(prior_preset: str, k: int, repeats: int, loop_s: float, threads: int) -> dict:
     """NaP (full sequence) exported as the two ONNX graphs (deploy/export.py) and run by onnxruntime on the CPU:
     the decision path at batch 1 (chunk graph + k decoder calls), and the whole loop with physics: the standalone
     player (deploy/player.py) walking one Newton humanoid for ``loop_s`` seconds."""
@@ -119,9 +119,9 @@ def onnx_rows(prior_preset: str, k: int, repeats: int, loop_s: float, threads: i
         ms = _median_ms(decide, "cpu", repeats)
         ctrl.reset(np.array([0]))
         loop = walk(ctrl, [(3.0, 0.0)], loop_s)
-    name = f"NaP k={k} full_sequence, onnxruntime"
-    return [{"method": name, "ms_per_decision": round(ms, 3), "decision_frames_per_s": round(k / ms * 1000, 1),
-             "loop_frames_per_s": round(loop.frames / loop.wall_s, 1)}]  # fmt: skip
+    return {"prior": f"{prior_preset} ({prior.num_parameters() / 1e6:.1f} M)",
+            "method": f"NaP k={k} full_sequence, onnxruntime", "ms_per_decision": round(ms, 3),
+            "decision_frames_per_s": round(k / ms * 1000, 1), "loop_frames_per_s": round(loop.frames / loop.wall_s, 1)}
 
 
 @dataclass
@@ -154,22 +154,26 @@ def methods(prior_preset: str, device, batch: int) -> tuple[int, list[Method]]:
     hist = torch.randn(batch, 4, TOKEN_DIM, device=device)
     latent_policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, LATENT_DIM], True).to(device).eval()
     raw_policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, 69], True).to(device).eval()
-    held: dict = {}
+    def decoded(held: dict):
+        def frame(i: int, proprio):  # one decoder call per frame, from that frame's proprioception
+            with torch.no_grad():
+                return scale_actions(decoder.decode(proprio, held["z"][:, i]))
 
-    def decoded(i: int, proprio):  # one decoder call per frame, from that frame's proprioception
-        with torch.no_grad():
-            return scale_actions(decoder.decode(proprio, held["z"][:, i]))
+        return frame
 
     def nap(k: int, schedule: str) -> Method:
+        held: dict = {}
+
         def begin(obs):
             with torch.no_grad():
                 w = nap_policy(obs).clamp(-1, 1)[:, None].expand(-1, k, -1)
                 held["z"] = sample_chunk(prior, hist, w, 5, schedule)[..., :LATENT_DIM]
 
-        return Method(f"NaP k={k} {schedule}", k, begin, decoded)
+        return Method(f"NaP k={k} {schedule}", k, begin, decoded(held))
 
     def guidance(k: int, candidates: int) -> Method:
         hist_n = hist.repeat_interleave(candidates, 0)
+        held: dict = {}
 
         def cost(x):  # a differentiable cost of the forecast, like the tasks' (a distance of the root)
             return x[..., 32:35].square().sum(dim=(-1, -2))
@@ -179,26 +183,25 @@ def methods(prior_preset: str, device, batch: int) -> tuple[int, list[Method]]:
             x = guided_chunk(prior, hist_n, x0, cost, 1.0, 5)
             held["z"] = x.detach().view(batch, candidates, k, TOKEN_DIM)[:, 0, :, :LATENT_DIM]
 
-        return Method(f"guidance k={k}, {candidates} candidate(s)", k, begin, decoded)
+        return Method(f"guidance k={k}, {candidates} candidate(s)", k, begin, decoded(held))
 
-    def keep_obs(obs):
-        held["obs"] = obs
+    def per_frame(name: str, targets) -> Method:  # a policy that acts every frame from the chunk's observation
+        held: dict = {}
 
-    def latent_frame(i: int, proprio):
-        with torch.no_grad():
-            return scale_actions(decoder.decode(proprio, decoder.prior_dist(proprio)[0] + latent_policy(held["obs"])))
+        def frame(i: int, proprio):
+            with torch.no_grad():
+                return scale_actions(targets(held["obs"], proprio))
 
-    def raw_frame(i: int, proprio):
-        with torch.no_grad():
-            return scale_actions(raw_policy(held["obs"]))
+        return Method(name, 1, lambda obs: held.update(obs=obs), frame)
 
     out = [nap(k, schedule) for k in (8, 4) for schedule in ("full_sequence", "autoregressive")]
     out += [guidance(8, c) for c in ((1, 4) if batch <= 64 else (1,))]  # 4 x 4096 chunks' gradients: too much memory
-    out += [Method("latent PPO", 1, keep_obs, latent_frame), Method("raw PPO", 1, keep_obs, raw_frame)]
+    out += [per_frame("latent PPO", lambda obs, p: decoder.decode(p, decoder.prior_dist(p)[0] + latent_policy(obs))),
+            per_frame("raw PPO", lambda obs, p: raw_policy(obs))]
     return prior.num_parameters(), out
 
 
-def loop_frames_per_s(method: Method, fe, seconds: float) -> float:
+def play_frames_per_s(method: Method, fe, seconds: float) -> float:
     """The whole loop for one character: ``method`` deciding from the live observation and proprioception, the
     physics stepping each frame; a fall restarts the episode. Frames simulated per wall-clock second."""
     import torch
@@ -275,7 +278,7 @@ def _torch_rows(preset: str, batch: int, args: argparse.Namespace, label: str, f
     for m in ms:
         try:
             t = _median_ms(lambda m=m: m.decide(obs, obs[:, :PROPRIO]), dev, args.repeats)
-            loop = loop_frames_per_s(m, frame_env, args.loop_seconds) if frame_env is not None else None
+            loop = play_frames_per_s(m, frame_env, args.loop_seconds) if frame_env is not None else None
         except torch.OutOfMemoryError:
             print(f"[bench] {preset} batch {batch} {m.name}: out of memory, skipped", flush=True)
             torch.cuda.empty_cache()
@@ -294,20 +297,16 @@ def _torch_rows(preset: str, batch: int, args: argparse.Namespace, label: str, f
 def _onnx(args: argparse.Namespace, label: str) -> list[dict]:
     import torch
 
-    from nap_newton.prior.diffusion import DENOISER_PRESETS, CausalDenoiser
-
     rows = []
     threads = torch.get_num_threads()
     for preset in args.priors.split(","):
-        params = CausalDenoiser(DENOISER_PRESETS[preset]).num_parameters()
         for k in (8, 4):
-            for r in onnx_rows(preset, k, args.repeats, args.loop_seconds, threads):
-                row = {"device": f"{label}, {threads} onnxruntime threads", "prior": f"{preset} ({params / 1e6:.1f} M)",
-                       "batch": 1, "weights": "random", "date": time.strftime("%Y-%m-%d"), **r}  # fmt: skip
-                rows.append(row)
-                print(f"[bench] {row['prior']:16s} batch 1 {r['method']:38s} {r['ms_per_decision']:9.2f} ms per "
-                      f"decision, {r['decision_frames_per_s']:,.1f} frames/s; whole loop with physics "
-                      f"{r['loop_frames_per_s']:,.1f} frames/s", flush=True)  # fmt: skip
+            r = onnx_row(preset, k, args.repeats, args.loop_seconds, threads)
+            rows.append({"device": f"{label}, {threads} onnxruntime threads", "batch": 1, "weights": "random",
+                         "date": time.strftime("%Y-%m-%d"), **r})  # fmt: skip
+            print(f"[bench] {r['prior']:16s} batch 1 {r['method']:38s} {r['ms_per_decision']:9.2f} ms per "
+                  f"decision, {r['decision_frames_per_s']:,.1f} frames/s; whole loop with physics "
+                  f"{r['loop_frames_per_s']:,.1f} frames/s", flush=True)  # fmt: skip
     return rows
 
 

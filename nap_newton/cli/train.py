@@ -101,8 +101,9 @@ def _runner(args: argparse.Namespace, cfg, task_cfg, run_dir: Path, device: str)
         teacher = args.teacher or cfg.algorithm.teacher_checkpoint()
         if teacher is None:
             raise C.CheckpointError(f"algorithm {cfg.algorithm.name} needs a teacher: pass --teacher CHECKPOINT")
-        load_teacher(runner, latest_checkpoint(teacher))
-        print(f"[train] teacher: {latest_checkpoint(teacher)}")
+        teacher_file = latest_checkpoint(teacher)
+        load_teacher(runner, teacher_file)
+        print(f"[train] teacher: {teacher_file}")
     return vec, runner
 
 

@@ -41,7 +41,6 @@ def main(argv: list[str] | None = None) -> int:
     from nap_newton.rl.rundir import RunLock, claim_run_dir
 
     cfg = load(PriorTrainCfg, Path(args.config) if args.config else CONFIG_DIR / "prior.yaml")
-    mcfg = cfg.model_cfg()
     data = LatentDataset(args.data, cfg.window, cfg.stride, args.device)
     trainer = PriorTrainer(cfg, data, str(args.data), args.device)
     if args.resume:
@@ -54,18 +53,18 @@ def main(argv: list[str] | None = None) -> int:
         run = Path(args.run_dir) if args.run_dir else RUNS_DIR / "prior" / time.strftime("%Y-%m-%d_%H-%M-%S")
     claim_run_dir(run, args.resume)
     with RunLock(run):
-        _train(args, trainer, mcfg, run)
+        _train(args, trainer, run)
     return 0
 
 
-def _train(args: argparse.Namespace, trainer, mcfg, run: Path) -> None:
+def _train(args: argparse.Namespace, trainer, run: Path) -> None:
     """The training loop (prior/train.py), with the run folder claimed and locked."""
     from torch.utils.tensorboard import SummaryWriter
 
     from nap_newton.prior.train import train
     from nap_newton.rl.ledger import device_label
 
-    cfg = trainer.cfg
+    cfg, mcfg = trainer.cfg, trainer.mcfg
     writer = SummaryWriter(str(run), purge_step=trainer.step if args.resume else None)
     end = cfg.max_steps if args.steps is None else min(cfg.max_steps, trainer.step + args.steps)
     print(f"[prior] {trainer.model.num_parameters():,} parameters ({cfg.preset}: width {mcfg.width}, depth "

@@ -121,7 +121,7 @@ def _one_pass(env: ChunkedEnv, model: LatentActionModel, clips: list[int], names
         alive_frames.add_(live.long())
 
     run = run_clips(env, clips, act, record, start=perturb if p.perturb else None,
-                    label=f"collect {p.name}" if progress else "collect")  # fmt: skip
+                    label=f"collect {p.name}" if progress else None)  # fmt: skip
     stacked = {k: torch.stack(v, 1).cpu().numpy() for k, v in rec.items()}  # (worlds, frames, ...)
     seqs, seq_clips, seq_val, dropped = [], [], [], []
     for i, name in enumerate(names):

@@ -42,13 +42,13 @@ def run_clips(
     act: Act,
     on_step: Callable[[ChunkOutput, torch.Tensor], None],
     start: Callable[[torch.Tensor], None] | None = None,
-    label: str = "clips",
+    label: str | None = "clips",
 ) -> ClipRun:
     """Reset world i onto clip ``clip_ids[i]`` at time 0 (frame counters and the action layer's history too), call
     ``start(ids)`` (e.g. to perturb the start), then step ``env`` with ``act(obs)`` until every clip has ended.
     After each step, ``on_step(step, live)`` sees the step and which worlds are still on their clip after it
     (``live``: active before the step and not done by it; a world that ended is reset by the env, so its state
-    is no longer its clip's). Progress is printed every 10 s."""
+    is no longer its clip's). Progress is printed every 10 s under ``label`` (None: silent)."""
     fe = env.frame_env
     task = fe.task
     if not isinstance(task, PlaysClips):
@@ -69,7 +69,7 @@ def run_clips(
     obs = env.observations()
     t0 = last = time.monotonic()
     for frame in range(max(lengths)):
-        if time.monotonic() - last > 10.0:
+        if label is not None and time.monotonic() - last > 10.0:
             last = time.monotonic()
             print(f"[{label}] frame {frame}/{max(lengths)}, {int(active.sum())} of {n} clips still tracking, "
                   f"{last - t0:.0f} s", flush=True)  # fmt: skip

@@ -6,6 +6,8 @@ import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from nap_newton.paths import atomic_write
+
 
 def json_safe(x):
     """NaN (e.g. the jerk of an episode nobody finished) becomes null: JSON has no NaN."""
@@ -22,9 +24,8 @@ def write_json(path: str | Path, data) -> None:
     """``data`` as strict JSON (NaN as null), the parent folder made, written atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n")
-    tmp.replace(path)
+    text = json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n"
+    atomic_write(path, lambda tmp: tmp.write_text(text))
 
 
 def merge_rows(path: Path, rows: Sequence[dict], key: Callable[[dict], tuple]) -> list[dict]:

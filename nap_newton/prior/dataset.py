@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from nap_newton.paths import atomic_write
 from nap_newton.prior.tokens import FRAME_FIELDS, TOKEN_DIM, TokenStats, record_tokens
 
 FIELDS = tuple(FRAME_FIELDS)
@@ -37,9 +38,12 @@ def save_shard(path: Path, sequences: list[dict[str, np.ndarray]], clips: list[s
         seq_val=np.array(val, dtype=bool),
     )
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **data)
-    tmp.replace(path)
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:  # a file object: np.savez appends no ".npz" to it
+            np.savez(f, **data)
+
+    atomic_write(path, write)
 
 
 @dataclass

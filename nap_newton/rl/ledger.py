@@ -8,6 +8,8 @@ from typing import Any
 
 import torch
 
+from nap_newton.paths import atomic_write
+
 
 class TrainingLedger:
     """``training.json`` in a run folder: one entry per training session (start iteration, iterations, env frames,
@@ -68,9 +70,7 @@ class TrainingLedger:
         sessions = [*self.sessions, self.entry]
         data = {"sessions": sessions, **ledger_totals(sessions)}
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(data, indent=2) + "\n")
-        tmp.replace(self.path)
+        atomic_write(self.path, lambda tmp: tmp.write_text(json.dumps(data, indent=2) + "\n"))
 
 
 def ledger_totals(sessions: list[dict[str, Any]]) -> dict[str, Any]:
