@@ -93,3 +93,20 @@ def test_the_standalone_player_needs_no_rsl_rl(exported):
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "[play] 15 frames in" in r.stdout
+
+
+def test_a_partial_benchmark_run_replaces_its_rows_and_keeps_the_rest():
+    """Re-measuring a few methods (``bench_inference --methods``) must not drop the other rows of the device: the
+    measured rows replace theirs in place, a new method goes after its family."""
+    from nap_newton.cli.bench_inference import merge_rows
+
+    def row(method: str, ms: float, prior: str = "paper") -> dict:
+        return {"device": "CPU", "prior": prior, "batch": 1, "method": method, "ms_per_decision": ms}
+
+    old = [row("NaP k=8", 1.0), row("guidance 1", 2.0), row("guidance 4", 3.0), row("raw PPO", 4.0),
+           row("NaP k=8", 5.0, "small")]  # fmt: skip
+    new = [row("guidance 20", 9.0), row("NaP k=8", 7.0)]
+    merged = [(r["prior"], r["method"], r["ms_per_decision"]) for r in merge_rows(old, new)]
+    assert merged == [("paper", "NaP k=8", 7.0), ("paper", "guidance 1", 2.0), ("paper", "guidance 4", 3.0),
+                      ("paper", "guidance 20", 9.0), ("paper", "raw PPO", 4.0), ("small", "NaP k=8", 5.0)]  # fmt: skip
+    assert merge_rows([], new) == new

@@ -374,3 +374,23 @@ def test_guidance_layer_lowers_the_task_cost_of_its_forecast(prior_setup, task):
         assert isinstance(motion, PredictedMotion) and motion.body_pos.shape == (3, 4, 24, 3)
         costs.append(env.task.guidance_cost(torch.arange(3), motion))
     assert bool((costs[1] < costs[0]).all()), costs
+
+
+def test_guidance_in_blocks_of_worlds_forecasts_what_one_batch_does(prior_setup):
+    """1000 worlds x 20 candidates do not fit one backward pass: ``max_rows`` guides whole worlds a block at a
+    time, and the forecasts (the cheapest candidate per world) are those of one batch."""
+    from nap_newton.compose import load_train_cfg, make_env
+
+    root = load_train_cfg.__globals__["CONFIG_DIR"]
+    forecasts = []
+    for max_rows in (4096, 3):  # 3 rows: one world (2 candidates) a block, the last block a single world
+        cfg, tcfg = load_train_cfg("goal", root / "guidance_goal.yaml")
+        cfg.num_envs = 3
+        cfg.action.update(prior=str(prior_setup["prior"]), latent=str(prior_setup["latent"]), chunk=4, scale=0.2,
+                          candidates=2, max_rows=max_rows)  # fmt: skip
+        torch.manual_seed(0)
+        env = make_env("goal", cfg, tcfg, "cpu")
+        env.step(torch.zeros(3, 0))
+        env.layer.begin_chunk(torch.zeros(3, 0), env.frame_env)
+        forecasts.append(env.layer.predicted.clone())
+    torch.testing.assert_close(forecasts[1], forecasts[0], rtol=1e-4, atol=1e-5)

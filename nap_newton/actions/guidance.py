@@ -34,7 +34,10 @@ class GuidanceLayerCfg(NapLayerCfg):
     name: str = "guidance"
     schedule: str = one_of("full_sequence", ("full_sequence", "autoregressive"))  # both are swept (docs/nap.md)
     scale: float = ranged(1.0, ge=0.0)  # x0' = x0 - scale * d cost / d x_k at every DDIM step
-    candidates: int = ranged(1, ge=1)  # noises sampled per world; the cheapest chunk is kept
+    candidates: int = ranged(1, ge=1)  # noises sampled per world; the cheapest chunk is kept (UniPhys's goal: 20)
+    # (world, candidate) rows guided at once: the backward pass through the denoiser holds every row's activations
+    # (the paper-size prior about 7 MB a row), so 1000 worlds x 20 candidates go in blocks of whole worlds
+    max_rows: int = ranged(4096, ge=1)
     seed: int = 0
 
 
@@ -84,14 +87,20 @@ class GuidanceLayer(NapLayer):
         rows = ids.repeat_interleave(reps)  # one row per (world, candidate), world-major
         frames = {k: v.repeat_interleave(reps, 0) for k, v in past.items()}
 
-        def cost(x: torch.Tensor) -> torch.Tensor:
-            return task.guidance_cost(rows, self.world_motion(x, frames))
+        def cost_of(block: slice):
+            def cost(x: torch.Tensor) -> torch.Tensor:
+                return task.guidance_cost(rows[block], self.world_motion(x, {k: v[block] for k, v in frames.items()}))
+
+            return cost
 
         hist = history.repeat_interleave(reps, 0)
         extra = self._noise(len(ids) * (reps - 1)).view(len(ids), reps - 1, *noise.shape[1:])
-        starts = torch.cat((noise[:, None], extra), 1)
-        x = guided_chunk(self.prior, hist, starts.flatten(0, 1), cost, c.scale, c.ddim_steps, c.schedule)
+        starts = torch.cat((noise[:, None], extra), 1).flatten(0, 1)
+        step = max(1, c.max_rows // reps) * reps  # whole worlds per block
+        blocks = [slice(i, i + step) for i in range(0, len(rows), step)]
+        x = torch.cat([guided_chunk(self.prior, hist[b], starts[b], cost_of(b), c.scale, c.ddim_steps, c.schedule)
+                       for b in blocks])  # fmt: skip
         if reps == 1:
             return x
-        final = cost(x).view(len(ids), reps)
+        final = cost_of(slice(None))(x).view(len(ids), reps)
         return best_of(x.view(len(ids), reps, *x.shape[1:]), final)

@@ -26,15 +26,20 @@ positive_float = _number(float, "a number", 0.0, strict=True)  # > 0
 nonneg_float = _number(float, "a number", 0.0, strict=False)  # >= 0
 
 
-def world_counts(text: str) -> list[int]:
-    """Comma-separated world counts, each >= 1 (e.g. ``1,4096``)."""
+def counts(text: str, what: str = "counts") -> list[int]:
+    """Comma-separated integers, each >= 1 (e.g. ``1,4,20``)."""
     try:
         sizes = [int(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated world counts, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected comma-separated {what}, got {text!r}") from None
     if not sizes or min(sizes) < 1:
-        raise argparse.ArgumentTypeError(f"world counts must be >= 1, got {text!r}")
+        raise argparse.ArgumentTypeError(f"{what} must be >= 1, got {text!r}")
     return sizes
+
+
+def world_counts(text: str) -> list[int]:
+    """Comma-separated world counts, each >= 1 (e.g. ``1,4096``)."""
+    return counts(text, "world counts")
 
 
 def device_arg(text: str) -> str:

@@ -25,7 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from nap_newton.cli.args import device_arg, positive_int, world_counts
+from nap_newton.cli.args import counts, device_arg, positive_int, world_counts
 from nap_newton.cli.errors import command
 from nap_newton.paths import REPO_ROOT
 
@@ -141,8 +141,13 @@ class Method:
             self.frame(i, proprio)
 
 
-def methods(prior_preset: str, device, batch: int) -> tuple[int, list[Method]]:
-    """Every method's decision path for one prior size and batch, with random weights."""
+UNIPHYS_CANDIDATES = 20  # the reference's goal task: best of 20 guided samples (UniPhys df_humanoid_goal, n_samples)
+
+
+def methods(prior_preset: str, device, batch: int, candidates: tuple[int, ...] = (1, 4, UNIPHYS_CANDIDATES)
+            ) -> tuple[int, list[Method]]:  # fmt: skip
+    """Every method's decision path for one prior size and batch, with random weights; guidance once per number
+    of candidates (beyond batch 64 only 1: the gradients of 4 x 4096 chunks exceed the memory)."""
     import torch
 
     from nap_newton.humanoid.pd import scale_actions
@@ -183,7 +188,9 @@ def methods(prior_preset: str, device, batch: int) -> tuple[int, list[Method]]:
             x = guided_chunk(prior, hist_n, x0, cost, 1.0, 5)
             held["z"] = x.detach().view(batch, candidates, k, TOKEN_DIM)[:, 0, :, :LATENT_DIM]
 
-        return Method(f"guidance k={k}, {candidates} candidate(s)", k, begin, decoded(held))
+        name = f"guidance k={k}, {candidates} candidate(s)"
+        return Method(name + (" (UniPhys's goal n_samples)" if candidates == UNIPHYS_CANDIDATES else ""), k, begin,
+                      decoded(held))  # fmt: skip
 
     def per_frame(name: str, targets) -> Method:  # a policy that acts every frame from the chunk's observation
         held: dict = {}
@@ -195,7 +202,7 @@ def methods(prior_preset: str, device, batch: int) -> tuple[int, list[Method]]:
         return Method(name, 1, lambda obs: held.update(obs=obs), frame)
 
     out = [nap(k, schedule) for k in (8, 4) for schedule in ("full_sequence", "autoregressive")]
-    out += [guidance(8, c) for c in ((1, 4) if batch <= 64 else (1,))]  # 4 x 4096 chunks' gradients: too much memory
+    out += [guidance(8, c) for c in (candidates if batch <= 64 else (1,))]
     out += [per_frame("latent PPO", lambda obs, p: decoder.decode(p, decoder.prior_dist(p)[0] + latent_policy(obs))),
             per_frame("raw PPO", lambda obs, p: raw_policy(obs))]
     return prior.num_parameters(), out
@@ -238,6 +245,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--loop", action="store_true",
                    help="also the whole loop at batch 1: each method deciding for one Newton humanoid, with physics")
     p.add_argument("--loop-seconds", type=positive_int, default=10, help="simulated seconds of each loop")
+    p.add_argument("--candidates", type=counts, default=[1, 4, UNIPHYS_CANDIDATES],
+                   help="guidance's numbers of candidates (20: the reference implementation's goal task)")
+    p.add_argument("--methods", default="",
+                   help="comma-separated parts of method names to keep (e.g. 'k=8 full,guidance'); default: all")
     p.add_argument("--json", default=str(REPO_ROOT / "docs/results/inference.json"))
     p.add_argument("--markdown", default=str(REPO_ROOT / "docs/benchmarks.md"))
     args = p.parse_args(argv)
@@ -250,12 +261,32 @@ def main(argv: list[str] | None = None) -> int:
         rows += _onnx(args, label)
     path = Path(args.json)
     old = json.loads(path.read_text()) if path.is_file() else []
-    mine = {r["device"] for r in rows}
-    keep = [r for r in old if r["device"] not in mine]  # this device's rows are replaced, others kept
-    write_json(path, keep + rows)
-    _table(Path(args.markdown), keep + rows)
+    merged = merge_rows(old, rows)
+    write_json(path, merged)
+    _table(Path(args.markdown), merged)
     print(f"wrote {path} and the table in {args.markdown}")
     return 0
+
+
+def merge_rows(old: list[dict], new: list[dict]) -> list[dict]:
+    """``old`` with the rows measured again replaced in place and every other row kept; a new row goes after the
+    last row of its device, prior, batch and method family ("guidance", "NaP", ...), so that a run of a few
+    methods leaves the rest of the table as it was."""
+
+    def key(r: dict) -> tuple:
+        return r["device"], r["prior"], r["batch"], r["method"]
+
+    def near(a: dict, b: dict, family: bool) -> bool:
+        return key(a)[:3] == key(b)[:3] and (not family or a["method"].split()[0] == b["method"].split()[0])
+
+    fresh = {key(r): r for r in new}
+    out = [fresh.pop(key(r), r) for r in old]
+    for r in new:
+        if key(r) in fresh:
+            at = [i for i, o in enumerate(out) if near(o, r, True)]
+            at = at or [i for i, o in enumerate(out) if near(o, r, False)]
+            out.insert(at[-1] + 1 if at else len(out), fresh.pop(key(r)))
+    return out
 
 
 def _one_character(device: str):
@@ -272,7 +303,12 @@ def _torch_rows(preset: str, batch: int, args: argparse.Namespace, label: str, f
     import torch
 
     dev = torch.device(args.device)
-    params, ms = methods(preset, dev, batch)
+    params, every = methods(preset, dev, batch, tuple(args.candidates))
+    ms = every
+    keep = [part.strip() for part in args.methods.split(",") if part.strip()]
+    ms = [m for m in ms if not keep or any(part in m.name for part in keep)]
+    if not ms:
+        raise ValueError(f"--methods {args.methods!r} matches no method (names: {', '.join(m.name for m in every)})")
     obs = torch.randn(batch, PROPRIO + TASK_OBS, device=dev)
     rows = []
     for m in ms:
