@@ -305,8 +305,7 @@ def _torch_rows(preset: str, batch: int, args: argparse.Namespace, label: str, f
     dev = torch.device(args.device)
     params, every = methods(preset, dev, batch, tuple(args.candidates))
     ms = every
-    keep = [part.strip() for part in args.methods.split(",") if part.strip()]
-    ms = [m for m in ms if not keep or any(part in m.name for part in keep)]
+    ms = [m for m in ms if _kept(m.name, args)]
     if not ms:
         raise ValueError(f"--methods {args.methods!r} matches no method (names: {', '.join(m.name for m in every)})")
     obs = torch.randn(batch, PROPRIO + TASK_OBS, device=dev)
@@ -330,6 +329,12 @@ def _torch_rows(preset: str, batch: int, args: argparse.Namespace, label: str, f
     return rows
 
 
+def _kept(name: str, args: argparse.Namespace) -> bool:
+    """Whether ``--methods`` (comma-separated parts of names; empty: every method) keeps the method ``name``."""
+    parts = [part.strip() for part in args.methods.split(",") if part.strip()]
+    return not parts or any(part in name for part in parts)
+
+
 def _onnx(args: argparse.Namespace, label: str) -> list[dict]:
     import torch
 
@@ -337,6 +342,8 @@ def _onnx(args: argparse.Namespace, label: str) -> list[dict]:
     threads = torch.get_num_threads()
     for preset in args.priors.split(","):
         for k in (8, 4):
+            if not _kept(f"NaP k={k} full_sequence, onnxruntime", args):
+                continue
             r = onnx_row(preset, k, args.repeats, args.loop_seconds, threads)
             rows.append({"device": f"{label}, {threads} onnxruntime threads", "batch": 1, "weights": "random",
                          "date": time.strftime("%Y-%m-%d"), **r})  # fmt: skip
