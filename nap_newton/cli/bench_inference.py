@@ -3,13 +3,14 @@ frames per second the decision path alone can produce, at batch 1 and a large ba
 sampling schedules), test-time guidance (its candidates and DDIM steps, cost gradients through the denoiser),
 latent PPO and raw PPO, with the paper-size prior (12 x 768, 67 M parameters) and the small one. Weights are
 random, of the right shapes (timing does not depend on them; trained checkpoints replace them when they exist).
-With --loop, each method also plays one Newton humanoid at batch 1 (decisions from the live observation, physics
-every frame); with --onnx, NaP exported to ONNX runs under onnxruntime (decision path and standalone player).
+With --loop, each method also plays Newton humanoids (one by default; --loop-batches) deciding from the live
+observations, physics every frame (frames/s summed over the worlds); with --onnx, NaP exported to ONNX runs under
+onnxruntime (decision path and standalone player). --methods re-measures a few rows, keeping the others.
 Results merge into docs/results/inference.json and the table in docs/benchmarks.md; every row names its device
 and thread count.
 
   python scripts/bench_inference.py --batches 1 --loop --onnx   # CPU: batch 1, whole loops, onnxruntime
-  python scripts/bench_inference.py --device cuda:0      # GPU: batches 1 and 4096
+  python scripts/bench_inference.py --device cuda:0 --loop --loop-batches 1,4096   # GPU: batches 1 and 4096
 """
 
 from __future__ import annotations
@@ -209,23 +210,28 @@ def methods(prior_preset: str, device, batch: int, candidates: tuple[int, ...] =
 
 
 def play_frames_per_s(method: Method, fe, seconds: float) -> float:
-    """The whole loop for one character: ``method`` deciding from the live observation and proprioception, the
-    physics stepping each frame; a fall restarts the episode. Frames simulated per wall-clock second."""
+    """The whole loop for ``fe``'s worlds: ``method`` deciding from the live observations and proprioception, the
+    physics stepping each frame; a fall restarts that world's episode (one character: the chunk ends there too).
+    Frames simulated per wall-clock second, summed over the worlds."""
     import torch
 
+    n = fe.num_envs
     frames, done = round(seconds / fe.frame_dt), 0
-    ids = torch.tensor([0], device=fe.device)
-    fe.reset(ids)
+    fe.reset(torch.arange(n, device=fe.device))
+    sync(fe.device)
     t0 = time.perf_counter()
     while done < frames:
         method.begin(fe.observations()["policy"])
         for i in range(method.k):
             out = fe.step_frame(method.frame(i, fe.proprioception()))
             done += 1
-            if bool((out.terminated | out.truncated)[0]):
-                fe.end_episodes(ids, out.terminated, torch.zeros(1, device=fe.device))
-                break
-    return done / (time.perf_counter() - t0)
+            ended = (out.terminated | out.truncated).nonzero().flatten()
+            if len(ended):
+                fe.end_episodes(ended, out.terminated[ended], torch.zeros(len(ended), device=fe.device))
+                if n == 1:
+                    break
+    sync(fe.device)
+    return done * n / (time.perf_counter() - t0)
 
 
 @command
@@ -243,7 +249,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="also NaP exported to ONNX under onnxruntime (CPU, batch 1): the decision path and the whole "
                         "loop with physics (the standalone player)")  # fmt: skip
     p.add_argument("--loop", action="store_true",
-                   help="also the whole loop at batch 1: each method deciding for one Newton humanoid, with physics")
+                   help="also the whole loop: each method deciding for Newton humanoids, with physics")
+    p.add_argument("--loop-batches", type=world_counts, default=[1],
+                   help="the batches (of those timed) whose whole loop --loop measures, e.g. 1,4096 on a GPU")
     p.add_argument("--loop-seconds", type=positive_int, default=10, help="simulated seconds of each loop")
     p.add_argument("--candidates", type=counts, default=[1, 4, UNIPHYS_CANDIDATES],
                    help="guidance's numbers of candidates (20: the reference implementation's goal task)")
@@ -254,9 +262,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     batches = args.batches or ([1, 4096] if args.device.startswith("cuda") else [1, 64])
     label = f"{device_label(args.device)}, {torch.get_num_threads()} torch threads"
-    frame_env = _one_character(args.device) if args.loop else None
+    if args.loop and not set(args.loop_batches) <= set(batches):
+        raise ValueError(f"--loop-batches {args.loop_batches} must be among the timed --batches {batches}")
+    worlds = {b: _worlds(args.device, b) for b in (args.loop_batches if args.loop else [])}
     rows = [row for preset in args.priors.split(",") for batch in batches
-            for row in _torch_rows(preset, batch, args, label, frame_env if batch == 1 else None)]  # fmt: skip
+            for row in _torch_rows(preset, batch, args, label, worlds.get(batch))]  # fmt: skip
     if args.onnx:
         rows += _onnx(args, label)
     path = Path(args.json)
@@ -289,13 +299,13 @@ def merge_rows(old: list[dict], new: list[dict]) -> list[dict]:
     return out
 
 
-def _one_character(device: str):
-    """One far-goal world on ``device`` (Newton), for the whole-loop rows."""
+def _worlds(device: str, n: int):
+    """``n`` far-goal worlds on ``device`` (Newton), for the whole-loop rows."""
     from nap_newton.envs.base import EnvCfg, FrameEnv
     from nap_newton.envs.tasks.goal import GoalCfg, GoalTask
     from nap_newton.sim.scene import SceneCfg
 
-    return FrameEnv(EnvCfg(scene=SceneCfg(num_envs=1, device=device)), GoalTask, GoalCfg())
+    return FrameEnv(EnvCfg(scene=SceneCfg(num_envs=n, device=device)), GoalTask, GoalCfg())
 
 
 def _torch_rows(preset: str, batch: int, args: argparse.Namespace, label: str, frame_env) -> list[dict]:
