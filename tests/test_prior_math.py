@@ -33,9 +33,16 @@ class Oracle(torch.nn.Module):
         self.cfg = DENOISER_PRESETS["tiny"]
         self.schedule = CausalDenoiser(self.cfg).schedule
 
-    def forward(self, x: torch.Tensor, level: torch.Tensor) -> torch.Tensor:
-        self.calls.append((x.clone(), level.clone()))
-        return self.truth[:, : x.shape[1]]
+    def after(self, x: torch.Tensor, level: torch.Tensor, ctx) -> torch.Tensor:
+        """The sampler's call for frames after the context: records the whole sequence the network would see (the
+        context's frames, kept as raw tokens in place of keys and values, then ``x``)."""
+        if ctx.waiting is not None:
+            wx, wk = ctx.waiting
+            ctx.absorb([(wx[:, None], wk[:, None, :, None].float())], wx.shape[1])
+        seen_x = torch.cat((ctx.kv[0][0][:, 0], x), 1) if ctx.frames else x
+        seen_k = torch.cat((ctx.kv[0][1][:, 0, :, 0].long(), level), 1) if ctx.frames else level
+        self.calls.append((seen_x.clone(), seen_k.clone()))
+        return self.truth[:, ctx.frames : ctx.frames + x.shape[1]]
 
 
 @pytest.mark.parametrize("schedule", ["full_sequence", "autoregressive"])
@@ -225,12 +232,13 @@ def test_guidance_with_an_identity_denoiser_lands_on_the_cost_minimum(schedule):
     from nap_newton.prior.guidance import guided_chunk
 
     class Identity(Oracle):
-        def forward(self, x, level):
+        def after(self, x, level, ctx):
+            super().after(x, level, ctx)
             return x
 
     torch.manual_seed(0)
     target = torch.randn(2, 3, TOKEN_DIM)
-    model = Identity(torch.zeros(1))
+    model = Identity(torch.zeros(2, 7, TOKEN_DIM))
     history, noise = torch.randn(2, 4, TOKEN_DIM), torch.randn(2, 3, TOKEN_DIM).clamp(-1, 1)
 
     def cost(x):
@@ -240,3 +248,38 @@ def test_guidance_with_an_identity_denoiser_lands_on_the_cost_minimum(schedule):
     torch.testing.assert_close(out, target, rtol=0, atol=1e-5)
     plain = guided_chunk(model, history, noise, cost, 0.0, 5, schedule)
     torch.testing.assert_close(plain, sample_chunk(model, history, noise, 5, schedule), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("schedule", ["full_sequence", "autoregressive"])
+def test_the_cached_context_samples_what_the_whole_sequence_does(schedule):
+    """The sampler computes the context's keys and values once and then only the frames being denoised; it must
+    give the chunk of the plain DDIM that runs the whole sequence (context + frames) through ``forward`` at every
+    step, written out here: history at level 3 scaled by sqrt(alpha_bar_3), levels 49, 39, 29, 19, 9, -1, and
+    autoregressively each finished frame joining the context the same way."""
+    import itertools
+
+    torch.manual_seed(0)
+    model = CausalDenoiser(DENOISER_PRESETS["small"]).eval()  # dropout on: eval() must switch it off in both
+    history, noise = torch.randn(3, 4, TOKEN_DIM), torch.randn(3, 8, TOKEN_DIM).clamp(-1, 1)
+    ab = [cosine_alpha_bar(k) if k >= 0 else 1.0 for k in range(-1, 50)]  # ab[k + 1]: level k
+
+    def denoise(ctx, x):
+        for cur, nxt in itertools.pairwise([49, 39, 29, 19, 9, -1]):
+            levels = torch.cat((torch.full(ctx.shape[:2], 3), torch.full(x.shape[:2], cur)), 1)
+            x0 = model(torch.cat((ctx, x), 1), levels)[:, ctx.shape[1] :]
+            eps = (x - math.sqrt(ab[cur + 1]) * x0) / math.sqrt(1 - ab[cur + 1])
+            x = math.sqrt(ab[nxt + 1]) * x0 + math.sqrt(1 - ab[nxt + 1]) * eps
+        return x
+
+    with torch.no_grad():
+        ctx = history * math.sqrt(ab[4])
+        if schedule == "full_sequence":
+            want = denoise(ctx, noise)
+        else:
+            frames = []
+            for j in range(8):
+                frames.append(denoise(ctx, noise[:, j : j + 1]))
+                ctx = torch.cat((ctx, frames[-1] * math.sqrt(ab[4])), 1)
+            want = torch.cat(frames, 1)
+        got = sample_chunk(model, history, noise, 5, schedule)
+    torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-4)

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from nap_newton.config import ranged
@@ -112,8 +113,88 @@ class CausalDenoiser(nn.Module):
         h = self.blocks(h, mask=self.causal_mask[:t, :t], is_causal=True)
         return self.out(h)
 
+    def after(self, x: torch.Tensor, level: torch.Tensor, ctx: Context) -> torch.Tensor:
+        """``forward`` of the frames x (B, n, D) at ``level`` (B, n) that follow ``ctx``'s frames, without
+        recomputing those: attention is causal, so later frames never change an earlier frame's keys and values,
+        and every DDIM step of a chunk reuses them. Frames waiting in ``ctx`` (``Context.then``) are computed in
+        this same call and join its cache. Equal to ``forward(cat(c, x), cat(kc, k))[:, len(c):]``."""
+        if ctx.waiting is not None:  # the waiting frames ride along in this call; their keys and values are kept
+            wx, wk = ctx.waiting
+            out, kv = self._layers(torch.cat((wx, x), 1), torch.cat((wk, level), 1), ctx)
+            ctx.absorb([(k[:, :, : wx.shape[1]], v[:, :, : wx.shape[1]]) for k, v in kv], wx.shape[1])
+            return out[:, wx.shape[1] :]
+        return self._layers(x, level, ctx)[0]
+
+    def _layers(self, x: torch.Tensor, level: torch.Tensor, ctx: Context) -> tuple[torch.Tensor, KV]:
+        """The network on frames ``ctx.frames`` ... onwards, token-wise (pre-norm, GELU, dropout as in training),
+        attending to the cached frames; the predictions and these frames' keys and values."""
+        start, n = ctx.frames, x.shape[1]
+        if start + n > self.cfg.max_frames:
+            raise ValueError(f"{start + n} frames, the prior was built for at most {self.cfg.max_frames}")
+        h = self.embed(torch.cat((x, sinusoid(level, self.cfg.level_embedding)), dim=-1))
+        h = h + self.frame_embedding[start : start + n]
+        mask = self.causal_mask[start : start + n, : start + n]
+        new: KV = []
+        for i, layer in enumerate(self.blocks.layers):
+            att = layer.self_attn
+            q, k, v = F.linear(layer.norm1(h), att.in_proj_weight, att.in_proj_bias).chunk(3, dim=-1)
+            q, k, v = (t.unflatten(-1, (att.num_heads, -1)).transpose(1, 2) for t in (q, k, v))  # (B, heads, n, d)
+            new.append((k, v))
+            if start:
+                k, v = torch.cat((ctx.kv[i][0], k), 2), torch.cat((ctx.kv[i][1], v), 2)
+            o = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=att.dropout if self.training else 0.0)
+            h = h + layer.dropout1(att.out_proj(o.transpose(1, 2).flatten(2)))
+            h = h + layer.dropout2(layer.linear2(layer.dropout(layer.activation(layer.linear1(layer.norm2(h))))))
+        return self.out(h), new
+
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())
+
+
+KV = list[tuple[torch.Tensor, torch.Tensor]]  # per layer: keys and values (B, heads, frames, width / heads)
+
+
+class Context:
+    """The frames a sampler conditions on: each layer's keys and values of the frames already computed, and
+    frames waiting to be (``then``), which the next network call computes alongside the frames it denoises, so
+    that no call is spent on the context alone (one character on a CPU pays per call, not per frame)."""
+
+    def __init__(self) -> None:
+        self.kv: KV = []
+        self.frames = 0
+        self.waiting: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    def then(self, x: torch.Tensor, level: torch.Tensor) -> Context:
+        """Frames x (B, n, D) at ``level`` (B, n) join the context after the present ones."""
+        if x.shape[1]:
+            if self.waiting is not None:
+                x, level = torch.cat((self.waiting[0], x), 1), torch.cat((self.waiting[1], level), 1)
+            self.waiting = (x, level)
+        return self
+
+    def absorb(self, kv: KV, frames: int) -> None:
+        """The waiting frames were computed: their keys and values join the cache."""
+        self.kv = kv if not self.frames else [(torch.cat((a, c), 2), torch.cat((b, d), 2))
+                                              for (a, b), (c, d) in zip(self.kv, kv, strict=True)]  # fmt: skip
+        self.frames += frames
+        self.waiting = None
+
+    def resolved(self, model: CausalDenoiser) -> Context:
+        """The waiting frames computed now (no gradient), so that copies of this context share the work."""
+        if self.waiting is not None:
+            with torch.no_grad():
+                wx, wk = self.waiting
+                model.after(wx[:, :0], wk[:, :0], self)  # no frames of its own: only the waiting ones
+        return self
+
+    def detached(self) -> Context:
+        """A copy made outside inference mode, so that a gradient (guidance) may flow through computations on it;
+        resolve first (``resolved``)."""
+        if self.waiting is not None:
+            raise RuntimeError("resolve the context's waiting frames before detaching it")
+        out = Context()
+        out.kv, out.frames = [(a.clone(), b.clone()) for a, b in self.kv], self.frames
+        return out
 
 
 def diffusion_forcing_loss(
@@ -145,41 +226,45 @@ def sample_chunk(
     starting from the caller's ``noise`` (B, k, D): the same noise gives the same chunk. History tokens sit at the
     stabilisation level, scaled by sqrt(alpha_bar) and never updated. ``full_sequence``: all k frames step down
     the levels together (``ddim_steps`` network calls); ``autoregressive``: frame after frame, each finished
-    frame joining the context (``ddim_steps`` x k calls). ``x0_of`` replaces the plain clean prediction (the
-    guidance baseline steers it, prior/guidance.py). Returns the clean chunk (B, k, D)."""
+    frame joining the context (``ddim_steps`` x k calls). The context's keys and values are computed once, in the
+    first call (``Context``): later calls compute only the frames being denoised. ``x0_of`` replaces the plain
+    clean prediction (the guidance baseline steers it, prior/guidance.py). Returns the clean chunk (B, k, D)."""
     if schedule not in ("full_sequence", "autoregressive"):
         raise ValueError(f"schedule must be full_sequence or autoregressive, got {schedule!r}")
     sch = model.schedule
     levels = sch.ddim_levels(ddim_steps)
     stab = torch.tensor(model.cfg.stabilisation_level, device=noise.device)
-    context = history * sch.alpha_bar(stab).sqrt()
+    scale = sch.alpha_bar(stab).sqrt()
+
+    def at_stab(frames: torch.Tensor) -> torch.Tensor:
+        return torch.full(frames.shape[:2], model.cfg.stabilisation_level, dtype=torch.long, device=frames.device)
+
+    ctx = Context().then(history * scale, at_stab(history))
     x0_of = x0_of or _clean_prediction
     if schedule == "full_sequence":
-        return _denoise(model, context, noise, levels, x0_of, noise[:, :0])
+        return _denoise(model, ctx, noise, levels, x0_of, noise[:, :0])
     done = noise[:, :0]
     for j in range(noise.shape[1]):
-        ctx = torch.cat((context, done * sch.alpha_bar(stab).sqrt()), 1)
         frame = _denoise(model, ctx, noise[:, j : j + 1], levels, x0_of, done)
         done = torch.cat((done, frame), 1)
+        ctx.then(frame * scale, at_stab(frame))  # the finished frame joins the context, at the stabilisation level
     return done
 
 
-# (model, context tokens, their levels, the noisy frames, their levels, finished frames before them) -> clean
-X0Fn = Callable[[CausalDenoiser, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+# (model, the context, the noisy frames, their levels, finished frames before them) -> their clean prediction
+X0Fn = Callable[[CausalDenoiser, Context, torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 
 
-def _clean_prediction(model, context, ctx_levels, x, k, done) -> torch.Tensor:
-    return model(torch.cat((context, x), 1), torch.cat((ctx_levels, k), 1))[:, context.shape[1] :]
+def _clean_prediction(model: CausalDenoiser, ctx: Context, x, k, done) -> torch.Tensor:
+    return model.after(x, k, ctx)
 
 
-def _denoise(model: CausalDenoiser, context, x, levels: list[int], x0_of: X0Fn, done) -> torch.Tensor:
-    """The DDIM steps (eta 0) of the frames ``x`` down ``levels`` after ``context``: the one place they are written."""
+def _denoise(model: CausalDenoiser, ctx: Context, x, levels: list[int], x0_of: X0Fn, done) -> torch.Tensor:
+    """The DDIM steps (eta 0) of the frames ``x`` down ``levels`` after ``ctx``: the one place they are written."""
     sch = model.schedule
-    b, h = context.shape[:2]
-    ctx_levels = torch.full((b, h), model.cfg.stabilisation_level, dtype=torch.long, device=x.device)
     for cur, nxt in itertools.pairwise(levels):
         k = torch.full(x.shape[:2], cur, dtype=torch.long, device=x.device)
-        x0 = x0_of(model, context, ctx_levels, x, k, done)
+        x0 = x0_of(model, ctx, x, k, done)
         ab, ab_next = sch.alpha_bar(k)[..., None], sch.alpha_bar(torch.full_like(k, nxt))[..., None]
         eps = (x - ab.sqrt() * x0) / (1 - ab).sqrt()
         x = ab_next.sqrt() * x0 + (1 - ab_next).sqrt() * eps

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import torch
 
-from nap_newton.prior.diffusion import CausalDenoiser, sample_chunk
+from nap_newton.prior.diffusion import CausalDenoiser, Context, sample_chunk
 
 Cost = Callable[[torch.Tensor], torch.Tensor]
 
@@ -32,13 +32,12 @@ def guided_chunk(
     the frame being denoised. ``scale`` 0 is ``sample_chunk`` exactly (the DDIM step itself is written once, in
     prior/diffusion.py)."""
 
-    def steered(net, context, ctx_levels, x, k, done) -> torch.Tensor:
+    def steered(net: CausalDenoiser, ctx: Context, x, k, done) -> torch.Tensor:
         # evaluation rolls out under inference mode, where autograd records nothing: leave it for the gradient,
         # on clones (inference tensors cannot enter a recorded graph)
         with torch.inference_mode(False), torch.enable_grad():
             xk = x.clone().requires_grad_(scale > 0)
-            h = context.shape[1]
-            x0 = net(torch.cat((context.clone(), xk), 1), torch.cat((ctx_levels.clone(), k.clone()), 1))[:, h:]
+            x0 = net.after(xk, k.clone(), ctx.resolved(net).detached())
             if scale > 0:
                 (grad,) = torch.autograd.grad(cost(torch.cat((done.clone(), x0), 1)).sum(), xk)
                 x0 = x0 - scale * grad
