@@ -269,6 +269,9 @@ def main(argv: list[str] | None = None) -> int:
             for row in _torch_rows(preset, batch, args, label, worlds.get(batch))]  # fmt: skip
     if args.onnx:
         rows += _onnx(args, label)
+    if not rows:  # --methods kept none (the eager methods and, with --onnx, the exported ones), or none fitted
+        raise ValueError(f"--methods {args.methods!r} matches no method measured by this run" if args.methods
+                         else "no method was measured (each ran out of memory)")  # fmt: skip
     path = Path(args.json)
     old = json.loads(path.read_text()) if path.is_file() else []
     merged = merge_rows(old, rows)
@@ -314,10 +317,7 @@ def _torch_rows(preset: str, batch: int, args: argparse.Namespace, label: str, f
 
     dev = torch.device(args.device)
     params, every = methods(preset, dev, batch, tuple(args.candidates))
-    ms = every
-    ms = [m for m in ms if _kept(m.name, args)]
-    if not ms:
-        raise ValueError(f"--methods {args.methods!r} matches no method (names: {', '.join(m.name for m in every)})")
+    ms = [m for m in every if _kept(m.name, args)]
     obs = torch.randn(batch, PROPRIO + TASK_OBS, device=dev)
     rows = []
     for m in ms:
