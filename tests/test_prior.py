@@ -160,6 +160,22 @@ def test_collect_then_train_and_resume(prior_setup, tmp_path):
     assert saved["data"]["train_windows"] + saved["data"]["val_windows"] > 0
 
 
+
+def test_prior_training_stops_at_its_deadline_between_saves(prior_setup, tmp_path, capsys):
+    """A device command's deadline holds even when no save falls inside it: with saves every 1000 steps and a
+    limit shorter than one step, training stops after its first step with that step saved (before, it ran on
+    to the first save, past the command's limit, and a stopped command brought back no checkpoint)."""
+    from nap_newton.cli.train_prior import main as prior_main
+
+    cfg = tmp_path / "prior.yaml"
+    cfg.write_text(f"base: {prior_setup['prior_cfg']}\nsave_every: 1000\n")
+    out = tmp_path / "run"
+    rc = prior_main(["--data", str(prior_setup["data"]), "--config", str(cfg), "--steps", "50",
+                     "--max-minutes", "0.000001", "--run-dir", str(out)])  # fmt: skip
+    assert rc == 0
+    assert sorted(p.name for p in out.glob("model_*.pt")) == ["model_1.pt"]
+    assert "stopping at step 1 " in capsys.readouterr().out
+
 def _nap_env(prior_setup, **action):
     from nap_newton.compose import load_train_cfg, make_env
 

@@ -147,13 +147,18 @@ class PriorTrainer:
 def train(trainer: PriorTrainer, run: Path, end: int, limit_min: float | None, writer,
           log: Callable[[str], None] = print) -> None:  # fmt: skip
     """Steps up to ``end``, logging to the tensorboard ``writer`` and saving every ``save_every`` steps (and at
-    the end); stops after a checkpoint once the next one would pass ``limit_min`` minutes."""
+    the end). The clock is read after every step, not only at saves: once one more step and a save would pass
+    ``limit_min`` minutes, it saves and stops, so a device command's deadline (``--stop-by``) holds even when the
+    first ``save_every`` steps take longer than the whole window."""
     cfg, mcfg = trainer.cfg, trainer.mcfg
-    t0 = last_save = time.monotonic()
+    t0 = time.monotonic()
+    save_s, steps = 0.0, 0  # the last save's duration; steps taken in this call
     trainer.model.train()
     while trainer.step < end:
         loss, levels, err = trainer.train_step()
-        step = trainer.step
+        step, steps = trainer.step, steps + 1
+        now = time.monotonic()
+        out_of_time = limit_min is not None and (now - t0) * (steps + 1) / steps + save_s > limit_min * 60
         if step % cfg.log_every == 0:
             writer.add_scalar("loss/train", loss.item(), step)
             writer.add_scalar("lr", lr_at(step, cfg), step)
@@ -161,14 +166,13 @@ def train(trainer: PriorTrainer, run: Path, end: int, limit_min: float | None, w
                 m = (levels >= lo) & (levels < lo + 10)
                 if bool(m.any()):
                     writer.add_scalar(f"x0_error/levels_{lo}-{lo + 9}", float(err[m].mean()), step)
-        if step % cfg.save_every == 0 or step == end:
+        if step % cfg.save_every == 0 or step == end or out_of_time:
             writer.add_scalar("loss/validation", trainer.validation(), step)
             path = trainer.save(run)
+            save_s = time.monotonic() - now
             elapsed = (time.monotonic() - t0) / 60
             log(f"[prior] step {step}/{end}: loss {loss.item():.4f}, {elapsed:.1f} min, saved {path.name}")
-            per_save = time.monotonic() - last_save
-            last_save = time.monotonic()
-            if limit_min is not None and step < end and elapsed + per_save / 60 > limit_min:
+            if out_of_time and step < end:
                 log(f"[prior] stopping at step {step} ({elapsed:.1f} of {limit_min:.1f} min). "
                     f"Resume with --resume {run}")
                 break
