@@ -53,6 +53,8 @@ class Runner(OnPolicyRunner):
       resuming, so iterations logged after the last checkpoint of a killed run are not shown twice;
     - the printed ETA over the whole session, not the current chunk;
     - SIGINT (Ctrl-C) stops after the iteration in progress (``StopTraining``); a second one interrupts at once;
+    - a wall-clock ``deadline`` read after every iteration: once the next iteration would pass it, training stops
+      there (``StopTraining``, saved), not at the next chunk's end, which may lie past a device command's limit;
     - under torchrun on the CPU, gloo where rsl-rl hard-codes NCCL (which needs CUDA), so the multi-process mode
       can be exercised and tested without GPUs. On CUDA that part is unchanged.
     """
@@ -62,6 +64,9 @@ class Runner(OnPolicyRunner):
         self.purge_step: int | None = None  # set when resuming: tensorboard drops logged steps >= it
         self.session: tuple[int, int] | None = None  # (first iteration, end iteration) for the ETA
         self.stop_requested = False
+        self.deadline: float | None = None  # time.monotonic() by which training must have stopped
+        self.stop_reason = "SIGINT"
+        self._iteration_end = time.monotonic()
         logger = self.logger
         init_writer, log = logger.init_logging_writer, logger.log
 
@@ -80,6 +85,12 @@ class Runner(OnPolicyRunner):
                 kw["start_it"], kw["total_it"] = self.session
             log(**kw)
             if self.stop_requested:
+                raise StopTraining
+            now = time.monotonic()
+            last, self._iteration_end = self._iteration_end, now
+            # one process only: ranks that disagree about the clock would leave the others waiting in a collective
+            if self.deadline is not None and not self.is_distributed and now + (now - last) > self.deadline:
+                self.stop_reason = "the time limit (the next iteration would pass it)"
                 raise StopTraining
 
         logger.init_logging_writer = init_writer_once
@@ -233,8 +244,9 @@ def train(
     ledger: TrainingLedger | None = None,
 ) -> int:
     """Run ``iterations`` PPO iterations in chunks of ``save_interval`` (each chunk ends with a checkpoint and an
-    update of ``ledger``), stopping early, after a checkpoint, once ``max_minutes`` of wall-clock time have passed,
-    or after the iteration in progress on SIGINT (saved, with the command to resume). Returns the iterations run."""
+    update of ``ledger``), stopping early, with a checkpoint, once the next iteration would pass ``max_minutes`` of
+    wall-clock time (under torchrun: once the next chunk would), or after the iteration in progress on SIGINT
+    (saved, with the command to resume). Returns the iterations run."""
     if iterations < 1 or save_interval < 1:
         raise ValueError(f"iterations and save_interval must be >= 1, got {iterations} and {save_interval}")
     # Every learn() call ends by saving its last iteration: that is the chunk's checkpoint. rsl-rl's periodic save
@@ -243,7 +255,8 @@ def train(
     if getattr(runner.alg, "teacher_loaded", True) is False:
         raise ValueError("distillation needs a teacher: pass --teacher CHECKPOINT (or set algorithm.teacher)")
     runner.cfg["save_interval"] = sys.maxsize
-    start = time.monotonic()
+    start = runner._iteration_end = time.monotonic()
+    runner.deadline = start + max_minutes * 60.0 if max_minutes is not None else None
     start_iteration = runner.current_learning_iteration
     runner.session = (start_iteration, start_iteration + iterations)
     done = 0
@@ -271,8 +284,8 @@ def train(
                 if ledger is not None:
                     ledger.record(start_iteration, done, time.monotonic() - start)
                 print(
-                    f"[train] stopped by SIGINT after iteration {it} (saved model_{it}.pt). "
-                    f"Resume with --resume {log_dir}",
+                    f"[train] stopped by {runner.stop_reason} after iteration {it} (saved model_{it}.pt), "
+                    f"{(time.monotonic() - start) / 60.0:.1f} min. Resume with --resume {log_dir}",
                     flush=True,
                 )
                 runner.current_learning_iteration += 1
@@ -292,7 +305,13 @@ def train(
                 f"elapsed, ETA {left:.1f} min for the whole run{cap}",
                 flush=True,
             )
-            if max_minutes is not None and done < iterations and elapsed + per_chunk > max_minutes:
+            # one process stops by the iteration (the deadline above); under torchrun every rank stops here, together
+            if (
+                max_minutes is not None
+                and done < iterations
+                and runner.is_distributed
+                and elapsed + per_chunk > max_minutes
+            ):
                 print(
                     f"[train] stopping after {done} iterations: {elapsed:.1f} of {max_minutes} minutes used "
                     f"(next chunk would take ~{per_chunk:.1f}). Resume with --resume {log_dir}",
