@@ -235,6 +235,26 @@ def resume(runner: Runner, run: str | Path) -> Path:
     raise C.UnreadableCheckpoint(f"no readable checkpoint in {run}")
 
 
+def _stopped(
+    runner: Runner, start_iteration: int, start: float, log_dir: Path | None, ledger: TrainingLedger | None
+) -> int:
+    """Training stopped inside a chunk (SIGINT or the time limit): save the iteration just run, record it in the
+    ledger, say how to resume; returns the iterations run in this session."""
+    it = runner.current_learning_iteration
+    if runner.logger.writer is not None and log_dir is not None:
+        runner.save(str(Path(log_dir) / f"model_{it}.pt"))
+    done = it + 1 - start_iteration
+    if ledger is not None:
+        ledger.record(start_iteration, done, time.monotonic() - start)
+    print(
+        f"[train] stopped by {runner.stop_reason} after iteration {it} (saved model_{it}.pt), "
+        f"{(time.monotonic() - start) / 60.0:.1f} min. Resume with --resume {log_dir}",
+        flush=True,
+    )
+    runner.current_learning_iteration += 1
+    return done
+
+
 def train(
     runner: Runner,
     iterations: int,
@@ -277,19 +297,7 @@ def train(
             try:
                 runner.learn(n, init_at_random_ep_len=first and runner.current_learning_iteration == 0)
             except StopTraining:
-                it = runner.current_learning_iteration
-                if runner.logger.writer is not None and log_dir is not None:
-                    runner.save(str(Path(log_dir) / f"model_{it}.pt"))
-                done = it + 1 - start_iteration
-                if ledger is not None:
-                    ledger.record(start_iteration, done, time.monotonic() - start)
-                print(
-                    f"[train] stopped by {runner.stop_reason} after iteration {it} (saved model_{it}.pt), "
-                    f"{(time.monotonic() - start) / 60.0:.1f} min. Resume with --resume {log_dir}",
-                    flush=True,
-                )
-                runner.current_learning_iteration += 1
-                return done
+                return _stopped(runner, start_iteration, start, log_dir, ledger)
             first = False
             # rsl-rl leaves current_learning_iteration at the last iteration run; the next one is +1.
             runner.current_learning_iteration += 1
