@@ -278,6 +278,13 @@ MUTATIONS: tuple[Mutation, ...] = (
     M("a NaP policy's chunk and prior not checked on load", "reliability", "nap_newton/rl/checkpoints.py",
       "if k in made and made[k] != v}", "if k in made and made[k] != v and not k.endswith(('_id', 'chunk'))}",
       ("tests/test_nap_tasks.py", "-k", "another_chunk")),
+    M("PPO's time limit read only at a chunk's end", "reliability", "nap_newton/rl/runner.py",
+      "and not self.is_distributed and now + (now - last) > self.deadline:",
+      "and self.is_distributed and now + (now - last) > self.deadline:",
+      ("tests/test_reliability.py", "-k", "time_limit")),
+    M("the prior's time limit read only at a save", "reliability", "nap_newton/prior/train.py",
+      "if step % cfg.save_every == 0 or step == end or out_of_time:", "if step % cfg.save_every == 0 or step == end:",
+      ("tests/test_prior.py", "-k", "deadline")),
     # faithful to the paper (issue 27)
     M("terrain curriculum by survival, not by the task's verdict", "faithful", "nap_newton/envs/base.py",
       "self.curriculum.update(env_ids, self.task.success(env_ids, failed))",

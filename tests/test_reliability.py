@@ -116,16 +116,16 @@ def test_tensorboard_steps_do_not_repeat_after_a_kill_and_resume(run, tmp_path):
 
 
 def test_a_time_limit_stops_inside_a_chunk_with_a_checkpoint(tmp_path, capsys):
-    """A limit shorter than one iteration, with checkpoints every 1000 iterations: training stops after its
-    first iteration with model_0.pt saved and the ledger at 1 iteration. Before, the limit was read only at a
-    chunk's end, so it ran 1000 iterations past the limit (on a device: past the command's, bringing back no
-    checkpoint)."""
+    """A limit shorter than one iteration, with checkpoints every 1000 iterations (one chunk of all 200):
+    training stops after its first iteration with model_0.pt saved and the ledger at 1 iteration. Before, the
+    limit was read only at a chunk's end, so it ran all 200 iterations past the limit (on a device: past the
+    command's, bringing back no checkpoint)."""
     import json
 
     cfg = tmp_path / "stand.yaml"
     cfg.write_text(f"base: {ROOT / 'rsl_configs/stand.yaml'}\nrunner:\n  num_steps_per_env: 4\n  save_interval: 1000\n")
     run = tmp_path / "run"
-    rc = train_main([*ARGS, "--config", str(cfg), "--max-iterations", "1000", "--max-minutes", "0.0001",
+    rc = train_main([*ARGS, "--config", str(cfg), "--max-iterations", "200", "--max-minutes", "0.0001",
                      "--run-dir", str(run)])  # fmt: skip
     assert rc == 0
     assert "stopped by the time limit (the next iteration would pass it) after iteration 0" in capsys.readouterr().out
