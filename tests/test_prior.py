@@ -160,7 +160,6 @@ def test_collect_then_train_and_resume(prior_setup, tmp_path):
     assert saved["data"]["train_windows"] + saved["data"]["val_windows"] > 0
 
 
-
 def test_prior_training_stops_at_its_deadline_between_saves(prior_setup, tmp_path, capsys):
     """A device command's deadline holds even when no save falls inside it: with saves every 1000 steps and a
     limit shorter than one step, training stops after its first step with that step saved (before, it ran on
@@ -175,6 +174,7 @@ def test_prior_training_stops_at_its_deadline_between_saves(prior_setup, tmp_pat
     assert rc == 0
     assert sorted(p.name for p in out.glob("model_*.pt")) == ["model_1.pt"]
     assert "stopping at step 1 " in capsys.readouterr().out
+
 
 def _nap_env(prior_setup, **action):
     from nap_newton.compose import load_train_cfg, make_env

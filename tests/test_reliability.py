@@ -114,7 +114,6 @@ def test_tensorboard_steps_do_not_repeat_after_a_kill_and_resume(run, tmp_path):
     assert _scalars(copy, tag) == [0, 1, 2, 3]
 
 
-
 def test_a_time_limit_stops_inside_a_chunk_with_a_checkpoint(tmp_path, capsys):
     """A limit shorter than one iteration, with checkpoints every 1000 iterations (one chunk of all 200):
     training stops after its first iteration with model_0.pt saved and the ledger at 1 iteration. Before, the
@@ -131,6 +130,7 @@ def test_a_time_limit_stops_inside_a_chunk_with_a_checkpoint(tmp_path, capsys):
     assert "stopped by the time limit (the next iteration would pass it) after iteration 0" in capsys.readouterr().out
     assert latest_checkpoint(run).name == "model_0.pt"
     assert json.loads((run / "training.json").read_text())["iterations"] == 1
+
 
 def test_sigint_stops_after_an_iteration_with_a_checkpoint(tmp_path):
     run = tmp_path / "run"

@@ -66,7 +66,6 @@ class Runner(OnPolicyRunner):
         self.stop_requested = False
         self.deadline: float | None = None  # time.monotonic() by which training must have stopped
         self.stop_reason = "SIGINT"
-        self._iteration_end = time.monotonic()
         logger = self.logger
         init_writer, log = logger.init_logging_writer, logger.log
 
@@ -86,10 +85,14 @@ class Runner(OnPolicyRunner):
             log(**kw)
             if self.stop_requested:
                 raise StopTraining
-            now = time.monotonic()
-            last, self._iteration_end = self._iteration_end, now
-            # one process only: ranks that disagree about the clock would leave the others waiting in a collective
-            if self.deadline is not None and not self.is_distributed and now + (now - last) > self.deadline:
+            # the iteration's duration as rsl-rl timed it; one process only: ranks that disagree about the clock
+            # would leave the others waiting in a collective
+            per_iteration = kw["collect_time"] + kw["learn_time"]
+            if (
+                self.deadline is not None
+                and not self.is_distributed
+                and time.monotonic() + per_iteration > self.deadline
+            ):
                 self.stop_reason = "the time limit (the next iteration would pass it)"
                 raise StopTraining
 
@@ -275,7 +278,7 @@ def train(
     if getattr(runner.alg, "teacher_loaded", True) is False:
         raise ValueError("distillation needs a teacher: pass --teacher CHECKPOINT (or set algorithm.teacher)")
     runner.cfg["save_interval"] = sys.maxsize
-    start = runner._iteration_end = time.monotonic()
+    start = time.monotonic()
     runner.deadline = start + max_minutes * 60.0 if max_minutes is not None else None
     start_iteration = runner.current_learning_iteration
     runner.session = (start_iteration, start_iteration + iterations)
