@@ -130,13 +130,17 @@ def evaluate_tracking(
     include_flagged: bool = False,
     record: str | Path | None = None,
     teacher: bool = False,
+    subset: list[str] | None = None,
 ) -> dict:
     """Every usable clip of ``library`` (default: the config's) from its start, one world each, under the
     ``checkpoint``'s policy (None: the reference-PD baseline; a distillation checkpoint: its student, z = the
-    encoder mean, or with ``teacher`` the teacher it holds); eval/track.py's summary and per-clip rows."""
+    encoder mean, or with ``teacher`` the teacher it holds); eval/track.py's summary (by category, and of the
+    ``subset`` of categories, default the config's training ``categories``, and the rest apart) and per-clip rows.
+    The clips outside the training categories are played too: how far a tracker carries beyond them is part of
+    the result."""
     from nap_newton.envs.clips import one_world_per_clip
     from nap_newton.eval.policies import reference_pd_policy
-    from nap_newton.eval.track import evaluate_clips, summarise
+    from nap_newton.eval.track import evaluate_clips, summarise_by_category
     from nap_newton.motion.library import MotionLibrary
     from nap_newton.motion.quality import usable_clips
 
@@ -145,7 +149,8 @@ def evaluate_tracking(
     lib = MotionLibrary(library)
     clips, flagged = usable_clips(lib, [] if include_flagged else task_cfg.exclude_flags)
     left_out = [{"clip": Path(lib.sources[c]).stem, "why": why} for c, why in flagged.items()]
-    cfg, tcfg = one_world_per_clip(cfg, task_cfg, library, clips)
+    subset = subset if subset is not None else task_cfg.categories
+    cfg, tcfg = one_world_per_clip(cfg, task_cfg, library, clips, categories=None)
     loaded = load_policy(task, cfg, tcfg, device, checkpoint, scripted=reference_pd_policy, teacher=teacher)
     rows = evaluate_clips(loaded.env, loaded.policy, clips, record)
-    return {"library": library, **summarise(rows), "left_out": left_out, "per_clip": rows}
+    return {"library": library, **summarise_by_category(rows, subset), "left_out": left_out, "per_clip": rows}

@@ -43,7 +43,8 @@ def section(parse: Callable[[dict[str, Any], str], Any], default_factory: Callab
 
 
 def one_of(default: Any, choices: tuple) -> Any:
-    """A dataclass field that must be one of ``choices`` (checked by ``from_dict``, which names the valid ones)."""
+    """A dataclass field that must be one of ``choices``, or a list of them (checked by ``from_dict``, which names
+    the valid ones)."""
     return dataclasses.field(default=default, metadata={"choices": tuple(choices)})
 
 
@@ -71,6 +72,16 @@ def check_range(value: Any, bounds: tuple, where: str) -> None:
     )
     if not ok:
         raise ConfigError(f"{where}: {value!r} is out of range (must be {_range_text(*bounds)})")
+
+
+def _check_choices(value: Any, choices: tuple, where: str) -> None:
+    """``value`` (or every item of a list; None where the type allows it) must be one of ``choices``."""
+    if isinstance(value, list):
+        for i, v in enumerate(value):
+            _check_choices(v, choices, f"{where}[{i}]")
+    elif value is not None and value not in choices:
+        valid = ", ".join("null" if c is None else str(c) for c in choices)
+        raise ConfigError(f"{where}: {value!r} is not one of: {valid}")
 
 
 def _is_dataclass_type(tp: Any) -> bool:
@@ -146,9 +157,8 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
         if bounds is not None:
             check_range(kwargs[key], bounds, path)
         choices = fields[key].metadata.get("choices")
-        if choices is not None and kwargs[key] not in choices:
-            valid = ", ".join("null" if c is None else str(c) for c in choices)
-            raise ConfigError(f"{path}: {kwargs[key]!r} is not one of: {valid}")
+        if choices is not None:
+            _check_choices(kwargs[key], choices, path)
     try:
         return cls(**kwargs)
     except ConfigError:

@@ -8,6 +8,10 @@ library: runs/motion/cmu.npz
 checkpoints: checkpoints
 work: runs/chain
 export_every_s: 90.0
+# Locomotion and sitting (motion/categories.py; docs/chain.md): 152 of the 203 usable CMU clips, 10.2 minutes,
+# what the far-goal, velocity and sofa tasks ask of the prior. The 2026-12-17 tracker, trained on every clip,
+# tracks them at 0.70 (walk 0.92, turn 0.72, run 0.37, sit 0 of 5) against 0.48 on the other 51 (jump 0 of 14).
+subset: [walk, turn, run, start/stop, sit]
 stages:
   track:
     kind: track
@@ -19,8 +23,8 @@ stages:
       runner: {save_interval: 25}  # ~35 s a chunk at 4096 worlds (H200): a stop wastes little
     eval_out: docs/results/tracker_eval.json
     targets:
-      - {key: library.success_rate, min: 0.95}
-      - {key: library.mpjpe_mm, max: 60.0}
+      - {key: library.subset.success_rate, min: 0.95}
+      - {key: library.subset.mpjpe_mm, max: 60.0}
   distill:
     kind: distill
     config: distill.yaml
@@ -37,7 +41,7 @@ stages:
     eval: {episodes: 100}
     eval_out: docs/results/latent_eval.json
     targets:
-      - {key: tracking.student.success_rate, over: tracking.teacher.success_rate, min: 0.9}
+      - {key: tracking.student.subset.success_rate, over: tracking.teacher.subset.success_rate, min: 0.9}
       - {key: prior_rollouts.stay_up_fraction, min: 0.8}
   prior:
     kind: prior

@@ -122,6 +122,37 @@ def test_stage_config_is_self_contained_and_names_committed_inputs(tmp_path):
     assert distill["task"]["motion_library"] == "runs/motion/cmu.npz"
     assert alg["loss"]["ar1_weight"] == 0.005  # distill.yaml's own keys survive the merge
     assert "clip_param" not in alg and "_replace" not in alg  # track.yaml's PPO section replaced, not mixed in
+    # the shipped subset (locomotion and sitting) goes to the tracker and its student, not to the NaP tasks
+    subset = ["walk", "turn", "run", "start/stop", "sit"]
+    assert distill["task"]["categories"] == subset
+    assert yaml.safe_load(ch.write_config("track", tmp_path / "track.yaml").read_text())["task"]["categories"] == subset
+    assert "categories" not in (goal.get("task") or {})
+
+
+def test_a_subset_is_evaluated_and_judged_apart(tmp_path, monkeypatch):
+    """The tracker's evaluation is asked for the chain's subset (whatever config trained the checkpoint), and its
+    target reads the subset's figure: 0.97 on the subset meets ">= 0.95" while the whole library's 0.6 would not."""
+    ch = _chain(tmp_path)
+    ch.cfg.subset = ["walk", "sit"]
+    ch.cfg.stages["track"].targets = [Target(key="library.subset.success_rate", min=0.95)]
+    _commit(ch, "track", b"tracker v1", {}, None)
+    (ch.ckpt_dir("track") / "config.yaml").write_text("{}\n")
+    calls = []
+
+    def fake_call(cmd, log):
+        calls.append(cmd)
+        (tmp_path / "r").mkdir(exist_ok=True)
+        (tmp_path / "r/track.json").write_text(json.dumps({"library": {"success_rate": 0.6,
+                                                                       "subset": {"success_rate": 0.97}}}))  # fmt: skip
+
+    monkeypatch.setattr(ch, "call", fake_call)
+    ev = ch.evaluate("track", tmp_path / "log")
+    cmd = calls[0]
+    assert cmd[0] == "scripts/eval_track.py" and cmd[cmd.index("--subset") + 1 : cmd.index("--subset") + 3] == [
+        "walk", "sit"]  # fmt: skip
+    assert ev["targets"] == [{"target": "library.subset.success_rate >= 0.95", "value": 0.97, "met": True}]
+    with pytest.raises(ConfigError, match=r"subset\[0\]: 'dance' is not one of"):
+        from_dict(ChainCfg, {"subset": ["dance"]})
 
 
 def test_eval_flags():

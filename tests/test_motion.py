@@ -324,6 +324,24 @@ def test_library_file_and_sampler(tmp_path):
         MotionLibrary(tmp_path / "missing.npz")
 
 
+def test_usable_clips_keep_the_training_subsets_categories(tmp_path):
+    """Three takes described as CMU describes them: "walk, veer left" is a turn (turn's rule comes before walk's),
+    "forward jumps" a jump, "sit on high stool, stand up" a sit; a subset of turn and sit keeps clips 0 and 2."""
+    import dataclasses
+
+    from nap_newton.motion.quality import usable_clips
+
+    clip = _walk(tmp_path)
+    texts = ["walk, veer left", "forward jumps", "sit on high stool, stand up"]
+    save_library([dataclasses.replace(clip, description=t) for t in texts], tmp_path / "lib.npz")
+    lib = MotionLibrary(tmp_path / "lib.npz")
+    assert lib.categories == ["turn", "jump", "sit"]
+    assert usable_clips(lib, [], ["turn", "sit"]) == ([0, 2], {})
+    assert usable_clips(lib, [])[0] == [0, 1, 2]
+    with pytest.raises(ValueError, match=r"no clip in the categories \['climb'\]"):
+        usable_clips(lib, [], ["climb"])
+
+
 def test_library_fk_matches_simulator(tmp_path, scene4):
     clip = _walk(tmp_path)
     path = tmp_path / "lib.npz"

@@ -283,3 +283,50 @@ def test_evaluation_keys_carry_their_units(library):
     assert all(r["tracked_frames"] > 0 for r in rows)
     assert [r["mpjpe_mm"] for r in rows] == pytest.approx([50.0, 50.0], abs=1e-3)
     assert [r["mpjpe_root_rel_mm"] for r in rows] == pytest.approx([0.0, 0.0], abs=1e-3)
+
+
+def test_a_training_subset_samples_only_its_categories(env, tmp_path):
+    """With ``categories``, resets draw only the clips of those categories (the library's two clips told apart
+    here by their categories); an unknown category in the YAML is named with the valid ones."""
+    from nap_newton.config import ConfigError
+    from nap_newton.paths import CONFIG_DIR
+
+    task = env.unwrapped.frame_env.task
+    saved = (task.cfg, task.lib.categories, task.usable)
+    try:
+        task.lib.categories = ["walk", "sit"]
+        task.cfg = dataclasses.replace(task.cfg, categories=["sit"])
+        task.usable = task._usable_clips()
+        assert task.usable.tolist() == [False, True]
+        picks = []
+        for _ in range(10):
+            task.reset(torch.arange(3))
+            picks.append(task.clip.clone())
+        assert (torch.cat(picks) == 1).all()
+    finally:
+        task.cfg, task.lib.categories, task.usable = saved
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f"base: {CONFIG_DIR / 'track.yaml'}\ntask:\n  categories: [walk, flying]\n")
+    with pytest.raises(ConfigError, match=r"task.categories\[1\]: 'flying' is not one of: sit, turn, run"):
+        load_train_cfg("track", bad)
+
+
+def test_summary_by_category_and_of_the_subset_by_hand():
+    """Four clips: walk 40 mm ok, walk 60 mm failed, run 80 mm ok, sit 100 mm failed. Subset walk+sit: 1 of 3
+    tracked, MPJPE (40 + 60 + 100) / 3 = 66.67 mm; rest (the run): 1 of 1, 80 mm; walk alone 0.5, 50 mm."""
+    from nap_newton.eval.track import summarise_by_category
+
+    def row(cat, ok, mm):
+        return {"source": f"x/{cat}{mm}.amc", "category": cat, "success": ok, "mpjpe_mm": mm,
+                "mpjpe_root_rel_mm": mm / 2, "jerk": 10.0 * mm}  # fmt: skip
+
+    rows = [row("walk", True, 40.0), row("walk", False, 60.0), row("run", True, 80.0), row("sit", False, 100.0)]
+    out = summarise_by_category(rows, ["walk", "sit"])
+    assert out["clips"] == 4 and out["success_rate"] == 0.5 and out["mpjpe_mm"] == pytest.approx(70.0)
+    sub, rest = out["subset"], out["rest"]
+    assert sub["categories"] == ["walk", "sit"] and sub["clips"] == 3
+    assert sub["success_rate"] == pytest.approx(1 / 3) and sub["mpjpe_mm"] == pytest.approx(200 / 3)
+    assert sub["failed"] == ["walk60.0", "sit100.0"] and sub["jerk_success_only"] == pytest.approx(400.0)
+    assert (rest["clips"], rest["success_rate"], rest["mpjpe_mm"]) == (1, 1.0, 80.0)
+    assert out["by_category"]["walk"]["success_rate"] == 0.5 and out["by_category"]["walk"]["mpjpe_mm"] == 50.0
+    assert list(out["by_category"]) == ["run", "sit", "walk"] and "subset" not in summarise_by_category(rows, None)

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from nap_newton.config import ConfigError, load, one_of, ranged
+from nap_newton.motion.categories import CATEGORIES
 
 KINDS = ("track", "distill", "prior", "policy")
 
@@ -89,6 +90,9 @@ class ChainCfg:
     checkpoints: str = "checkpoints"  # committed: one folder per stage
     work: str = "runs/chain"  # device-local run folders and the dataset (not committed)
     export_every_s: float = ranged(90.0, gt=0.0)  # newest checkpoint into the output folder this often
+    # the motion categories (motion/categories.py) the tracker and the latent model train on and the prior's
+    # dataset holds; their evaluations report this subset and the rest of the library apart. None: every clip
+    subset: list[str] | None = one_of(None, CATEGORIES)
     stages: dict[str, StageCfg] = field(default_factory=dict)
 
     def __post_init__(self) -> None:

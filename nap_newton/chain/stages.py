@@ -207,6 +207,8 @@ class Chain:
         fixed: dict[str, Any] = {}
         if st.kind in ("track", "distill", "policy") and "task" in data and "motion_library" in (data["task"] or {}):
             fixed["task"] = {"motion_library": self.cfg.library}
+            if st.kind in ("track", "distill"):  # the teacher's subset is the student's, and so the prior's data
+                fixed["task"]["categories"] = self.cfg.subset
         if st.kind == "distill":
             fixed["algorithm"] = {"teacher": self.rel(self.model("track"))}
         if st.kind == "policy":
@@ -302,6 +304,8 @@ class Chain:
                 cmd += ["--data", self.rel(self.dataset())]
         else:
             cmd = ["scripts/play.py", "--task", st.task, "--config", config, "--checkpoint", model]
+        if st.kind in ("track", "distill") and self.cfg.subset is not None:
+            cmd += ["--subset", *self.cfg.subset]  # the chain's subset, whatever config trained the checkpoint
         cmd += [*_flags(st.eval), "--device", self.device, "--out", self.rel(out)]
         t0 = time.time()
         self.call(cmd, log)

@@ -86,3 +86,12 @@ def writable_file(text: str) -> str:
     except OSError as e:
         raise argparse.ArgumentTypeError(f"{text}: cannot write under {folder} ({e.strerror})") from None
     return text
+
+
+def add_subset_arg(p: argparse.ArgumentParser) -> None:
+    """``--subset``: the motion categories a tracker trained on, reported apart from the rest of the library."""
+    from nap_newton.motion.categories import CATEGORIES
+
+    p.add_argument("--subset", nargs="+", choices=CATEGORIES, default=None, metavar="CATEGORY",
+                   help="report the clips of these motion categories (the training subset) and the rest apart "
+                        f"(default: the config's task.categories); one of: {', '.join(CATEGORIES)}")  # fmt: skip

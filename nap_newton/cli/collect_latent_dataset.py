@@ -28,8 +28,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def _collect(args: argparse.Namespace, collect_cfg) -> dict:
-    """The distillation config's tracking task over every usable clip of the library, one world each with
-    absolute actions, driven by the latent model's encoder and decoder (data/collect.py)."""
+    """The distillation config's tracking task over every usable clip of the library (of its ``categories``, the
+    subset the latent model learned, when it names some), one world each with absolute actions, driven by the
+    latent model's encoder and decoder (data/collect.py)."""
     from nap_newton.compose import load_train_cfg, make_env
     from nap_newton.data.collect import collect
     from nap_newton.envs.clips import one_world_per_clip
@@ -41,11 +42,11 @@ def _collect(args: argparse.Namespace, collect_cfg) -> dict:
     ckpt = latest_checkpoint(args.latent)
     library = args.library or task_cfg.motion_library
     lib = MotionLibrary(library)
-    clips, flagged = usable_clips(lib, task_cfg.exclude_flags)
+    clips, flagged = usable_clips(lib, task_cfg.exclude_flags, task_cfg.categories)
     model = load_latent_model(ckpt, args.device)
     cfg, tcfg = one_world_per_clip(cfg, task_cfg, str(library), clips, residual_actions=False)
     env = make_env("distill", cfg, tcfg, args.device)
-    header = {"latent": str(ckpt), "library": str(library),
+    header = {"latent": str(ckpt), "library": str(library), "categories": task_cfg.categories,
               "left_out": {Path(lib.sources[c]).stem: why for c, why in flagged.items()}}  # fmt: skip
     return collect(env, model, clips, Path(args.out), collect_cfg, header)
 

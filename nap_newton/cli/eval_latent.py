@@ -15,7 +15,14 @@ import sys
 import time
 from pathlib import Path
 
-from nap_newton.cli.args import device_arg, nonneg_float, positive_float, positive_int, writable_file
+from nap_newton.cli.args import (
+    add_subset_arg,
+    device_arg,
+    nonneg_float,
+    positive_float,
+    positive_int,
+    writable_file,
+)
 from nap_newton.cli.errors import command
 from nap_newton.paths import latest_checkpoint
 
@@ -32,6 +39,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seconds", type=positive_float, default=10.0, help="length of a prior rollout episode (b)")
     p.add_argument("--collapsed-kl", type=nonneg_float, default=0.01, help="KL per dimension below this: collapsed")
     p.add_argument("--skip-teacher", action="store_true", help="do not evaluate the teacher next to the student")
+    add_subset_arg(p)
     p.add_argument("--out", type=writable_file, default=None, help="JSON file to write")
     return p.parse_args(argv)
 
@@ -122,7 +130,8 @@ def _tracking(args: argparse.Namespace, ckpt: Path) -> dict:
     from nap_newton.motion.loaders import library_of_files
 
     def evaluate(library, include_flagged: bool = False, teacher: bool = False) -> dict:
-        return evaluate_tracking("distill", args.config, library, ckpt, args.device, include_flagged, teacher=teacher)
+        return evaluate_tracking("distill", args.config, library, ckpt, args.device, include_flagged, teacher=teacher,
+                                 subset=args.subset)  # fmt: skip
 
     out: dict = {"tracking": {"student": evaluate(args.library)}}
     if not args.skip_teacher:
@@ -138,12 +147,10 @@ def _tracking(args: argparse.Namespace, ckpt: Path) -> dict:
 def _report(result: dict) -> None:
     from nap_newton.eval.results import json_safe
 
-    s, p = result["tracking"]["student"], result["prior_rollouts"]
-    line = f"student: success {s['success_rate']:.3f}, MPJPE {s['mpjpe_mm']:.1f} mm"
-    if "teacher" in result["tracking"]:
-        t = result["tracking"]["teacher"]
-        line += f"; teacher: success {t['success_rate']:.3f}, MPJPE {t['mpjpe_mm']:.1f} mm"
-    print(line)
+    p = result["prior_rollouts"]
+    for who, r in result["tracking"].items():  # the student, then its teacher
+        sub = f"; on the subset {r['subset']['success_rate']:.3f} of {r['subset']['clips']}" if "subset" in r else ""
+        print(f"{who}: success {r['success_rate']:.3f}, MPJPE {r['mpjpe_mm']:.1f} mm{sub}")
     print(f"prior rollouts: {p['stay_up_fraction']:.3f} stay up for {p['episode_s']:g} s, mean fall-free "
           f"{p['mean_fall_free_s']:.2f} s, jerk {json_safe(p['jerk'])}; collapsed dims: {result['collapsed_dims']}")
 

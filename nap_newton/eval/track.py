@@ -71,6 +71,7 @@ def evaluate_clips(
             {
                 "clip": c,
                 "source": task.lib.sources[c],
+                "category": task.lib.categories[c],
                 "frames": lengths[i],
                 "tracked_frames": len(err_g[i]),
                 "success": not bool(failed[i]) and len(err_g[i]) >= lengths[i] - 1,
@@ -97,3 +98,20 @@ def summarise(rows: list[dict]) -> dict:
         "jerk_success_only": mean("jerk", ok),
         "failed": [Path(r["source"]).stem for r in rows if not r["success"]],
     }
+
+
+def summarise_by_category(rows: list[dict], categories: list[str] | None) -> dict:
+    """``summarise`` of every clip, then of each motion category (``by_category``), and, when the tracker trained on
+    ``categories`` only, of that ``subset`` and of the ``rest`` apart: a subset's target is judged on the subset,
+    and the rest says how far the skill carries beyond it."""
+    out = summarise(rows)
+    groups: dict[str, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(r["category"], []).append(r)
+    brief = {c: summarise(rs) for c, rs in sorted(groups.items())}
+    out["by_category"] = {c: {k: v for k, v in b.items() if k != "failed"} for c, b in brief.items()}
+    if categories is not None:
+        wanted = set(categories)
+        out["subset"] = {"categories": list(categories), **summarise([r for r in rows if r["category"] in wanted])}
+        out["rest"] = summarise([r for r in rows if r["category"] not in wanted])
+    return out

@@ -208,6 +208,7 @@ class MotionLibrary:
         self.clip_duration = (self.clip_length - 1).float() / self.clip_fps
         self.sources: list[str] = [str(s) for s in arrays["clip_source"]]
         self.descriptions: list[str] = [str(s) for s in arrays["clip_description"]]
+        self.categories: list[str] = [category(d) for d in self.descriptions]  # walk, run, sit, ... (categories.py)
         self.mirrored: list[bool] = [bool(m) for m in arrays["clip_mirrored"]]
         self.airborne_s: list[float] = [float(a) for a in arrays["clip_airborne_s"]]
         # the seat a sitting clip rests on (motion/seats.py), in the clip's own frame; None where it sits on nothing

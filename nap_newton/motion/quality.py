@@ -140,13 +140,18 @@ def library_quality(lib: MotionLibrary, th: Thresholds | None = None) -> list[Cl
         return [clip_quality(lib, i, th) for i in range(lib.num_clips)]
 
 
-def usable_clips(lib: MotionLibrary, exclude_flags: list[str]) -> tuple[list[int], dict[int, list[str]]]:
-    """The clips a tracking evaluation or a dataset uses (none of their flags matches ``exclude_flags``) and the
-    ones left out with their matching flags; an error names the library when nothing is left."""
+def usable_clips(
+    lib: MotionLibrary, exclude_flags: list[str], categories: list[str] | None = None
+) -> tuple[list[int], dict[int, list[str]]]:
+    """The clips a tracker trains on, an evaluation plays or a dataset holds: none of their flags matches
+    ``exclude_flags`` and, given ``categories``, their motion category (motion/categories.py) is one of them;
+    and the flagged ones with their matching flags. An error names the library when nothing is left."""
     flagged = flagged_clips(lib, exclude_flags) if exclude_flags else {}
-    clips = [c for c in range(lib.num_clips) if c not in flagged]
+    wanted = set(categories) if categories is not None else None
+    clips = [c for c in range(lib.num_clips) if c not in flagged and (wanted is None or lib.categories[c] in wanted)]
     if not clips:
-        raise ValueError(f"{lib.path}: every clip is flagged {exclude_flags}")
+        subset = f" in the categories {sorted(wanted)}" if wanted is not None else ""
+        raise ValueError(f"{lib.path}: no clip{subset} is free of the flags {exclude_flags}")
     return clips, flagged
 
 

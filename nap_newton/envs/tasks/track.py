@@ -23,7 +23,7 @@ from pathlib import Path
 
 import torch
 
-from nap_newton.config import ranged
+from nap_newton.config import one_of, ranged
 from nap_newton.envs.base import PlaysClips, Task
 from nap_newton.geometry.rotations import (
     heading_angle,
@@ -36,6 +36,7 @@ from nap_newton.geometry.rotations import (
 )
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.pd import unscale_targets
+from nap_newton.motion.categories import CATEGORIES
 from nap_newton.motion.library import MotionLibrary, MotionState, read_seats
 from nap_newton.paths import project_path
 
@@ -72,7 +73,10 @@ class TrackCfg:
     perturb_dof_noise: float = ranged(0.1, ge=0.0)  # rad, std
     perturb_root_velocity: float = ranged(0.5, ge=0.0)  # m/s, max per horizontal axis
     start_at_clip_begin: bool = False  # evaluation: start every episode at t = 0
-    # sample only these clips (evaluation); None: all but the flagged ones
+    # train on the usable clips of these motion categories only (motion/categories.py: walk, turn, sit, ...):
+    # a subset the tracker can master in a GPU window; evaluation reports it and the rest apart. None: all
+    categories: list[str] | None = one_of(None, CATEGORIES)
+    # sample only these clips (evaluation); None: the usable ones (flags, categories)
     clips: list[int] | None = ranged(None, ge=0)
 
 
@@ -127,28 +131,26 @@ class TrackTask(Task, PlaysClips):
         self._ref: MotionState | None = None
 
     def _usable_clips(self) -> torch.Tensor:
-        """The clips to sample: ``clips`` if given, else all but those whose quality flags match
-        ``exclude_flags`` (listed on stdout)."""
-        keep = torch.ones(self.lib.num_clips, dtype=torch.bool)
+        """The clips to sample: ``clips`` if given, else those ``usable_clips`` keeps (the flagged and, with
+        ``categories``, the other categories left out; said on stdout)."""
+        keep = torch.zeros(self.lib.num_clips, dtype=torch.bool)
         if self.cfg.clips is not None:
-            keep[:] = False
             keep[list(self.cfg.clips)] = True
-        elif self.cfg.exclude_flags:
-            from nap_newton.motion.quality import flagged_clips
+            return keep.to(self.env.device)
+        from nap_newton.motion.quality import usable_clips
 
-            left_out = flagged_clips(self.lib, self.cfg.exclude_flags)
-            keep[list(left_out)] = False
-            if left_out:
-                names = ", ".join(Path(self.lib.sources[c]).stem for c in left_out)
-                print(
-                    f"[track] leaving out {len(left_out)} of {self.lib.num_clips} clips flagged "
-                    f"{self.cfg.exclude_flags}: {names}"
-                )
-        if not keep.any():
-            raise ValueError(f"{self.lib.path}: every clip is excluded by {self.cfg.exclude_flags}")
+        clips, flagged = usable_clips(self.lib, self.cfg.exclude_flags, self.cfg.categories)
+        keep[clips] = True
+        if flagged:
+            names = ", ".join(Path(self.lib.sources[c]).stem for c in flagged)
+            print(f"[track] leaving out {len(flagged)} of {self.lib.num_clips} clips flagged "
+                  f"{self.cfg.exclude_flags}: {names}")  # fmt: skip
+        if self.cfg.categories is not None:
+            minutes = float(self.lib.clip_duration[clips].sum()) / 60
+            print(f"[track] training on the {len(clips)} usable clips ({minutes:.1f} min) of the categories "
+                  f"{', '.join(self.cfg.categories)}")  # fmt: skip
         return keep.to(self.env.device)
 
-    # ----- reference -----
     def ref_time(self, offset_frames: int = 0) -> torch.Tensor:
         return self.t0 + (self.frame + offset_frames).float() * self.env.frame_dt
 
