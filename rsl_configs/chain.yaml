@@ -10,7 +10,7 @@ work: runs/chain
 export_every_s: 90.0
 # Locomotion and sitting (motion/categories.py; docs/chain.md): 152 of the 203 usable CMU clips, 10.2 minutes,
 # what the far-goal, velocity and sofa tasks ask of the prior. The 2026-12-17 tracker, trained on every clip,
-# tracks them at 0.70 (walk 0.92, turn 0.72, run 0.37, sit 0 of 5) against 0.48 on the other 51 (jump 0 of 14).
+# tracks them at 0.70 (walk 0.92, turn 0.72, run 0.37, sit 0 of 5) against 0.31 on the other 51 (jump 0 of 14).
 subset: [walk, turn, run, start/stop, sit]
 stages:
   track:
