@@ -73,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{name:14s} {s.state:12s} {s.detail}")
             nxt = chain.next_stage()
             print(f"next: {nxt or 'nothing (every stage meets its target)'}")
+            print(f"training subset (track, distill, the prior's data): {', '.join(cfg.subset or ['every clip'])}")
         elif args.command == "run":
             chain.run(args.stage, deadline)
         elif args.command == "eval":
