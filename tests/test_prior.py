@@ -133,6 +133,26 @@ def test_token_layout_round_trips_to_the_state():
     )  # z components of the first two columns do not change under a yaw
 
 
+def test_collect_holds_the_latent_models_training_subset(prior_setup, tmp_path, capsys):
+    """The dataset comes from the clips the latent model trained on: the distillation config's ``task.categories``.
+    The synthetic library's two clips have no description (category "other"): a walk subset leaves none, and
+    the command says so; the recorded summary names the subset it collected."""
+    import json
+
+    from nap_newton.cli.collect_latent_dataset import main as collect_main
+
+    walk = tmp_path / "walk.yaml"
+    walk.write_text(f"base: {prior_setup['data'].parent / 'collect.yaml'}\ntask:\n  categories: [walk]\n")
+    latent = ["--latent", str(prior_setup["latent"]), "--out", str(tmp_path / "d")]
+    assert collect_main([*latent, "--config", str(walk)]) == 2
+    assert "no clip in the categories ['walk']" in capsys.readouterr().err
+    other = tmp_path / "other.yaml"
+    other.write_text(f"base: {prior_setup['data'].parent / 'collect.yaml'}\ntask:\n  categories: [other]\n")
+    assert collect_main([*latent, "--config", str(other), "--passes", "clean"]) == 0
+    summary = json.loads((tmp_path / "d/summary.json").read_text())
+    assert summary["categories"] == ["other"] and summary["passes"]["clean"]["kept"] == 2
+
+
 def test_collect_then_train_and_resume(prior_setup, tmp_path):
     """The whole CPU path (conftest's prior_setup): a distilled latent model tracked both clips of the synthetic
     library (termination relaxed so that its clumsy tracking keeps whole sequences), the dataset was written
