@@ -150,7 +150,7 @@ def evaluate_tracking(
     clips, flagged = usable_clips(lib, [] if include_flagged else task_cfg.exclude_flags)
     left_out = [{"clip": Path(lib.sources[c]).stem, "why": why} for c, why in flagged.items()]
     subset = subset if subset is not None else task_cfg.categories
-    cfg, tcfg = one_world_per_clip(cfg, task_cfg, library, clips, categories=None)
+    cfg, tcfg = one_world_per_clip(cfg, task_cfg, library, clips)
     loaded = load_policy(task, cfg, tcfg, device, checkpoint, scripted=reference_pd_policy, teacher=teacher)
     rows = evaluate_clips(loaded.env, loaded.policy, clips, record)
     return {"library": library, **summarise_by_category(rows, subset), "left_out": left_out, "per_clip": rows}
