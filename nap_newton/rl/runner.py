@@ -246,12 +246,12 @@ def _stopped(
     it = runner.current_learning_iteration
     if runner.logger.writer is not None and log_dir is not None:
         runner.save(str(Path(log_dir) / f"model_{it}.pt"))
-    done = it + 1 - start_iteration
+    done, elapsed = it + 1 - start_iteration, time.monotonic() - start
     if ledger is not None:
-        ledger.record(start_iteration, done, time.monotonic() - start)
+        ledger.record(start_iteration, done, elapsed)
     print(
         f"[train] stopped by {runner.stop_reason} after iteration {it} (saved model_{it}.pt), "
-        f"{(time.monotonic() - start) / 60.0:.1f} min. Resume with --resume {log_dir}",
+        f"{elapsed / 60.0:.1f} min. Resume with --resume {log_dir}",
         flush=True,
     )
     runner.current_learning_iteration += 1
