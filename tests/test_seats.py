@@ -51,7 +51,20 @@ def test_seat_under_the_pelvis_at_the_thighs_lowest_point():
     seat = detect_seat(pos, rot, FPS)
     assert seat is not None
     assert seat.top == pytest.approx(clip.root_pos[0, 2] - SEAT_BELOW_PELVIS, abs=1e-4)
-    assert (seat.x, seat.y, seat.half, seat.seconds) == pytest.approx((0.0, 0.0, 0.2, 90 / FPS), abs=1e-9)
+    assert (seat.x, seat.y, seat.half, seat.seconds) == pytest.approx((0.0, 0.0, 0.15, 90 / FPS), abs=1e-9)
+
+
+def test_a_seat_is_a_stool_top_open_beneath():
+    """The scene's seat is a 4 cm slab under its top (feet and shins tuck beneath it); a seat lower than that
+    reaches the floor."""
+    from nap_newton.motion.seats import Seat
+
+    def flat(seat: Seat) -> list[float]:
+        centre, half = seat.box()
+        return [*centre, *half]
+
+    assert flat(Seat(1.0, 2.0, 0.45, 0.15, 3.0)) == pytest.approx([1.0, 2.0, 0.43, 0.15, 0.15, 0.02])
+    assert flat(Seat(0.0, 0.0, 0.03, 0.15, 3.0)) == pytest.approx([0.0, 0.0, 0.015, 0.15, 0.15, 0.015])
 
 
 def test_library_keeps_seats_only_for_takes_that_sit(tmp_path):

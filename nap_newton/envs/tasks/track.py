@@ -47,7 +47,7 @@ TASK_OBS_PER_FRAME = 72 + 144 + 72 + 72 + 72 + 144  # 576
 class TrackCfg:
     motion_library: str = "runs/motion/cmu.npz"  # build it with scripts/build_motion_library.py
     exclude_flags: list[str] = field(default_factory=lambda: ["off the ground plane"])  # report flags to skip
-    seats: bool = True  # the library's seats (sitting takes) as static boxes in every world
+    seats: bool = True  # the library's seats (sitting takes) as static stool tops in every world
     future_frames: list[int] = ranged(ge=1, default_factory=lambda: [1])
     max_error: float = ranged(0.25, gt=0.0)  # mean body position error (m) that ends an episode
     # Actions as residuals on the reference's next-frame joint angles (action 0 = open-loop reference PD),
