@@ -217,7 +217,12 @@ def test_bvh_errors_name_file_and_line(tmp_path, patch, needle):
 
 
 def test_retarget_round_trip_reproduces_joint_positions():
-    """Retargeting the humanoid's own keypoints reproduces every joint position, whatever the pose."""
+    """Retargeting the humanoid's own keypoints reproduces every joint position, whatever the pose, in the frames
+    where no joint is near gimbal lock (|cos Y| >= 0.2; there the hinge angles may trade 0.05 rad of a joint's
+    rotation for continuity, test_a_knee_wobbling_through_90_degrees_stays_a_hinge: they are checked to that)."""
+    from nap_newton.geometry.rotations import euler_xyz_to_quat
+    from nap_newton.motion.retarget import quat_to_euler_xyz
+
     g = torch.Generator().manual_seed(0)
     d = torch.float64
     dof = 0.5 * torch.randn(6, 69, generator=g, dtype=d)
@@ -229,7 +234,12 @@ def test_retarget_round_trip_reproduces_joint_positions():
     kp2 = pose_keypoints(
         torch.from_numpy(clip.root_pos), torch.from_numpy(clip.root_rot), torch.from_numpy(clip.dof_pos())
     ).numpy()
-    assert np.abs(kp2 - kp).max() < 1e-6
+    free = (np.abs(np.cos(quat_to_euler_xyz(clip.local_rot)[..., 1])) >= 0.2).all(-1)
+    assert free.sum() >= 4  # this seed: one joint of one frame near lock
+    assert np.abs(kp2 - kp)[free].max() < 1e-6
+    back = euler_xyz_to_quat(torch.from_numpy(clip.dof_pos().reshape(6, 23, 3))).numpy()
+    turn = 2 * np.arccos(np.clip(np.abs((back * clip.local_rot).sum(-1)), 0.0, 1.0))
+    assert turn.max() < 0.05 + 1e-9
 
 
 def test_bone_map_errors():
@@ -283,19 +293,20 @@ def test_cmu_walk_duration_and_speed():
 
 
 def test_a_library_of_an_older_format_is_refused_with_the_rebuild_command(tmp_path):
-    """Format 2 held unwrapped hinge angles (past the hinges' +-pi) and format 1 body-origin velocities: loading
-    either must stop with the command that rebuilds it, not track targets the simulator cannot reach."""
+    """Format 3 could leave a knee on the far hinge branch (X and Z near +-pi) after gimbal lock, format 2 held
+    unwrapped hinge angles (past the hinges' +-pi) and format 1 body-origin velocities: loading any of them must
+    stop with the command that rebuilds it, not track targets the simulator cannot reach."""
     from nap_newton.motion.library import FORMAT_VERSION
 
-    assert FORMAT_VERSION == 3
+    assert FORMAT_VERSION == 4
     path = tmp_path / "lib.npz"
     save_library([_walk(tmp_path)], path)
     with np.load(path) as z:
         arrays = dict(z)
-    arrays["format_version"] = np.array(2)
+    arrays["format_version"] = np.array(3)
     old = tmp_path / "old.npz"
     np.savez(old, **arrays)
-    with pytest.raises(ValueError, match="library format 2, this code reads 3; rebuild it with scripts/build_motion"):
+    with pytest.raises(ValueError, match="library format 3, this code reads 4; rebuild it with scripts/build_motion"):
         MotionLibrary(old)
 
 
@@ -472,6 +483,26 @@ def test_a_hinge_crossing_the_singularity_comes_out_continuous(path):
     assert np.abs(np.diff(out, axis=0)).max() < 0.1
     back = euler_xyz_to_quat(torch.from_numpy(out)).numpy()
     assert np.abs(np.abs((back * q[:, 0]).sum(-1)) - 1.0).max() < 1e-8  # the same rotations (up to sign)
+
+
+def test_a_knee_wobbling_through_90_degrees_stays_a_hinge():
+    """A knee flexing 1.2 -> 2.0 rad over 30 frames (through the X-Y-Z chain's lock at 90 degrees) whose shin
+    wobbles 0.01 rad about X and Z, alternating frame to frame (marker noise). The exact decomposition swings X and
+    Z by up to 1.3 rad near 90 degrees; the hinge angles stay within 0.06 rad of the truth's X = Z = 0 (0.01 of
+    wobble plus the 0.05 rad tolerance), Y within 0.01 of the flexion, and every triple within 0.05 rad of its
+    rotation."""
+    from nap_newton.geometry.rotations import euler_xyz_to_quat, quat_mul
+    from nap_newton.motion.retarget import euler_xyz_sequence
+
+    y = np.linspace(1.2, 2.0, 31)
+    knee = euler_xyz_to_quat(torch.from_numpy(np.stack((0 * y, y, 0 * y), -1)))
+    sign = np.where(np.arange(31) % 2 == 0, 0.01, -0.01)
+    q = quat_mul(knee, euler_xyz_to_quat(torch.from_numpy(np.stack((sign, 0 * y, sign), -1)))).numpy()[:, None]
+    out = euler_xyz_sequence(q)[:, 0]
+    assert np.abs(out[:, [0, 2]]).max() < 0.06
+    assert np.abs(out[:, 1] - y).max() < 0.01
+    back = euler_xyz_to_quat(torch.from_numpy(out)).numpy()
+    assert (2 * np.arccos(np.clip(np.abs((back * q[:, 0]).sum(-1)), 0, 1))).max() < 0.05 + 1e-9
 
 
 def test_a_hinge_passing_180_degrees_takes_the_other_branch_inside_the_limits():

@@ -165,17 +165,20 @@ def _other_branch(one: np.ndarray) -> np.ndarray:
     return _wrap(other)
 
 
-def euler_xyz_sequence(q: np.ndarray, lock: float = 0.1) -> np.ndarray:
+def euler_xyz_sequence(q: np.ndarray, lock: float = 0.2, tol: float = 0.05) -> np.ndarray:
     """Hinge angles (T, ..., 3) in [-pi, pi] for a time series of rotations (T, ..., 4), as continuous as the
     X-Y-Z chain allows.
 
     The simulator's hinges stop at +-180 degrees, so a hinge may not be unwrapped past it; instead, per joint,
     the sequence of decomposition branches ((a, b, c) or (a + pi, pi - b, c + pi), both wrapped) with the least
     total hinge travel is chosen over the whole clip (a Viterbi pass: a greedy per-frame choice can walk into a
-    branch that must later cross +-pi). Near gimbal lock (|cos Y| < ``lock``, e.g. a hip flexed 90 degrees) X and
-    Z are ill-conditioned, so a third candidate holds X at the previous frame's value and solves Y, Z for it where
-    that still reproduces the rotation (to 1e-4). Every returned triple reproduces its rotation; the jumps that
-    remain (a hinge that must pass +-pi) are what the quality report counts."""
+    branch that must later cross +-pi). Near gimbal lock (|cos Y| < ``lock``: a knee or hip flexed about 90
+    degrees) X and Z are ill-conditioned: a turn of the joint by a hundredth of a radian swings them by a radian,
+    and a knee that flexes through 90 degrees can come out on the branch with X and Z near +-pi (before this, 11%
+    of the CMU library's knee frames did). So a third candidate moves X from the previous frame's value toward the
+    exact one only as far as it must for the triple (Y, Z solved for that X) to reproduce the rotation within
+    ``tol`` radians. Every returned triple reproduces its rotation: within ``tol`` near lock, exactly elsewhere;
+    the jumps that remain (a hinge that must pass +-pi) are what the quality report counts."""
     q = np.asarray(q, dtype=np.float64)
     m = quat_to_matrix(torch.from_numpy(q)).numpy()
     one = quat_to_euler_xyz(q)
@@ -193,10 +196,13 @@ def euler_xyz_sequence(q: np.ndarray, lock: float = 0.1) -> np.ndarray:
     for t in range(1, t_len):
         near = np.abs(np.cos(one[t][..., 1])) < lock
         if near.any():
-            best = np.take_along_axis(cands[t - 1], cost.argmin(0)[None, ..., None], 0)[0]
-            held, ok = _held_x(best, m[t])
-            cands[t, 2] = np.where((near & ok)[..., None], held, one[t])
-            usable[t, 2] = near & ok
+            best = np.take_along_axis(cands[t - 1], cost.argmin(0)[None, ..., None], 0)[0][near]
+            closer = np.abs(_wrap(one[t][near] - best)).sum(-1) <= np.abs(_wrap(other[t][near] - best)).sum(-1)
+            exact = np.where(closer[..., None], one[t][near], other[t][near])
+            held = cands[t, 2].copy()
+            held[near] = _held_x(best, exact, m[t][near], tol)
+            cands[t, 2] = held
+            usable[t, 2] = near
         step = np.abs(cands[t][None] - cands[t - 1][:, None]).sum(-1)  # (from, to, ...)
         total = cost[:, None] + step
         back[t] = total.argmin(0)
@@ -209,16 +215,29 @@ def euler_xyz_sequence(q: np.ndarray, lock: float = 0.1) -> np.ndarray:
     return out
 
 
-def _held_x(prev: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The triple (a, b, c) with a from ``prev`` (..., 3) and b, c solved from R' = Rx(a)^T R = Ry(b) Rz(c)
-    (b from R'02, R'22; c from R'10, R'11), and where it reproduces the rotation ``r`` (..., 3, 3) to 1e-4."""
-    a = prev[..., 0]
-    ca, sa = np.cos(a)[..., None], np.sin(a)[..., None]
-    r1 = ca * r[..., 1, :] + sa * r[..., 2, :]
-    r2 = -sa * r[..., 1, :] + ca * r[..., 2, :]
-    held = np.stack((a, np.arctan2(r[..., 0, 2], r2[..., 2]), np.arctan2(r1[..., 0], r1[..., 1])), -1)
-    err = np.abs(quat_to_matrix(euler_xyz_to_quat(torch.from_numpy(held))).numpy() - r).max(axis=(-1, -2))
-    return held, err < 1e-4
+def _held_x(prev: np.ndarray, exact: np.ndarray, r: np.ndarray, tol: float, steps: int = 16) -> np.ndarray:
+    """Triples (n, 3) for rotations ``r`` (n, 3, 3): X moved from ``prev``'s toward ``exact``'s (an exact triple
+    of ``r``) in ``steps`` even steps, stopping at the first within ``tol`` radians of ``r``; Y and Z solved from
+    R' = Rx(a)^T R ~ Ry(b) Rz(c) (b from R'02, R'22; c from R'10, R'11). At X = exact's the triple is exact."""
+    out = exact.copy()
+    todo = np.ones(len(prev), bool)
+    da = _wrap(exact[:, 0] - prev[:, 0])
+    for s in np.linspace(0.0, 1.0, steps + 1)[:-1]:
+        a = _wrap(prev[todo, 0] + s * da[todo])
+        rt = r[todo]
+        ca, sa = np.cos(a)[:, None], np.sin(a)[:, None]
+        r1 = ca * rt[:, 1, :] + sa * rt[:, 2, :]
+        r2 = -sa * rt[:, 1, :] + ca * rt[:, 2, :]
+        trip = np.stack((a, np.arctan2(rt[:, 0, 2], r2[:, 2]), np.arctan2(r1[:, 0], r1[:, 1])), -1)
+        back = quat_to_matrix(euler_xyz_to_quat(torch.from_numpy(trip))).numpy()
+        cos = np.clip((np.einsum("nij,nij->n", back, rt) - 1) / 2, -1.0, 1.0)
+        ok = np.arccos(cos) <= tol
+        idx = np.nonzero(todo)[0]
+        out[idx[ok]] = trip[ok]
+        todo[idx[ok]] = False
+        if not todo.any():
+            break
+    return out
 
 
 # ----- humanoid keypoints in the zero pose -----
