@@ -218,7 +218,7 @@ def test_bvh_errors_name_file_and_line(tmp_path, patch, needle):
 
 def test_retarget_round_trip_reproduces_joint_positions():
     """Retargeting the humanoid's own keypoints reproduces every joint position, whatever the pose, in the frames
-    where no joint is near gimbal lock (|cos Y| >= 0.2; there the hinge angles may trade 0.05 rad of a joint's
+    where no joint is near gimbal lock (|cos Y| >= 0.2; there the hinge angles may trade 0.01 rad of a joint's
     rotation for continuity, test_a_knee_wobbling_through_90_degrees_stays_a_hinge: they are checked to that)."""
     from nap_newton.geometry.rotations import euler_xyz_to_quat
     from nap_newton.motion.retarget import quat_to_euler_xyz
@@ -239,7 +239,7 @@ def test_retarget_round_trip_reproduces_joint_positions():
     assert np.abs(kp2 - kp)[free].max() < 1e-6
     back = euler_xyz_to_quat(torch.from_numpy(clip.dof_pos().reshape(6, 23, 3))).numpy()
     turn = 2 * np.arccos(np.clip(np.abs((back * clip.local_rot).sum(-1)), 0.0, 1.0))
-    assert turn.max() < 0.05 + 1e-9
+    assert turn.max() < 0.01 + 1e-9
 
 
 def test_bone_map_errors():
@@ -472,7 +472,7 @@ def test_library_velocities_are_the_simulators_on_the_cmu_walk(scene4):
 )
 def test_a_hinge_crossing_the_singularity_comes_out_continuous(path):
     """Rotations made from smooth X-Y-Z angles over 30 frames decompose into angles that stay continuous (at most
-    0.1 rad per frame; the true rates are under 0.04) and reproduce every rotation."""
+    0.1 rad per frame; the true rates are under 0.04) and reproduce every rotation (near lock, within 0.01 rad)."""
     from nap_newton.geometry.rotations import euler_xyz_to_quat
     from nap_newton.motion.retarget import euler_xyz_sequence
 
@@ -482,15 +482,16 @@ def test_a_hinge_crossing_the_singularity_comes_out_continuous(path):
     out = euler_xyz_sequence(q)[:, 0]
     assert np.abs(np.diff(out, axis=0)).max() < 0.1
     back = euler_xyz_to_quat(torch.from_numpy(out)).numpy()
-    assert np.abs(np.abs((back * q[:, 0]).sum(-1)) - 1.0).max() < 1e-8  # the same rotations (up to sign)
+    turn = 2 * np.arccos(np.clip(np.abs((back * q[:, 0]).sum(-1)), 0.0, 1.0))  # the same rotations (up to sign)
+    near = np.abs(np.cos(truth[:, 1])) < 0.2
+    assert turn[~near].max() < 1e-6 and np.max(turn[near], initial=0.0) < 0.01 + 1e-9  # exact; near lock, to 0.01
 
 
 def test_a_knee_wobbling_through_90_degrees_stays_a_hinge():
     """A knee flexing 1.2 -> 2.0 rad over 30 frames (through the X-Y-Z chain's lock at 90 degrees) whose shin
     wobbles 0.01 rad about X and Z, alternating frame to frame (marker noise). The exact decomposition swings X and
-    Z by up to 1.3 rad near 90 degrees; the hinge angles stay within 0.06 rad of the truth's X = Z = 0 (0.01 of
-    wobble plus the 0.05 rad tolerance), Y within 0.01 of the flexion, and every triple within 0.05 rad of its
-    rotation."""
+    Z by up to 1.3 rad near 90 degrees; the hinge angles stay within 0.06 rad of the truth's X = Z = 0, Y within
+    0.01 of the flexion, and every triple within the 0.01 rad tolerance of its rotation."""
     from nap_newton.geometry.rotations import euler_xyz_to_quat, quat_mul
     from nap_newton.motion.retarget import euler_xyz_sequence
 
@@ -502,7 +503,32 @@ def test_a_knee_wobbling_through_90_degrees_stays_a_hinge():
     assert np.abs(out[:, [0, 2]]).max() < 0.06
     assert np.abs(out[:, 1] - y).max() < 0.01
     back = euler_xyz_to_quat(torch.from_numpy(out)).numpy()
-    assert (2 * np.arccos(np.clip(np.abs((back * q[:, 0]).sum(-1)), 0, 1))).max() < 0.05 + 1e-9
+    assert (2 * np.arccos(np.clip(np.abs((back * q[:, 0]).sum(-1)), 0, 1))).max() < 0.01 + 1e-9
+
+
+def test_a_knee_extending_through_90_degrees_reads_as_flexion_not_as_the_far_branch():
+    """Six frames of a CMU run's right knee (127_19, frames 0-5, as the 2026-12-17 library held them), flexing
+    0.62 -> 1.62 rad and back to 1.42 through the lock. On hinge travel alone the whole stretch came out on the far
+    branch, X and Z near +-pi and Y = pi - flexion ((2.99, 2.52, -3.07) at frame 0: the same rotation as
+    (-0.15, 0.62, 0.07)); with the pull toward the zero pose the first three frames read as the flexion they are
+    (Y 0.62, 0.92, 1.29, below 90 degrees) and no frame has X or Z beyond 1.1 rad."""
+    from nap_newton.geometry.rotations import euler_xyz_to_quat
+    from nap_newton.motion.retarget import euler_xyz_sequence
+
+    q = np.array([
+        [-0.060176, 0.308510, 0.009049, 0.949273],
+        [-0.057052, 0.443101, -0.005124, 0.894640],
+        [-0.050622, 0.601002, -0.012661, 0.797543],
+        [-0.044009, 0.700244, -0.016353, 0.712358],
+        [-0.042646, 0.718011, -0.017033, 0.694515],
+        [-0.047387, 0.652486, -0.014555, 0.756178],
+    ])  # fmt: skip
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    out = euler_xyz_sequence(q[:, None])[:, 0]
+    np.testing.assert_allclose(out[:3, 1], [0.62, 0.92, 1.29], atol=0.01)
+    assert np.abs(out[:, [0, 2]]).max() < 1.1
+    back = euler_xyz_to_quat(torch.from_numpy(out)).numpy()
+    assert (2 * np.arccos(np.clip(np.abs((back * q).sum(-1)), 0, 1))).max() < 0.01 + 1e-9
 
 
 def test_a_hinge_passing_180_degrees_takes_the_other_branch_inside_the_limits():

@@ -32,9 +32,9 @@ from nap_newton.motion.seats import SEAT_FIELDS, Seat, detect_seat
 
 SEAT_SPOT_X = 200.0  # where the first seated take's seat goes (m); the next ones follow every SEAT_SPACING
 SEAT_SPACING = 25.0
-# 4: near gimbal lock the hinge triple nearest the last frame's within 0.05 rad (3: exact only, knees could sit
-# on the far branch with X and Z near +-pi); 3: hinge angles inside the hinges' +-pi (2: unwrapped, could leave
-# them); 2: body linear velocities of the centres of mass (1: of the body origins)
+# 4: hinge branches pulled toward the zero pose, near gimbal lock a triple within 0.01 rad (3: travel alone,
+# knees could sit on the far branch with X and Z near +-pi); 3: hinge angles inside the hinges' +-pi (2:
+# unwrapped, could leave them); 2: body linear velocities of the centres of mass (1: of the body origins)
 FORMAT_VERSION = 4
 FRAME_KEYS = ("root_pos", "root_rot", "dof_pos", "dof_vel", "body_pos", "body_rot", "body_lin_vel", "body_ang_vel")
 CLIP_KEYS = (

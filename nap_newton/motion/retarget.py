@@ -165,7 +165,7 @@ def _other_branch(one: np.ndarray) -> np.ndarray:
     return _wrap(other)
 
 
-def euler_xyz_sequence(q: np.ndarray, lock: float = 0.2, tol: float = 0.05) -> np.ndarray:
+def euler_xyz_sequence(q: np.ndarray, lock: float = 0.2, tol: float = 0.01, rest: float = 0.05) -> np.ndarray:
     """Hinge angles (T, ..., 3) in [-pi, pi] for a time series of rotations (T, ..., 4), as continuous as the
     X-Y-Z chain allows.
 
@@ -174,11 +174,14 @@ def euler_xyz_sequence(q: np.ndarray, lock: float = 0.2, tol: float = 0.05) -> n
     total hinge travel is chosen over the whole clip (a Viterbi pass: a greedy per-frame choice can walk into a
     branch that must later cross +-pi). Near gimbal lock (|cos Y| < ``lock``: a knee or hip flexed about 90
     degrees) X and Z are ill-conditioned: a turn of the joint by a hundredth of a radian swings them by a radian,
-    and a knee that flexes through 90 degrees can come out on the branch with X and Z near +-pi (before this, 11%
-    of the CMU library's knee frames did). So a third candidate moves X from the previous frame's value toward the
-    exact one only as far as it must for the triple (Y, Z solved for that X) to reproduce the rotation within
-    ``tol`` radians. Every returned triple reproduces its rotation: within ``tol`` near lock, exactly elsewhere;
-    the jumps that remain (a hinge that must pass +-pi) are what the quality report counts."""
+    and both continuations after the lock cost about the same travel, so on travel alone a knee flexing through
+    90 degrees often came out on the far branch (X and Z near +-pi) and stayed there (17.7% of the CMU library's
+    frames had a knee so). Two terms fix that: every frame's triple also costs ``rest`` per radian of total
+    |angle| (a slight pull toward the zero pose, so a path does not stay on the far branch), and a third candidate
+    near lock moves X from the previous frame's value toward the exact one only as far as it must for the triple
+    (Y, Z solved for that X) to reproduce the rotation within ``tol`` radians (1 cm at most at the feet), which
+    smooths the swing through the lock. Every returned triple reproduces its rotation: within ``tol`` near lock,
+    exactly elsewhere; the jumps that remain (a hinge that must pass +-pi) are what the quality report counts."""
     q = np.asarray(q, dtype=np.float64)
     m = quat_to_matrix(torch.from_numpy(q)).numpy()
     one = quat_to_euler_xyz(q)
@@ -189,8 +192,9 @@ def euler_xyz_sequence(q: np.ndarray, lock: float = 0.2, tol: float = 0.05) -> n
     cands[:, 0], cands[:, 1], cands[:, 2] = one, other, one
     usable = np.ones((t_len, 3, *q.shape[1:-1]), bool)
     usable[:, 2] = False
-    # a tiny preference for the smaller-|angle| triple decides ties (a clip that never moves)
-    cost = 1e-9 * np.abs(cands[0]).sum(-1)
+    # the pull toward the zero pose from the first frame on (and a tiny one of its own that decides ties when
+    # ``rest`` is 0 and the clip never moves)
+    cost = (rest + 1e-9) * np.abs(cands[0]).sum(-1)
     cost[2] = np.inf
     back = np.zeros((t_len, 3, *q.shape[1:-1]), np.int64)
     for t in range(1, t_len):
@@ -204,7 +208,7 @@ def euler_xyz_sequence(q: np.ndarray, lock: float = 0.2, tol: float = 0.05) -> n
             cands[t, 2] = held
             usable[t, 2] = near
         step = np.abs(cands[t][None] - cands[t - 1][:, None]).sum(-1)  # (from, to, ...)
-        total = cost[:, None] + step
+        total = cost[:, None] + step + rest * np.abs(cands[t]).sum(-1)[None]
         back[t] = total.argmin(0)
         cost = np.where(usable[t], total.min(0), np.inf)
     state = cost.argmin(0)
@@ -217,27 +221,21 @@ def euler_xyz_sequence(q: np.ndarray, lock: float = 0.2, tol: float = 0.05) -> n
 
 def _held_x(prev: np.ndarray, exact: np.ndarray, r: np.ndarray, tol: float, steps: int = 16) -> np.ndarray:
     """Triples (n, 3) for rotations ``r`` (n, 3, 3): X moved from ``prev``'s toward ``exact``'s (an exact triple
-    of ``r``) in ``steps`` even steps, stopping at the first within ``tol`` radians of ``r``; Y and Z solved from
+    of ``r``) in ``steps`` even steps, the first within ``tol`` radians of ``r``; Y and Z solved from
     R' = Rx(a)^T R ~ Ry(b) Rz(c) (b from R'02, R'22; c from R'10, R'11). At X = exact's the triple is exact."""
-    out = exact.copy()
-    todo = np.ones(len(prev), bool)
-    da = _wrap(exact[:, 0] - prev[:, 0])
-    for s in np.linspace(0.0, 1.0, steps + 1)[:-1]:
-        a = _wrap(prev[todo, 0] + s * da[todo])
-        rt = r[todo]
-        ca, sa = np.cos(a)[:, None], np.sin(a)[:, None]
-        r1 = ca * rt[:, 1, :] + sa * rt[:, 2, :]
-        r2 = -sa * rt[:, 1, :] + ca * rt[:, 2, :]
-        trip = np.stack((a, np.arctan2(rt[:, 0, 2], r2[:, 2]), np.arctan2(r1[:, 0], r1[:, 1])), -1)
-        back = quat_to_matrix(euler_xyz_to_quat(torch.from_numpy(trip))).numpy()
-        cos = np.clip((np.einsum("nij,nij->n", back, rt) - 1) / 2, -1.0, 1.0)
-        ok = np.arccos(cos) <= tol
-        idx = np.nonzero(todo)[0]
-        out[idx[ok]] = trip[ok]
-        todo[idx[ok]] = False
-        if not todo.any():
-            break
-    return out
+    s = np.linspace(0.0, 1.0, steps + 1)  # (S,), the last one exact
+    a = _wrap(prev[:, None, 0] + s * _wrap(exact[:, 0] - prev[:, 0])[:, None])  # (n, S)
+    ca, sa = np.cos(a)[..., None], np.sin(a)[..., None]
+    r1 = ca * r[:, None, 1, :] + sa * r[:, None, 2, :]
+    r2 = -sa * r[:, None, 1, :] + ca * r[:, None, 2, :]
+    trip = np.stack((a, np.arctan2(np.broadcast_to(r[:, None, 0, 2], a.shape), r2[..., 2]),
+                     np.arctan2(r1[..., 0], r1[..., 1])), -1)  # fmt: skip
+    trip[:, -1] = exact
+    back = quat_to_matrix(euler_xyz_to_quat(torch.from_numpy(trip))).numpy()
+    cos = np.clip((np.einsum("nsij,nij->ns", back, r) - 1) / 2, -1.0, 1.0)
+    ok = np.arccos(cos) <= tol
+    ok[:, -1] = True
+    return trip[np.arange(len(trip)), ok.argmax(1)]
 
 
 # ----- humanoid keypoints in the zero pose -----
