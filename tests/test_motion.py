@@ -216,11 +216,18 @@ def test_bvh_errors_name_file_and_line(tmp_path, patch, needle):
     assert needle in str(e.value) and "b.bvh" in str(e.value)
 
 
+def _turn(angles: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Angle (rad) between the rotations of X-Y-Z hinge triples ``angles`` (..., 3) and quaternions ``q`` (..., 4)."""
+    from nap_newton.geometry.rotations import euler_xyz_to_quat
+
+    back = euler_xyz_to_quat(torch.from_numpy(np.asarray(angles, dtype=np.float64))).numpy()
+    return 2 * np.arccos(np.clip(np.abs((back * q).sum(-1)), 0.0, 1.0))
+
+
 def test_retarget_round_trip_reproduces_joint_positions():
     """Retargeting the humanoid's own keypoints reproduces every joint position, whatever the pose, in the frames
     where no joint is near gimbal lock (|cos Y| >= 0.2; there the hinge angles may trade 0.01 rad of a joint's
     rotation for continuity, test_a_knee_wobbling_through_90_degrees_stays_a_hinge: they are checked to that)."""
-    from nap_newton.geometry.rotations import euler_xyz_to_quat
     from nap_newton.motion.retarget import quat_to_euler_xyz
 
     g = torch.Generator().manual_seed(0)
@@ -237,9 +244,7 @@ def test_retarget_round_trip_reproduces_joint_positions():
     free = (np.abs(np.cos(quat_to_euler_xyz(clip.local_rot)[..., 1])) >= 0.2).all(-1)
     assert free.sum() >= 4  # this seed: one joint of one frame near lock
     assert np.abs(kp2 - kp)[free].max() < 1e-6
-    back = euler_xyz_to_quat(torch.from_numpy(clip.dof_pos().reshape(6, 23, 3))).numpy()
-    turn = 2 * np.arccos(np.clip(np.abs((back * clip.local_rot).sum(-1)), 0.0, 1.0))
-    assert turn.max() < 0.01 + 1e-9
+    assert _turn(clip.dof_pos().reshape(6, 23, 3), clip.local_rot).max() < 0.01 + 1e-9
 
 
 def test_bone_map_errors():
@@ -481,8 +486,7 @@ def test_a_hinge_crossing_the_singularity_comes_out_continuous(path):
     q = euler_xyz_to_quat(torch.from_numpy(truth)).numpy()[:, None]
     out = euler_xyz_sequence(q)[:, 0]
     assert np.abs(np.diff(out, axis=0)).max() < 0.1
-    back = euler_xyz_to_quat(torch.from_numpy(out)).numpy()
-    turn = 2 * np.arccos(np.clip(np.abs((back * q[:, 0]).sum(-1)), 0.0, 1.0))  # the same rotations (up to sign)
+    turn = _turn(out, q[:, 0])  # the same rotations (up to sign)
     near = np.abs(np.cos(truth[:, 1])) < 0.2
     assert turn[~near].max() < 1e-6 and np.max(turn[near], initial=0.0) < 0.01 + 1e-9  # exact; near lock, to 0.01
 
@@ -502,8 +506,7 @@ def test_a_knee_wobbling_through_90_degrees_stays_a_hinge():
     out = euler_xyz_sequence(q)[:, 0]
     assert np.abs(out[:, [0, 2]]).max() < 0.06
     assert np.abs(out[:, 1] - y).max() < 0.01
-    back = euler_xyz_to_quat(torch.from_numpy(out)).numpy()
-    assert (2 * np.arccos(np.clip(np.abs((back * q[:, 0]).sum(-1)), 0, 1))).max() < 0.01 + 1e-9
+    assert _turn(out, q[:, 0]).max() < 0.01 + 1e-9
 
 
 def test_a_knee_extending_through_90_degrees_reads_as_flexion_not_as_the_far_branch():
@@ -512,7 +515,6 @@ def test_a_knee_extending_through_90_degrees_reads_as_flexion_not_as_the_far_bra
     branch, X and Z near +-pi and Y = pi - flexion ((2.99, 2.52, -3.07) at frame 0: the same rotation as
     (-0.15, 0.62, 0.07)); with the pull toward the zero pose the first three frames read as the flexion they are
     (Y 0.62, 0.92, 1.29, below 90 degrees) and no frame has X or Z beyond 1.1 rad."""
-    from nap_newton.geometry.rotations import euler_xyz_to_quat
     from nap_newton.motion.retarget import euler_xyz_sequence
 
     q = np.array([
@@ -527,8 +529,7 @@ def test_a_knee_extending_through_90_degrees_reads_as_flexion_not_as_the_far_bra
     out = euler_xyz_sequence(q[:, None])[:, 0]
     np.testing.assert_allclose(out[:3, 1], [0.62, 0.92, 1.29], atol=0.01)
     assert np.abs(out[:, [0, 2]]).max() < 1.1
-    back = euler_xyz_to_quat(torch.from_numpy(out)).numpy()
-    assert (2 * np.arccos(np.clip(np.abs((back * q).sum(-1)), 0, 1))).max() < 0.01 + 1e-9
+    assert _turn(out, q).max() < 0.01 + 1e-9
 
 
 def test_a_hinge_passing_180_degrees_takes_the_other_branch_inside_the_limits():

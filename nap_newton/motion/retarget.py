@@ -203,9 +203,7 @@ def euler_xyz_sequence(q: np.ndarray, lock: float = 0.2, tol: float = 0.01, rest
             best = np.take_along_axis(cands[t - 1], cost.argmin(0)[None, ..., None], 0)[0][near]
             closer = np.abs(_wrap(one[t][near] - best)).sum(-1) <= np.abs(_wrap(other[t][near] - best)).sum(-1)
             exact = np.where(closer[..., None], one[t][near], other[t][near])
-            held = cands[t, 2].copy()
-            held[near] = _held_x(best, exact, m[t][near], tol)
-            cands[t, 2] = held
+            cands[t, 2][near] = _held_x(best, exact, m[t][near], tol)
             usable[t, 2] = near
         step = np.abs(cands[t][None] - cands[t - 1][:, None]).sum(-1)  # (from, to, ...)
         total = cost[:, None] + step + rest * np.abs(cands[t]).sum(-1)[None]
