@@ -151,6 +151,61 @@ def test_resampling_at_a_non_integer_ratio():
     assert angle == pytest.approx(7 / 30.0, abs=1e-9)
 
 
+def _about(axis: int, angle: float) -> np.ndarray:
+    q = np.zeros(4)
+    q[axis], q[3] = math.sin(angle / 2), math.cos(angle / 2)
+    return q
+
+
+def _joint_clip(rot: np.ndarray, joint: int, fps: float):  # -> HumanoidClip
+    """Every joint at rest but ``joint``, which follows ``rot`` (T, 4)."""
+    from nap_newton.motion.retarget import HumanoidClip
+
+    local = np.tile([0.0, 0.0, 0.0, 1.0], (len(rot), 23, 1))
+    local[:, joint] = rot
+    return HumanoidClip(np.zeros((len(rot), 3)), np.tile([0.0, 0.0, 0.0, 1.0], (len(rot), 1)), local, fps, "synthetic")
+
+
+def test_a_rotation_spike_is_bridged_from_its_ends():
+    """The left wrist (joint 16) turns about X at 0.1 rad a frame; frames 5 and 6 are flipped by pi about Z (what
+    the CMU takes show for a toe or a hand). Bridged from frame 4 (0.4 rad) to frame 7 (0.7 rad), they read 0.5
+    and 0.6 rad about X, the rotations they would have had; every other frame and joint stays bit for bit."""
+    from nap_newton.geometry.rotations import quat_mul
+    from nap_newton.motion.retarget import despike
+
+    rot = np.stack([_about(0, 0.1 * t) for t in range(12)])
+    flip = torch.from_numpy(_about(2, math.pi))
+    rot[5:7] = quat_mul(flip.expand(2, 4), torch.from_numpy(rot[5:7])).numpy()
+    clip = _joint_clip(rot, 16, 120.0)
+    out = despike(clip)
+    for t, angle in ((5, 0.5), (6, 0.6)):
+        q = out.local_rot[t, 16] * np.sign(out.local_rot[t, 16, 3])
+        np.testing.assert_allclose(q, _about(0, angle), atol=1e-12)
+    keep = np.ones(12, bool)
+    keep[5:7] = False
+    np.testing.assert_array_equal(out.local_rot[keep], clip.local_rot[keep])
+    np.testing.assert_array_equal(np.delete(out.local_rot, 16, axis=1), np.delete(clip.local_rot, 16, axis=1))
+
+
+def test_jumps_that_do_not_come_back_soon_are_left_alone():
+    """Left as they are: a flip that stays (nothing to bridge to), one that lands elsewhere (0.2 rad about X, pi
+    about Z, then pi/2 about Y: 1.59 rad from where it left, more than half of 1.5), a flip that lasts 16 frames at
+    30 fps (past 0.5 s = 15 frames), and a swing of 1.4 rad a frame out and back (below 1.5 rad a frame). A flip
+    of 15 frames is bridged."""
+    from nap_newton.motion.retarget import despike
+
+    stays = np.stack([_about(0, 0.2)] * 6 + [_about(2, math.pi)] * 6)
+    elsewhere = np.stack([_about(0, 0.2)] * 3 + [_about(2, math.pi)] * 3 + [_about(1, math.pi / 2)] * 3)
+    long = np.stack([_about(0, 0.2)] * 3 + [_about(2, math.pi)] * 16 + [_about(0, 0.2)] * 3)
+    swing = np.stack([_about(0, a) for a in (0.0, 0.0, 1.4, 0.0, 0.0)])
+    for rot in (stays, elsewhere, long, swing):
+        clip = _joint_clip(rot, 16, 30.0)
+        assert despike(clip) is clip
+    flipped_for_15 = np.stack([_about(0, 0.2)] * 3 + [_about(2, math.pi)] * 15 + [_about(0, 0.2)] * 3)
+    bridged = despike(_joint_clip(flipped_for_15, 16, 30.0)).local_rot[:, 16]
+    np.testing.assert_allclose(np.abs(bridged), np.abs(np.stack([_about(0, 0.2)] * 21)), atol=1e-12)
+
+
 def test_height_map_offsets_are_the_cell_centres():
     """A 4 x 4 m window at 0.125 m: 32 x 32 cell centres from -1.9375 to 1.9375 m, forward index outermost."""
     from nap_newton.terrain.heightmap import window_offsets

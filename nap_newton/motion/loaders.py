@@ -10,7 +10,7 @@ import numpy as np
 from nap_newton.motion.amass import load_amass
 from nap_newton.motion.asf_amc import load_amc, load_asf
 from nap_newton.motion.bvh import load_bvh
-from nap_newton.motion.retarget import BoneMap, HumanoidClip, ground, plant, resample, retarget_skeleton
+from nap_newton.motion.retarget import BoneMap, HumanoidClip, despike, ground, plant, resample, retarget_skeleton
 from nap_newton.motion.skeleton import SkeletonMotion, check_speed, orient_up
 
 SUFFIXES = (".amc", ".bvh", ".npz")
@@ -58,8 +58,8 @@ def load_motion(
     description: str = "",
     plant_feet: bool = True,
 ) -> HumanoidClip:
-    """A motion file as a humanoid clip at ``fps``: retargeted, resampled, grounded and, with ``plant_feet``,
-    its stance feet planted (``retarget.plant``)."""
+    """A motion file as a humanoid clip at ``fps``: retargeted, resampled, its rotation spikes bridged
+    (``retarget.despike``), grounded and, with ``plant_feet``, its stance feet planted (``retarget.plant``)."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".npz":
@@ -86,7 +86,8 @@ def load_motion(
         clip = retarget_skeleton(motion, bm)
     else:
         raise ValueError(f"{path}: unknown motion format '{suffix}' (known: {', '.join(SUFFIXES)})")
-    return plant(ground(resample(clip, fps))) if plant_feet else ground(resample(clip, fps))
+    clip = ground(despike(resample(clip, fps)))
+    return plant(clip) if plant_feet else clip
 
 
 def cmu_descriptions(index_csv: str | Path) -> dict[str, str]:

@@ -433,6 +433,39 @@ def from_smpl(poses: np.ndarray, trans: np.ndarray, fps: float, source: str, des
     return HumanoidClip(np.asarray(trans, dtype=np.float64), root, dfs[:, 1:], fps, source, description)
 
 
+def _geodesic(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle (rad) between unit quaternions, either sign."""
+    return 2 * np.arccos(np.clip(np.abs((a * b).sum(-1)), 0.0, 1.0))
+
+
+def despike(clip: HumanoidClip, max_step_rad: float = 1.5, max_s: float = 0.5) -> HumanoidClip:
+    """Bridge short rotation spikes of single joints: a joint that turns by more than ``max_step_rad`` in one
+    frame and, within ``max_s``, turns back to within half that of where it left is a glitch (a marker swap, a
+    bone frame built across its singularity: the CMU takes flip a toe, hand or wrist by ~pi for a few frames),
+    not motion: 1.5 rad a frame is 45 rad/s at the library's 30 fps. The frames between are slerped from the
+    last frame before the spike to the first after it. A jump that does not come back is left as it is (there is
+    nothing to bridge to). Run at the library's frame rate: at a source's 120 fps a flip spread over a few frames
+    steps less than the threshold in each."""
+    q = clip.local_rot / np.linalg.norm(clip.local_rot, axis=-1, keepdims=True)
+    step = _geodesic(q[1:], q[:-1])  # (T - 1, J): from frame t to t + 1
+    longest = max(1, round(max_s * clip.fps))
+    out = None
+    for j in np.nonzero((step > max_step_rad).any(0))[0]:
+        jumps = list(np.nonzero(step[:, j] > max_step_rad)[0])
+        while jumps:
+            a = jumps.pop(0)  # the spike leaves frame a ...
+            back = [b for b in jumps if b - a <= longest and _geodesic(q[a, j], q[b + 1, j]) < max_step_rad / 2]
+            if not back:
+                continue
+            b = back[0]  # ... and is back at frame b + 1
+            jumps = [x for x in jumps if x > b]
+            out = clip.local_rot.copy() if out is None else out
+            w = torch.arange(1, b - a + 1, dtype=torch.float64)[:, None] / (b + 1 - a)
+            ends = torch.from_numpy(q[[a, b + 1], j])
+            out[a + 1 : b + 1, j] = quat_slerp(ends[:1], ends[1:], w).numpy()
+    return clip if out is None else replace(clip, local_rot=out)
+
+
 def resample(clip: HumanoidClip, fps: float = 30.0) -> HumanoidClip:
     """Resample to ``fps``: linear for the root position, slerp for every rotation."""
     if clip.num_frames < 2:
