@@ -187,23 +187,47 @@ def test_a_rotation_spike_is_bridged_from_its_ends():
     np.testing.assert_array_equal(np.delete(out.local_rot, 16, axis=1), np.delete(clip.local_rot, 16, axis=1))
 
 
-def test_jumps_that_do_not_come_back_soon_are_left_alone():
-    """Left as they are: a flip that stays (nothing to bridge to), one that lands elsewhere (0.2 rad about X, pi
-    about Z, then pi/2 about Y: 1.59 rad from where it left, more than half of 1.5), a flip that lasts 16 frames at
-    30 fps (past 0.5 s = 15 frames), and a swing of 1.4 rad a frame out and back (below 1.5 rad a frame). A flip
-    of 15 frames is bridged."""
+def test_a_jump_coming_back_gradually_or_at_a_clip_end_is_repaired():
+    """At 30 fps (0.5 s = 15 frames). Identity for 20 frames, then pi about Z (a jump of pi), 2.1, 1.1 and from
+    frame 23 on 0.1 rad about Z: frame 23 is the first back within 0.75 rad of frame 19, so frames 20-22 are
+    slerped from identity to 0.1 rad: 0.025, 0.05, 0.075 rad about Z. A flip in a clip's last 3 frames takes the
+    rotation before it (0.2 rad about X); one in its first 2 frames takes the rotation after it."""
     from nap_newton.motion.retarget import despike
 
-    stays = np.stack([_about(0, 0.2)] * 6 + [_about(2, math.pi)] * 6)
-    elsewhere = np.stack([_about(0, 0.2)] * 3 + [_about(2, math.pi)] * 3 + [_about(1, math.pi / 2)] * 3)
-    long = np.stack([_about(0, 0.2)] * 3 + [_about(2, math.pi)] * 16 + [_about(0, 0.2)] * 3)
+    def angles_about(axis: int, rot: np.ndarray) -> np.ndarray:
+        rot = rot * np.sign(rot[:, 3:])
+        return 2 * np.arctan2(rot[:, axis], rot[:, 3])
+
+    gradual = np.stack([_about(2, 0.0)] * 20 + [_about(2, a) for a in (math.pi, 2.1, 1.1)] + [_about(2, 0.1)] * 5)
+    out = despike(_joint_clip(gradual, 16, 30.0)).local_rot[:, 16]
+    np.testing.assert_allclose(angles_about(2, out[20:23]), [0.025, 0.05, 0.075], atol=1e-12)
+    np.testing.assert_array_equal(out[:20], gradual[:20])
+    np.testing.assert_array_equal(out[23:], gradual[23:])
+    good, flip = _about(0, 0.2), _about(2, math.pi)
+    for rot in (np.stack([good] * 20 + [flip] * 3), np.stack([flip] * 2 + [good] * 20)):
+        out = despike(_joint_clip(rot, 16, 30.0)).local_rot[:, 16]
+        np.testing.assert_allclose(np.abs(out), np.abs(np.stack([good] * len(rot))), atol=1e-12)
+
+
+def test_jumps_that_do_not_come_back_soon_are_left_alone():
+    """Left as they are (20 frames before and after, so neither clip end is near): a flip that stays (nothing
+    says which side is right), one that lands elsewhere (0.2 rad about X, pi about Z, then pi/2 about Y: 1.59
+    rad from where it left, more than half of 1.5), a flip that lasts 16 frames at 30 fps (past 0.5 s = 15
+    frames), and a swing of 1.4 rad a frame out and back (below 1.5 rad a frame). A flip of 15 frames is
+    bridged."""
+    from nap_newton.motion.retarget import despike
+
+    good, flip = _about(0, 0.2), _about(2, math.pi)
+    stays = np.stack([good] * 20 + [flip] * 20)
+    elsewhere = np.stack([good] * 20 + [flip] * 3 + [_about(1, math.pi / 2)] * 20)
+    long = np.stack([good] * 20 + [flip] * 16 + [good] * 20)
     swing = np.stack([_about(0, a) for a in (0.0, 0.0, 1.4, 0.0, 0.0)])
     for rot in (stays, elsewhere, long, swing):
         clip = _joint_clip(rot, 16, 30.0)
         assert despike(clip) is clip
-    flipped_for_15 = np.stack([_about(0, 0.2)] * 3 + [_about(2, math.pi)] * 15 + [_about(0, 0.2)] * 3)
+    flipped_for_15 = np.stack([good] * 20 + [flip] * 15 + [good] * 20)
     bridged = despike(_joint_clip(flipped_for_15, 16, 30.0)).local_rot[:, 16]
-    np.testing.assert_allclose(np.abs(bridged), np.abs(np.stack([_about(0, 0.2)] * 21)), atol=1e-12)
+    np.testing.assert_allclose(np.abs(bridged), np.abs(np.stack([good] * 55)), atol=1e-12)
 
 
 def test_height_map_offsets_are_the_cell_centres():

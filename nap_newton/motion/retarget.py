@@ -439,31 +439,38 @@ def _geodesic(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def despike(clip: HumanoidClip, max_step_rad: float = 1.5, max_s: float = 0.5) -> HumanoidClip:
-    """Bridge short rotation spikes of single joints: a joint that turns by more than ``max_step_rad`` in one
-    frame and, within ``max_s``, turns back to within half that of where it left is a glitch (a marker swap, a
-    bone frame built across its singularity: the CMU takes flip a toe, hand or wrist by ~pi for a few frames),
-    not motion: 1.5 rad a frame is 45 rad/s at the library's 30 fps. The frames between are slerped from the
-    last frame before the spike to the first after it. A jump that does not come back is left as it is (there is
-    nothing to bridge to). Run at the library's frame rate: at a source's 120 fps a flip spread over a few frames
-    steps less than the threshold in each."""
+    """Repair single joints' rotation glitches. No joint turns more than ``max_step_rad`` in one frame (1.5 rad
+    at the library's 30 fps is 45 rad/s): such a jump is a marker swap or a bone frame built across its
+    singularity (the CMU takes flip a toe, a hand or a wrist by ~pi for a few frames). Where the joint comes
+    back within ``max_s`` to within half that of where it jumped from, the frames between are slerped from the
+    frame before the jump to the first frame back. A jump that does not come back is a glitch the clip starts
+    or ends in when it lies within ``max_s`` of the clip's end (the frames after it take the rotation before
+    it) or of its start (the frames before it take the rotation after it); elsewhere it is left as it is
+    (nothing says which side is right). Run at the library's frame rate: at a source's 120 fps a flip spread
+    over a few frames steps less than the threshold in each."""
     q = clip.local_rot / np.linalg.norm(clip.local_rot, axis=-1, keepdims=True)
+    n = len(q)
     step = _geodesic(q[1:], q[:-1])  # (T - 1, J): from frame t to t + 1
     longest = max(1, round(max_s * clip.fps))
-    out = None
+    out = clip.local_rot.copy()
     for j in np.nonzero((step > max_step_rad).any(0))[0]:
-        jumps = list(np.nonzero(step[:, j] > max_step_rad)[0])
-        while jumps:
-            a = jumps.pop(0)  # the spike leaves frame a ...
-            back = [b for b in jumps if b - a <= longest and _geodesic(q[a, j], q[b + 1, j]) < max_step_rad / 2]
-            if not back:
+        settled = 0  # frames before this are repaired
+        for a in np.nonzero(step[:, j] > max_step_rad)[0]:  # the joint jumps from frame a to a + 1
+            if a < settled:
                 continue
-            b = back[0]  # ... and is back at frame b + 1
-            jumps = [x for x in jumps if x > b]
-            out = clip.local_rot.copy() if out is None else out
-            w = torch.arange(1, b - a + 1, dtype=torch.float64)[:, None] / (b + 1 - a)
-            ends = torch.from_numpy(q[[a, b + 1], j])
-            out[a + 1 : b + 1, j] = quat_slerp(ends[:1], ends[1:], w).numpy()
-    return clip if out is None else replace(clip, local_rot=out)
+            near = _geodesic(q[a, j], q[a + 2 : min(n, a + 2 + longest), j]) < max_step_rad / 2
+            if near.any():
+                c = a + 2 + int(np.argmax(near))  # the first frame back
+                w = torch.arange(1, c - a, dtype=torch.float64)[:, None] / (c - a)
+                ends = torch.from_numpy(q[[a, c], j])
+                out[a + 1 : c, j] = quat_slerp(ends[:1], ends[1:], w).numpy()
+                settled = c
+            elif n - 1 - a <= longest:
+                out[a + 1 :, j] = q[a, j]
+                settled = n
+            elif a + 1 <= longest:
+                out[: a + 1, j] = q[a + 1, j]
+    return clip if np.array_equal(out, clip.local_rot) else replace(clip, local_rot=out)
 
 
 def resample(clip: HumanoidClip, fps: float = 30.0) -> HumanoidClip:
