@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Pack what the offline GPU machine lacks into as few parts as fit one device call each (64 MiB with the tree):
 # the Python packages that the workplace's wheel fetcher (WHEELS_SCRIPT) downloaded, unzipped, without what no run here
-# imports (warp's tests and examples, newton's tests and examples, mujoco's experimental studio: 490 -> ~400 MB),
+# imports (warp's tests and examples, newton's tests and examples, mujoco's experimental studio, headers, viewer and
+# filament renderer: 490 -> ~400 MB),
 # and, when MOTIONS names a folder, the raw motion files (the device builds the library from them on 16 cores:
 # a 94 MB library travels as 45 MB of motion files), and .dev/wcache.tgz when precompile_kernels.py made one
 # (the first command's ~140 s of CUDA compilation, done on this CPU). One xz stream, split into .dev/b1 .. .dev/bN, each part as
@@ -19,6 +20,9 @@ cat .dev/wp1/part_00 .dev/wp2/part_01 .dev/wp3/part_02 > "$whl"
 mkdir -p "$tmp/pack/site"
 for w in "$whl" .dev/whl/*.whl; do unzip -q -o "$w" -d "$tmp/pack/site"; done
 rm -rf "$tmp"/pack/site/warp/{examples,tests} "$tmp"/pack/site/newton/{examples,tests} "$tmp/pack/site/mujoco/experimental"
+# and mujoco's C headers, its interactive viewer and its filament renderer (imported only by mujoco.viewer and
+# mujoco.mjrf; the headless renderer is _render): ~2 MB of the stream, what kept it from fitting 3 calls
+rm -rf "$tmp/pack/site/mujoco/include" "$tmp"/pack/site/mujoco/_simulate*.so "$tmp"/pack/site/mujoco/_render_filament*.so
 find "$tmp/pack/site" -name __pycache__ -prune -exec rm -rf {} +
 if [ -n "${MOTIONS:-}" ]; then
   mkdir -p "$tmp/pack/motions" && cp -r "$MOTIONS" "$tmp/pack/motions/"
