@@ -586,15 +586,16 @@ def test_a_flipped_toe_in_a_cmu_take_is_bridged_when_loading():
     """39_05.amc (walk): retargeted and resampled, the right toe (joint 7) turns by 3.11 rad from frame 39 to 40
     and back to 41 (a flip by ~pi, found by inspection, 2026-12-20). Loaded, its largest step anywhere in the
     clip is under 1.5 rad, and frame 40 is within 0.2 rad of frame 39 (a toe turns a few degrees in a frame)."""
-    from nap_newton.motion.retarget import _geodesic, despike
+    from nap_newton.geometry.rotations import quat_angle, quat_normalize
+    from nap_newton.motion.retarget import despike
 
     skel = load_asf(CMU / "asfamc" / "39" / "39.asf")
     bm = BoneMap.load("cmu_asf")
     raw = resample(retarget_skeleton(load_amc(CMU / "asfamc" / "39" / "39_05.amc", skel, bm.up, bm.forward), bm))
-    q = raw.local_rot[:, 7] / np.linalg.norm(raw.local_rot[:, 7], axis=-1, keepdims=True)
-    assert _geodesic(q[39], q[40]) > 3.0 and _geodesic(q[40], q[41]) > 3.0
+    q = quat_normalize(torch.from_numpy(raw.local_rot[:, 7]))
+    assert quat_angle(q[39], q[40]) > 3.0 and quat_angle(q[40], q[41]) > 3.0
     assert despike(raw) is not raw
     clip = load_motion(CMU / "asfamc" / "39" / "39_05.amc")
-    q = clip.local_rot[:, 7] / np.linalg.norm(clip.local_rot[:, 7], axis=-1, keepdims=True)
-    assert _geodesic(q[1:], q[:-1]).max() < 1.5
-    assert _geodesic(q[39], q[40]) < 0.2
+    q = quat_normalize(torch.from_numpy(clip.local_rot[:, 7]))
+    assert quat_angle(q[1:], q[:-1]).max() < 1.5
+    assert quat_angle(q[39], q[40]) < 0.2

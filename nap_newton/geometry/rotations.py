@@ -127,6 +127,11 @@ def quat_to_axis_angle(q: torch.Tensor) -> torch.Tensor:
     return q[..., :3] * scale
 
 
+def quat_angle(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Angle (rad) of the rotation from unit quaternion ``a`` to ``b``, whichever signs they carry."""
+    return 2 * torch.acos((a * b).sum(-1).abs().clamp(max=1.0))
+
+
 def quat_slerp(q0: torch.Tensor, q1: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
     """Shortest-path spherical interpolation; ``t`` broadcasts as (..., 1)."""
     dot = (q0 * q1).sum(-1, keepdim=True)

@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 
-from nap_newton.geometry.rotations import euler_xyz_to_quat, quat_rotate
+from nap_newton.geometry.rotations import euler_xyz_to_quat, quat_angle, quat_rotate
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import lowest_points
 from nap_newton.motion.library import MotionLibrary
@@ -90,7 +90,7 @@ def hinge_jumps(dof_pos: torch.Tensor, hinge_rad: float = 1.0, rotation_rad: flo
         return 0, 0
     d = dof_pos.double().reshape(t, spec.NUM_JOINTS, 3)
     q = euler_xyz_to_quat(d)
-    geo = 2 * torch.acos((q[1:] * q[:-1]).sum(-1).abs().clamp(max=1.0))
+    geo = quat_angle(q[1:], q[:-1])
     step = (d[1:] - d[:-1]).abs().amax(-1)
     big = step > hinge_rad
     return int((big & (geo < rotation_rad)).sum()), int((big & (geo >= rotation_rad)).sum())

@@ -22,6 +22,7 @@ import yaml
 
 from nap_newton.geometry.rotations import (
     euler_xyz_to_quat,
+    quat_angle,
     quat_conj,
     quat_mul,
     quat_normalize,
@@ -433,11 +434,6 @@ def from_smpl(poses: np.ndarray, trans: np.ndarray, fps: float, source: str, des
     return HumanoidClip(np.asarray(trans, dtype=np.float64), root, dfs[:, 1:], fps, source, description)
 
 
-def _geodesic(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle (rad) between unit quaternions, either sign."""
-    return 2 * np.arccos(np.clip(np.abs((a * b).sum(-1)), 0.0, 1.0))
-
-
 def despike(clip: HumanoidClip, max_step_rad: float = 1.5, max_s: float = 0.5) -> HumanoidClip:
     """Repair single joints' rotation glitches. No joint turns more than ``max_step_rad`` in one frame (1.5 rad
     at the library's 30 fps is 45 rad/s): such a jump is a marker swap or a bone frame built across its
@@ -448,9 +444,9 @@ def despike(clip: HumanoidClip, max_step_rad: float = 1.5, max_s: float = 0.5) -
     it) or of its start (the frames before it take the rotation after it); elsewhere it is left as it is
     (nothing says which side is right). Run at the library's frame rate: at a source's 120 fps a flip spread
     over a few frames steps less than the threshold in each."""
-    q = clip.local_rot / np.linalg.norm(clip.local_rot, axis=-1, keepdims=True)
+    q = quat_normalize(torch.from_numpy(clip.local_rot))
     n = len(q)
-    step = _geodesic(q[1:], q[:-1])  # (T - 1, J): from frame t to t + 1
+    step = quat_angle(q[1:], q[:-1]).numpy()  # (T - 1, J): from frame t to t + 1
     longest = max(1, round(max_s * clip.fps))
     out = clip.local_rot.copy()
     for j in np.nonzero((step > max_step_rad).any(0))[0]:
@@ -458,18 +454,17 @@ def despike(clip: HumanoidClip, max_step_rad: float = 1.5, max_s: float = 0.5) -
         for a in np.nonzero(step[:, j] > max_step_rad)[0]:  # the joint jumps from frame a to a + 1
             if a < settled:
                 continue
-            near = _geodesic(q[a, j], q[a + 2 : min(n, a + 2 + longest), j]) < max_step_rad / 2
+            near = (quat_angle(q[a, j], q[a + 2 : min(n, a + 2 + longest), j]) < max_step_rad / 2).numpy()
             if near.any():
                 c = a + 2 + int(np.argmax(near))  # the first frame back
                 w = torch.arange(1, c - a, dtype=torch.float64)[:, None] / (c - a)
-                ends = torch.from_numpy(q[[a, c], j])
-                out[a + 1 : c, j] = quat_slerp(ends[:1], ends[1:], w).numpy()
+                out[a + 1 : c, j] = quat_slerp(q[a, j], q[c, j], w).numpy()
                 settled = c
             elif n - 1 - a <= longest:
-                out[a + 1 :, j] = q[a, j]
+                out[a + 1 :, j] = q[a, j].numpy()
                 settled = n
             elif a + 1 <= longest:
-                out[: a + 1, j] = q[a + 1, j]
+                out[: a + 1, j] = q[a + 1, j].numpy()
     return clip if np.array_equal(out, clip.local_rot) else replace(clip, local_rot=out)
 
 
