@@ -132,6 +132,8 @@ def evaluate_tracking(
     teacher: bool = False,
     subset: list[str] | None = None,
     fail_error_m: float | None = None,
+    repeats: int = 1,
+    action_noise: float = 1e-3,
 ) -> dict:
     """Every usable clip of ``library`` (default: the config's) from its start, one world each, under the
     ``checkpoint``'s policy (None: the reference-PD baseline; a distillation checkpoint: its student, z = the
@@ -139,11 +141,14 @@ def evaluate_tracking(
     ``subset`` of categories, default the config's training ``categories``, and the rest apart) and per-clip rows.
     The clips outside the training categories are played too: how far a tracker carries beyond them is part of
     the result. A clip fails past ``fail_error_m`` of mean body error (default PHC's 0.5 m); the success at the
-    config's training termination (``task.max_error``) is reported beside it."""
+    config's training termination (``task.max_error``) is reported beside it. With ``repeats`` > 1 the clips are
+    played that many times in all, every run after the first with its actions perturbed by ``action_noise``
+    (eval/track.py ``perturbed``, seeded by the run): ``repeats`` holds the spread; every other figure is the
+    first, unperturbed run's."""
     from nap_newton.envs.clips import one_world_per_clip
     from nap_newton.eval import EVAL_FAIL_ERROR_M
     from nap_newton.eval.policies import reference_pd_policy
-    from nap_newton.eval.track import evaluate_clips, summarise_by_category
+    from nap_newton.eval.track import evaluate_clips, perturbed, summarise_by_category, summarise_repeats
     from nap_newton.motion.library import MotionLibrary
     from nap_newton.motion.quality import usable_clips
 
@@ -159,5 +164,9 @@ def evaluate_tracking(
     loaded = load_policy(task, cfg, tcfg, device, checkpoint, scripted=reference_pd_policy, teacher=teacher)
     rows = evaluate_clips(loaded.env, loaded.policy, clips, record)
     summary = summarise_by_category(rows, subset, trained if trained < fail else None)
+    if repeats > 1:
+        runs = [rows] + [evaluate_clips(loaded.env, perturbed(loaded.policy, action_noise, seed=r), clips)
+                         for r in range(1, repeats)]  # fmt: skip
+        summary["repeats"] = summarise_repeats(runs, subset, action_noise)
     return {"library": library, "fail_error_m": fail, "training_error_m": trained, **summary, "left_out": left_out,
             "per_clip": rows}  # fmt: skip

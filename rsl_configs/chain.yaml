@@ -18,9 +18,12 @@ stages:
     config: track.yaml
     num_envs: 4096
     minutes: 8.0  # 2026-12-17 H200: 450 iterations (59 M frames) in 639 s reached success 0.616
-    reserve_minutes: 1.0  # per-clip evaluation of the 203 usable clips: ~20 s on a GPU
+    reserve_minutes: 1.5  # per-clip evaluation of the 203 usable clips, 3 runs: ~20 s each on a GPU
     overrides:
       runner: {save_interval: 25}  # ~35 s a chunk at 4096 worlds (H200): a stop wastes little
+    # the clips twice more under action noise 0.001: outcomes near the 0.5 m limit flip with float-level
+    # differences (docs/chain.md), the spread says by how much (~20 s a run on a GPU, ~8 min on 2 CPU cores)
+    eval: {repeats: 3}
     eval_out: docs/results/tracker_eval.json
     targets:
       - {key: library.subset.success_rate, min: 0.95}

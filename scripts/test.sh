@@ -14,5 +14,6 @@ fi
 python3 -m pip install -q torch==2.13.0
 python3 -m pip install -q -e ".[dev]"
 python3 -m ruff check .
+python3 -m ruff format --check .  # the house format (pyproject's [tool.ruff]); `ruff format .` applies it
 lint-imports  # the layering contract in pyproject.toml (docs/layout.md)
 python3 -m pytest -n 2 -q

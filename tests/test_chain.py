@@ -155,6 +155,46 @@ def test_a_subset_is_evaluated_and_judged_apart(tmp_path, monkeypatch):
         from_dict(ChainCfg, {"subset": ["dance"]})
 
 
+def test_a_repeated_evaluation_records_each_targets_spread(tmp_path, monkeypatch):
+    """An evaluation that played its clips three times (``repeats``): each target whose figure has a spread keeps
+    it beside the plain run's value (the subset's success and MPJPE; the whole library's success), a target
+    without one keeps none, and the results table prints it."""
+    from nap_newton.cli.results_table import stage_rows
+
+    ch = _chain(tmp_path)
+    ch.cfg.stages["track"].targets = [Target(key="library.subset.success_rate", min=0.95),
+                                      Target(key="library.subset.mpjpe_mm", max=60.0),
+                                      Target(key="library.success_rate", min=0.5),
+                                      Target(key="library.rest.success_rate", min=0.1)]  # fmt: skip
+    _commit(ch, "track", b"tracker v1", {}, None)
+    (ch.ckpt_dir("track") / "config.yaml").write_text("{}\n")
+
+    def three(a: float, b: float, c: float) -> dict:
+        return {"runs": [a, b, c], "min": min(a, b, c), "median": sorted((a, b, c))[1], "max": max(a, b, c)}
+
+    result = {"library": {"success_rate": 0.6, "subset": {"success_rate": 0.96, "mpjpe_mm": 50.0},
+                          "rest": {"success_rate": 0.2},
+                          "repeats": {"success_rate": three(0.6, 0.58, 0.61),
+                                      "subset_success_rate": three(0.96, 0.94, 0.97),
+                                      "subset_mpjpe_mm": three(50.0, 52.5, 49.0)}}}  # fmt: skip
+
+    def fake_call(cmd, log):
+        (tmp_path / "r").mkdir(exist_ok=True)
+        (tmp_path / "r/track.json").write_text(json.dumps(result))
+
+    monkeypatch.setattr(ch, "call", fake_call)
+    ev = ch.evaluate("track", tmp_path / "log")
+    spreads = [t.get("spread") for t in ev["targets"]]
+    assert spreads == [{"runs": 3, "min": 0.94, "median": 0.96, "max": 0.97},
+                       {"runs": 3, "min": 49.0, "median": 50.0, "max": 52.5},
+                       {"runs": 3, "min": 0.58, "median": 0.6, "max": 0.61}, None]  # fmt: skip
+    ck = ch.ckpt_dir("track")
+    (ck / "stage.json").write_text(json.dumps({"stage": "track", "eval": ev}))
+    row = stage_rows(ck.parent)[0]
+    assert "library.subset.success_rate >= 0.95: 0.96 (0.94-0.97 over 3 runs) (met)" in row
+    assert "library.rest.success_rate >= 0.1: 0.2 (met)" in row
+
+
 def test_eval_flags():
     assert _flags({"episodes": 1000, "overlay": ["a.yaml", "b.yaml"], "skip_teacher": True, "record": None}) == [
         "--episodes", "1000", "--overlay", "a.yaml", "--overlay", "b.yaml", "--skip-teacher"]  # fmt: skip

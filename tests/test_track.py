@@ -382,3 +382,22 @@ def test_evaluation_fails_a_clip_at_phcs_half_metre_and_reports_the_training_thr
     out = evaluate_tracking("track", None, library, None, "cpu")
     assert seen == [0.5] and (out["fail_error_m"], out["training_error_m"]) == (0.5, 0.25)
     assert out["success_rate"] == 1.0 and out["success_rate_training_error"] == 1.0  # reference PD: 22 mm off
+
+
+def test_repeated_evaluation_reports_the_spread_under_perturbed_actions(library, tmp_path, capsys):
+    """``--repeats 2``: the first run is the plain one (reference PD tracks both slow clips: success 1.0, as
+    unrepeated), the second perturbs every action; noise of 3 (x the action scale: radians of PD target) throws
+    the character off both clips, so the spread reads 1.0 and 0.0 and both clips change outcome."""
+    from nap_newton.cli.eval_track import main as eval_main
+
+    cfg_path = tmp_path / "track.yaml"
+    text = (load_train_cfg.__globals__["CONFIG_DIR"] / "track.yaml").read_text()
+    cfg_path.write_text(text.replace("motion_library: runs/motion/cmu.npz", f"motion_library: {library}"))
+    out = tmp_path / "rep.json"
+    argv = ["--baseline", "reference-pd", "--config", str(cfg_path), "--out", str(out), "--repeats", "2"]
+    assert eval_main([*argv, "--action-noise", "3"]) == 0
+    res = json.loads(out.read_text())["library"]
+    rep = res["repeats"]
+    assert res["success_rate"] == 1.0 and rep["success_rate"]["runs"] == [1.0, 0.0]
+    assert rep["changing"] == ["slow_poses (clip 0)", "slow_poses (clip 1)"] and rep["action_noise"] == 3.0
+    assert "over 2 runs (action noise 3): success 0.000 / 0.500 / 1.000" in capsys.readouterr().out

@@ -315,3 +315,45 @@ def test_pd_holding_error_under_gravity():
     shoulder_x = 3 * (spec.BODY_NAMES.index("L_Shoulder") - 1)
     assert scene.dof_pos[0, shoulder_x].item() == pytest.approx(-0.0210, rel=0.1)
     assert abs(scene.dof_vel[0, shoulder_x].item()) < 1e-3  # settled
+
+
+def test_tracking_spread_over_repeated_runs_by_hand():
+    """Three runs over four clips (the fourth the first's mirror: same source): success and MPJPE per run
+    worked out by hand, the subset (walk) apart, and the clips whose outcome changes."""
+    from nap_newton.eval.track import summarise_repeats
+
+    meta = [(0, "x/a.amc", "walk"), (1, "x/b.amc", "walk"), (2, "x/c.amc", "jump"), (3, "x/a.amc", "walk")]
+    table = [  # (success, mpjpe) per clip, per run
+        [(True, 10.0), (True, 20.0), (False, 30.0), (False, 40.0)],  # 2/4, MPJPE 25; walk 2/3
+        [(True, 10.0), (False, 20.0), (False, 30.0), (False, 60.0)],  # 1/4, 30; walk 1/3
+        [(True, 10.0), (True, 20.0), (True, 60.0), (False, 40.0)],  # 3/4, 32.5; walk 2/3
+    ]
+    runs = [[{"clip": c, "source": s, "category": k, "success": ok, "mpjpe_mm": e,
+              "mpjpe_root_rel_mm": e, "jerk": 1.0}
+             for (c, s, k), (ok, e) in zip(meta, run, strict=True)] for run in table]  # fmt: skip
+    rep = summarise_repeats(runs, ["walk"], 0.001)
+    assert rep["runs"] == 3 and rep["action_noise"] == 0.001
+    assert rep["success_rate"] == {"runs": [0.5, 0.25, 0.75], "min": 0.25, "median": 0.5, "max": 0.75}
+    assert rep["mpjpe_mm"]["runs"] == [25.0, 30.0, 32.5] and rep["mpjpe_mm"]["median"] == 30.0
+    sub = rep["subset_success_rate"]
+    assert sub["runs"] == pytest.approx([2 / 3, 1 / 3, 2 / 3]) and sub["median"] == pytest.approx(2 / 3)
+    assert rep["successes"] == {"a (clip 0)": 3, "b": 2, "c": 1, "a (clip 3)": 0}
+    assert rep["changing"] == ["b", "c"]
+    assert "subset_success_rate" not in summarise_repeats(runs, None, 0.001)
+    with pytest.raises(ValueError, match="same clips"):
+        summarise_repeats([runs[0], runs[1][::-1]], None, 0.001)
+
+
+def test_perturbed_policy_draws_fresh_seeded_noise_each_frame():
+    """The noise has the asked std, is new every call (not one offset), and the same seed gives the same run."""
+    from nap_newton.eval.track import perturbed
+
+    def zero(obs):
+        return torch.zeros(2000, 69)
+
+    a, b = perturbed(zero, 0.01, seed=1), perturbed(zero, 0.01, seed=1)
+    first, second = a({}), a({})
+    assert float(first.std()) == pytest.approx(0.01, rel=0.01) and abs(float(first.mean())) < 1e-4
+    assert not torch.equal(first, second)
+    assert torch.equal(b({}), first) and torch.equal(b({}), second)
+    assert not torch.equal(perturbed(zero, 0.01, seed=2)({}), first)

@@ -43,6 +43,22 @@ class Target:
         v = self.value(result)
         return v is not None and (self.min is None or v >= self.min) and (self.max is None or v <= self.max)
 
+    def spread(self, result: dict[str, Any]) -> dict[str, Any] | None:
+        """The target's figure over the runs of an evaluation that played its clips several times (``repeats``,
+        eval/track.py: ``library.subset.success_rate`` -> ``library.repeats.subset_success_rate``), else None.
+        The target is judged on the plain run; this says how firm that judgement is."""
+        if self.over is not None:
+            return None
+        *parent, leaf = self.key.split(".")
+        if parent and parent[-1] == "subset":
+            parent, leaf = parent[:-1], f"subset_{leaf}"
+        data: Any = result
+        for part in [*parent, "repeats", leaf]:
+            if not isinstance(data, dict) or part not in data:
+                return None
+            data = data[part]
+        return data if isinstance(data, dict) else None
+
     def describe(self) -> str:
         name = self.key + (f" / {self.over}" if self.over else "")
         bounds = [

@@ -310,9 +310,14 @@ class Chain:
         t0 = time.time()
         self.call(cmd, log)
         result = json.loads(out.read_text())
-        targets = [{"target": t.describe(), "value": _round(t.value(result)), "met": t.met(result)} for t in st.targets]
-        for t in targets:
-            print(f"[chain] {name}: {t['target']}: {t['value']} -> {'met' if t['met'] else 'not met'}", flush=True)
+        targets = []
+        for t in st.targets:
+            rec: dict[str, Any] = {"target": t.describe(), "value": _round(t.value(result)), "met": t.met(result)}
+            if (sp := t.spread(result)) is not None:  # the same clips played again under perturbed actions
+                rec["spread"] = {"runs": len(sp["runs"]), **{k: _round(sp[k]) for k in ("min", "median", "max")}}
+            targets.append(rec)
+            print(f"[chain] {name}: {rec['target']}: {rec['value']}{spread_text(rec)} -> "
+                  f"{'met' if rec['met'] else 'not met'}", flush=True)  # fmt: skip
         return {"file": self.rel(out), "model": file_id(self.model(name)), "device": self.device_label(),
                 "wall_s": round(time.time() - t0, 1), "targets": targets}  # fmt: skip
 
@@ -383,7 +388,6 @@ class _Watcher:
         last = None
         while not self.done.wait(self.chain.cfg.export_every_s):
             try:
-
                 src = latest_checkpoint(self.run_dir)
                 if src == last:
                     continue
@@ -441,6 +445,12 @@ def _flags(options: dict[str, Any]) -> list[str]:
         else:
             out += [flag, str(value)]
     return out
+
+
+def spread_text(target: dict[str, Any]) -> str:
+    """ " (0.81-0.83 over 3 runs)" for a target record with a spread, else ""."""
+    sp = target.get("spread")
+    return f" ({sp['min']:g}-{sp['max']:g} over {sp['runs']} runs)" if sp else ""
 
 
 def _round(v: float | None) -> float | None:

@@ -90,7 +90,8 @@ def writable_file(text: str) -> str:
 
 def add_tracking_eval_args(p: argparse.ArgumentParser) -> None:
     """``--subset``: the motion categories a tracker trained on, reported apart from the rest of the library;
-    ``--fail-error``: the mean body error that fails a clip (PHC's evaluation by default)."""
+    ``--fail-error``: the mean body error that fails a clip (PHC's evaluation by default); ``--repeats``: how
+    firm a success rate is (per-clip outcomes near the limit flip with float-level differences)."""
     from nap_newton.eval import EVAL_FAIL_ERROR_M
     from nap_newton.motion.categories import CATEGORIES
 
@@ -101,6 +102,13 @@ def add_tracking_eval_args(p: argparse.ArgumentParser) -> None:
                    help=f"a clip fails once the mean body error passes M metres (default {EVAL_FAIL_ERROR_M}, "
                         "PHC's evaluation); the success at the config's training termination is reported beside "
                         "it")  # fmt: skip
+    p.add_argument("--repeats", type=positive_int, default=1, metavar="N",
+                   help="play the clips N times, every run after the first with its actions perturbed by "
+                        "--action-noise: the spread of the success rate and the clips whose outcome changes "
+                        "(default 1: one deterministic run)")  # fmt: skip
+    p.add_argument("--action-noise", type=positive_float, default=1e-3, metavar="STD",
+                   help="std of the Gaussian noise added to every action in the repeated runs (default 0.001, "
+                        "far below a tracker's training noise)")  # fmt: skip
 
 
 def success_text(summary: dict, result: dict | None = None) -> str:
@@ -112,3 +120,17 @@ def success_text(summary: dict, result: dict | None = None) -> str:
     if "success_rate_training_error" in summary:
         text += f" ({summary['success_rate_training_error']:.3f} at {r['training_error_m']:g} m)"
     return text
+
+
+def repeats_text(rep: dict) -> str:
+    """A tracking evaluation's spread over repeated runs in one line, e.g. "over 3 runs (action noise 0.001):
+    success 0.818 / 0.822 / 0.826 (min / median / max), subset ..., 2 clips change outcome: 14_24, 006_14"."""
+
+    def mmm(s: dict) -> str:
+        return f"{s['min']:.3f} / {s['median']:.3f} / {s['max']:.3f}"
+
+    text = f"over {rep['runs']} runs (action noise {rep['action_noise']:g}): success {mmm(rep['success_rate'])}"
+    if "subset_success_rate" in rep:
+        text += f", subset {mmm(rep['subset_success_rate'])}"
+    text += f" (min / median / max); {len(rep['changing'])} clips change outcome"
+    return text + (": " + ", ".join(rep["changing"]) if rep["changing"] else "")

@@ -120,9 +120,13 @@ def onnx_row(prior_preset: str, k: int, repeats: int, loop_s: float, threads: in
         ms = _median_ms(decide, "cpu", repeats)
         ctrl.reset(np.array([0]))
         loop = walk(ctrl, [(3.0, 0.0)], loop_s)
-    return {"prior": f"{prior_preset} ({prior.num_parameters() / 1e6:.1f} M)",
-            "method": f"NaP k={k} full_sequence, onnxruntime", "ms_per_decision": round(ms, 3),
-            "decision_frames_per_s": round(k / ms * 1000, 1), "loop_frames_per_s": round(loop.frames / loop.wall_s, 1)}
+    return {
+        "prior": f"{prior_preset} ({prior.num_parameters() / 1e6:.1f} M)",
+        "method": f"NaP k={k} full_sequence, onnxruntime",
+        "ms_per_decision": round(ms, 3),
+        "decision_frames_per_s": round(k / ms * 1000, 1),
+        "loop_frames_per_s": round(loop.frames / loop.wall_s, 1),
+    }
 
 
 @dataclass
@@ -160,6 +164,7 @@ def methods(prior_preset: str, device, batch: int, candidates: tuple[int, ...] =
     hist = torch.randn(batch, 4, TOKEN_DIM, device=device)
     latent_policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, LATENT_DIM], True).to(device).eval()
     raw_policy = plain_mlp([PROPRIO + TASK_OBS, *POLICY_HIDDEN, 69], True).to(device).eval()
+
     def decoded(held: dict):
         def frame(i: int, proprio):  # one decoder call per frame, from that frame's proprioception
             with torch.no_grad():
@@ -204,8 +209,10 @@ def methods(prior_preset: str, device, batch: int, candidates: tuple[int, ...] =
 
     out = [nap(k, schedule) for k in (8, 4) for schedule in ("full_sequence", "autoregressive")]
     out += [guidance(8, c) for c in (candidates if batch <= 64 else (1,))]
-    out += [per_frame("latent PPO", lambda obs, p: decoder.decode(p, decoder.prior_dist(p)[0] + latent_policy(obs))),
-            per_frame("raw PPO", lambda obs, p: raw_policy(obs))]
+    out += [
+        per_frame("latent PPO", lambda obs, p: decoder.decode(p, decoder.prior_dist(p)[0] + latent_policy(obs))),
+        per_frame("raw PPO", lambda obs, p: raw_policy(obs)),
+    ]
     return prior.num_parameters(), out
 
 
@@ -248,15 +255,29 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--onnx", action="store_true",
                    help="also NaP exported to ONNX under onnxruntime (CPU, batch 1): the decision path and the whole "
                         "loop with physics (the standalone player)")  # fmt: skip
-    p.add_argument("--loop", action="store_true",
-                   help="also the whole loop: each method deciding for Newton humanoids, with physics")
-    p.add_argument("--loop-batches", type=world_counts, default=[1],
-                   help="the batches (of those timed) whose whole loop --loop measures, e.g. 1,4096 on a GPU")
+    p.add_argument(
+        "--loop",
+        action="store_true",
+        help="also the whole loop: each method deciding for Newton humanoids, with physics",
+    )
+    p.add_argument(
+        "--loop-batches",
+        type=world_counts,
+        default=[1],
+        help="the batches (of those timed) whose whole loop --loop measures, e.g. 1,4096 on a GPU",
+    )
     p.add_argument("--loop-seconds", type=positive_int, default=10, help="simulated seconds of each loop")
-    p.add_argument("--candidates", type=counts, default=[1, 4, UNIPHYS_CANDIDATES],
-                   help="guidance's numbers of candidates (20: the reference implementation's goal task)")
-    p.add_argument("--methods", default="",
-                   help="comma-separated parts of method names to keep (e.g. 'k=8 full,guidance'); default: all")
+    p.add_argument(
+        "--candidates",
+        type=counts,
+        default=[1, 4, UNIPHYS_CANDIDATES],
+        help="guidance's numbers of candidates (20: the reference implementation's goal task)",
+    )
+    p.add_argument(
+        "--methods",
+        default="",
+        help="comma-separated parts of method names to keep (e.g. 'k=8 full,guidance'); default: all",
+    )
     p.add_argument("--json", default=str(REPO_ROOT / "docs/results/inference.json"))
     p.add_argument("--markdown", default=str(REPO_ROOT / "docs/benchmarks.md"))
     args = p.parse_args(argv)

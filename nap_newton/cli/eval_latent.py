@@ -21,6 +21,7 @@ from nap_newton.cli.args import (
     nonneg_float,
     positive_float,
     positive_int,
+    repeats_text,
     success_text,
     writable_file,
 )
@@ -132,7 +133,8 @@ def _tracking(args: argparse.Namespace, ckpt: Path) -> dict:
 
     def evaluate(library, include_flagged: bool = False, teacher: bool = False) -> dict:
         return evaluate_tracking("distill", args.config, library, ckpt, args.device, include_flagged, teacher=teacher,
-                                 subset=args.subset, fail_error_m=args.fail_error)  # fmt: skip
+                                 subset=args.subset, fail_error_m=args.fail_error, repeats=args.repeats,
+                                 action_noise=args.action_noise)  # fmt: skip
 
     out: dict = {"tracking": {"student": evaluate(args.library)}}
     if not args.skip_teacher:
@@ -152,8 +154,12 @@ def _report(result: dict) -> None:
     for who, r in result["tracking"].items():  # the student, then its teacher
         sub = f"; on the subset {success_text(r['subset'], r)} of {r['subset']['clips']}" if "subset" in r else ""
         print(f"{who}: success {success_text(r)}, MPJPE {r['mpjpe_mm']:.1f} mm{sub}")
-    print(f"prior rollouts: {p['stay_up_fraction']:.3f} stay up for {p['episode_s']:g} s, mean fall-free "
-          f"{p['mean_fall_free_s']:.2f} s, jerk {json_safe(p['jerk'])}; collapsed dims: {result['collapsed_dims']}")
+        if "repeats" in r:
+            print("  " + repeats_text(r["repeats"]))
+    print(
+        f"prior rollouts: {p['stay_up_fraction']:.3f} stay up for {p['episode_s']:g} s, mean fall-free "
+        f"{p['mean_fall_free_s']:.2f} s, jerk {json_safe(p['jerk'])}; collapsed dims: {result['collapsed_dims']}"
+    )
 
 
 if __name__ == "__main__":

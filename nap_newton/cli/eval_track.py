@@ -9,7 +9,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from nap_newton.cli.args import add_tracking_eval_args, device_arg, success_text, writable_file
+from nap_newton.cli.args import add_tracking_eval_args, device_arg, repeats_text, success_text, writable_file
 from nap_newton.cli.errors import command, error_exit
 from nap_newton.paths import latest_checkpoint
 
@@ -53,26 +53,36 @@ def main(argv: list[str] | None = None) -> int:
     }
     result["library"] = evaluate_tracking("track", args.config, args.library, ckpt, args.device,
                                           args.include_flagged, args.record, subset=args.subset,
-                                          fail_error_m=args.fail_error)  # fmt: skip
+                                          fail_error_m=args.fail_error, repeats=args.repeats,
+                                          action_noise=args.action_noise)  # fmt: skip
     if args.files:
         with tempfile.TemporaryDirectory() as tmp:
             held = library_of_files(args.files, Path(tmp) / "held_out.npz")
             result["held_out"] = evaluate_tracking("track", args.config, held, ckpt, args.device, args.include_flagged,
                                                    Path(args.record) / "held_out" if args.record else None,
-                                                   subset=args.subset, fail_error_m=args.fail_error)  # fmt: skip
+                                                   subset=args.subset, fail_error_m=args.fail_error,
+                                                   repeats=args.repeats, action_noise=args.action_noise)  # fmt: skip
     for key in ("library", "held_out"):
         if key in result:
             r = result[key]
-            print(f"{key}: {r['clips']} clips, success {success_text(r)}, MPJPE {r['mpjpe_mm']:.1f} mm "
-                  f"(root-relative {r['mpjpe_root_rel_mm']:.1f}), jerk {r['jerk_success_only']:.0f}; "
-                  f"left out {len(r['left_out'])}: {', '.join(x['clip'] for x in r['left_out']) or 'none'}")
+            print(
+                f"{key}: {r['clips']} clips, success {success_text(r)}, MPJPE {r['mpjpe_mm']:.1f} mm "
+                f"(root-relative {r['mpjpe_root_rel_mm']:.1f}), jerk {r['jerk_success_only']:.0f}; "
+                f"left out {len(r['left_out'])}: {', '.join(x['clip'] for x in r['left_out']) or 'none'}"
+            )
             for part in ("subset", "rest"):
                 if part in r:
                     q = r[part]
-                    print(f"  {part}{' (' + ', '.join(q['categories']) + ')' if 'categories' in q else ''}: "
-                          f"{q['clips']} clips, success {success_text(q, r)}, MPJPE {q['mpjpe_mm']:.1f} mm")
-            print("  by category: " + ", ".join(f"{c} {b['success_rate']:.2f} of {b['clips']}"
-                                               for c, b in r["by_category"].items()))
+                    print(
+                        f"  {part}{' (' + ', '.join(q['categories']) + ')' if 'categories' in q else ''}: "
+                        f"{q['clips']} clips, success {success_text(q, r)}, MPJPE {q['mpjpe_mm']:.1f} mm"
+                    )
+            print(
+                "  by category: "
+                + ", ".join(f"{c} {b['success_rate']:.2f} of {b['clips']}" for c, b in r["by_category"].items())
+            )
+            if "repeats" in r:
+                print("  " + repeats_text(r["repeats"]))
     if args.out:
         from nap_newton.eval.results import write_json
 

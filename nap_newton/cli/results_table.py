@@ -10,6 +10,7 @@ import json
 import sys
 from pathlib import Path
 
+from nap_newton.chain.stages import spread_text
 from nap_newton.cli.args import writable_file
 from nap_newton.cli.errors import command, error_exit
 from nap_newton.eval import EVAL_FAIL_ERROR_M
@@ -67,7 +68,7 @@ def stage_rows(checkpoints: Path) -> list[str]:
         ledger_path = rec_path.parent / "training.json"
         ledger = json.loads(ledger_path.read_text()) if ledger_path.is_file() else {}
         ev = rec.get("eval") or {}
-        targets = "; ".join(f"{t['target']}: {t['value']} ({'met' if t['met'] else 'not met'})"
+        targets = "; ".join(f"{t['target']}: {t['value']}{spread_text(t)} ({'met' if t['met'] else 'not met'})"
                             for t in ev.get("targets", [])) or "not evaluated yet"  # fmt: skip
         trained = ", ".join(ledger.get("devices", [])) or "—"
         frames = ledger.get("env_frames", ledger.get("windows"))
@@ -114,6 +115,8 @@ def table(results: Path, checkpoints: Path | None = None) -> str:
             "Tracking success (track, distill) is PHC's: a clip fails once the mean body error passes "
             f"{EVAL_FAIL_ERROR_M:g} m; the evaluation JSON holds the success at the training's termination (0.25 m)",
             "beside it (`success_rate_training_error`) and the successful clips' MPJPE (`mpjpe_success_only_mm`).",
+            "A range after a value is its spread over repeated runs of the same clips with every action perturbed",
+            "(`eval_track.py --repeats`; the value is the plain run's): differences inside it are noise.",
             "",
             "| stage | targets | evaluated on | trained on | training | evaluation |",
             "|---|---|---|---|---|---|",

@@ -42,8 +42,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--overlay", action="append", default=None,
                    help="evaluation overlays (default: rsl_configs/eval_<task>.yaml when it exists)")  # fmt: skip
     p.add_argument("--scales", type=_numbers(float), default=[0.0, 0.1, 0.3, 1.0, 3.0, 10.0])
-    p.add_argument("--candidates", type=_numbers(int), default=[1, 4, 20],
-                   help="noises per world, the cheapest kept (20: the reference implementation's goal task)")
+    p.add_argument(
+        "--candidates",
+        type=_numbers(int),
+        default=[1, 4, 20],
+        help="noises per world, the cheapest kept (20: the reference implementation's goal task)",
+    )
     p.add_argument("--schedules", default="full_sequence,autoregressive")
     p.add_argument("--episodes", type=positive_int, default=1000)
     p.add_argument("--num-envs", type=positive_int, default=None)

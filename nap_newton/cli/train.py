@@ -46,9 +46,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )  # fmt: skip
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--run-dir", default=None, help="where to write (default runs/<task>/<timestamp>)")
-    p.add_argument(
-        "--teacher", default=None, help="an algorithm with a teacher (distill): the tracker checkpoint"
-    )
+    p.add_argument("--teacher", default=None, help="an algorithm with a teacher (distill): the tracker checkpoint")
     return p.parse_args(argv)
 
 

@@ -147,3 +147,46 @@ def summarise_by_category(
         out["subset"] = {"categories": list(categories), **inside}
         out["rest"] = summarise([r for r in rows if r["category"] not in wanted], training_error_m)
     return out
+
+
+def perturbed(policy: Policy, std: float, seed: int) -> Policy:
+    """``policy`` with seeded Gaussian noise of ``std`` (action units) added to every action. A clip whose error
+    comes near the failure limit passes or fails by float-level differences (docs/chain.md), so the same tracker
+    played again under noise far below its training noise says how much of a success rate is that chance."""
+    gen: list[torch.Generator] = []
+
+    def act(obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        a = policy(obs)
+        if not gen:  # on the device the actions come from
+            gen.append(torch.Generator(device=a.device).manual_seed(seed))
+        return a + std * torch.randn(a.shape, generator=gen[0], device=a.device, dtype=a.dtype)
+
+    return act
+
+
+def summarise_repeats(runs: list[list[dict]], categories: list[str] | None, action_noise: float) -> dict:
+    """The spread of ``runs`` (per-clip rows of the same clips: the plain run first, then perturbed ones):
+    success rate and MPJPE per run (and of the ``categories`` subset: ``subset_...``), their min / median / max,
+    and the clips whose outcome differs between runs (``successes``: of how many runs each clip passed)."""
+    if any([r["clip"] for r in rows] != [r["clip"] for r in runs[0]] for rows in runs):
+        raise ValueError("repeated runs must play the same clips in the same order")
+    stems = [Path(r["source"]).stem for r in runs[0]]
+    # a mirrored clip shares its source's name: such names carry the clip's index
+    names = [s if stems.count(s) == 1 else f"{s} (clip {r['clip']})" for s, r in zip(stems, runs[0], strict=True)]
+
+    def spread(values: list[float]) -> dict:
+        return {"runs": values, "min": float(np.min(values)), "median": float(np.median(values)),
+                "max": float(np.max(values))}  # fmt: skip
+
+    out = {"runs": len(runs), "action_noise": action_noise,
+           "success_rate": spread([summarise(rows)["success_rate"] for rows in runs]),
+           "mpjpe_mm": spread([summarise(rows)["mpjpe_mm"] for rows in runs])}  # fmt: skip
+    if categories is not None:
+        wanted = set(categories)
+        inside = [summarise([r for r in rows if r["category"] in wanted]) for rows in runs]
+        out["subset_success_rate"] = spread([s["success_rate"] for s in inside])
+        out["subset_mpjpe_mm"] = spread([s["mpjpe_mm"] for s in inside])
+    wins = [sum(bool(rows[i]["success"]) for rows in runs) for i in range(len(names))]
+    out["successes"] = dict(zip(names, wins, strict=True))
+    out["changing"] = [n for n, w in zip(names, wins, strict=True) if 0 < w < len(runs)]
+    return out

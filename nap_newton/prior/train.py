@@ -173,6 +173,8 @@ def train(trainer: PriorTrainer, run: Path, end: int, limit_min: float | None, w
             elapsed = (time.monotonic() - t0) / 60
             log(f"[prior] step {step}/{end}: loss {loss.item():.4f}, {elapsed:.1f} min, saved {path.name}")
             if out_of_time and step < end:
-                log(f"[prior] stopping at step {step} ({elapsed:.1f} of {limit_min:.1f} min). "
-                    f"Resume with --resume {run}")
+                log(
+                    f"[prior] stopping at step {step} ({elapsed:.1f} of {limit_min:.1f} min). "
+                    f"Resume with --resume {run}"
+                )
                 break
