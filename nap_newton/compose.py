@@ -121,6 +121,16 @@ def load_policy(
     return LoadedPolicy(vec, inference_policy(runner, device, teacher=teacher), runner)
 
 
+CPU_EVAL_WORLDS = 16  # see default_eval_worlds; docs/benchmarks.md "Tracking evaluation"
+
+
+def default_eval_worlds(device: str, clips: int) -> int:
+    """How many worlds play a tracking evaluation's clips: one per clip on a GPU, where worlds run in parallel;
+    at most ``CPU_EVAL_WORLDS`` on the CPU, where Warp simulates them one after another and a world whose clip
+    has ended costs as much as one still tracking (most CMU clips are a few seconds, the longest 45 s)."""
+    return clips if device.startswith("cuda") else min(clips, CPU_EVAL_WORLDS)
+
+
 def evaluate_tracking(
     task: str,
     config: str | Path | None,
@@ -134,6 +144,7 @@ def evaluate_tracking(
     fail_error_m: float | None = None,
     repeats: int = 1,
     action_noise: float = 1e-3,
+    worlds: int | None = None,
 ) -> dict:
     """Every usable clip of ``library`` (default: the config's) from its start, one world each, under the
     ``checkpoint``'s policy (None: the reference-PD baseline; a distillation checkpoint: its student, z = the
@@ -144,8 +155,8 @@ def evaluate_tracking(
     config's training termination (``task.max_error``) is reported beside it. With ``repeats`` > 1 the clips are
     played that many times in all, every run after the first with its actions perturbed by ``action_noise``
     (eval/track.py ``perturbed``, seeded by the run): ``repeats`` holds the spread; every other figure is the
-    first, unperturbed run's."""
-    from nap_newton.envs.clips import one_world_per_clip
+    first, unperturbed run's. ``worlds`` play the clips, taking them in turn (default ``default_eval_worlds``)."""
+    from nap_newton.envs.clips import worlds_for_clips
     from nap_newton.eval import EVAL_FAIL_ERROR_M
     from nap_newton.eval.policies import reference_pd_policy
     from nap_newton.eval.track import evaluate_clips, perturbed, summarise_by_category, summarise_repeats
@@ -160,7 +171,8 @@ def evaluate_tracking(
     subset = subset if subset is not None else task_cfg.categories
     fail = EVAL_FAIL_ERROR_M if fail_error_m is None else fail_error_m
     trained = task_cfg.max_error
-    cfg, tcfg = one_world_per_clip(cfg, task_cfg, library, clips, max_error=fail)
+    worlds = default_eval_worlds(device, len(clips)) if worlds is None else min(worlds, len(clips))
+    cfg, tcfg = worlds_for_clips(cfg, task_cfg, library, clips, worlds, max_error=fail)
     loaded = load_policy(task, cfg, tcfg, device, checkpoint, scripted=reference_pd_policy, teacher=teacher)
     rows = evaluate_clips(loaded.env, loaded.policy, clips, record)
     summary = summarise_by_category(rows, subset, trained if trained < fail else None)
@@ -168,5 +180,5 @@ def evaluate_tracking(
         runs = [rows] + [evaluate_clips(loaded.env, perturbed(loaded.policy, action_noise, seed=r), clips)
                          for r in range(1, repeats)]  # fmt: skip
         summary["repeats"] = summarise_repeats(runs, subset, action_noise)
-    return {"library": library, "fail_error_m": fail, "training_error_m": trained, **summary, "left_out": left_out,
-            "per_clip": rows}  # fmt: skip
+    return {"library": library, "worlds": worlds, "fail_error_m": fail, "training_error_m": trained, **summary,
+            "left_out": left_out, "per_clip": rows}  # fmt: skip

@@ -22,7 +22,7 @@ stages:
     overrides:
       runner: {save_interval: 25}  # ~35 s a chunk at 4096 worlds (H200): a stop wastes little
     # the clips twice more under action noise 0.001: outcomes near the 0.5 m limit flip with float-level
-    # differences (docs/chain.md), the spread says by how much (~20 s a run on a GPU, ~8 min on 2 CPU cores)
+    # differences (docs/chain.md), the spread says by how much (~20 s a run on a GPU, ~1.5 min on 2 CPU cores)
     eval: {repeats: 3}
     eval_out: docs/results/tracker_eval.json
     targets:

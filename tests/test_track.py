@@ -265,11 +265,11 @@ def test_evaluation_keys_carry_their_units(library):
     """Issue 27: "mpjpe_mm" is millimetres. After every frame the character is put exactly 5 cm to the side of
     the reference (every body): the global MPJPE is 50.0 mm and the root-relative one 0.0 mm, per clip."""
     from nap_newton.compose import make_env
-    from nap_newton.envs.clips import one_world_per_clip
+    from nap_newton.envs.clips import worlds_for_clips
     from nap_newton.eval.track import evaluate_clips
 
     cfg, tcfg = load_train_cfg("track")
-    cfg, tcfg = one_world_per_clip(cfg, tcfg, str(library), [0, 1])
+    cfg, tcfg = worlds_for_clips(cfg, tcfg, str(library), [0, 1])
     env = make_env("track", cfg, tcfg, "cpu")
     fe, step = env.frame_env, env.step
 
@@ -345,14 +345,14 @@ def test_evaluation_fails_a_clip_at_phcs_half_metre_and_reports_the_training_thr
     longer one's first frame past 0.25 m is where the shorter one stopped: so the success at 0.25 m follows
     from the 0.5 m run. ``evaluate_tracking`` plays with the task's threshold at 0.5 m by default."""
     from nap_newton.compose import evaluate_tracking, make_env
-    from nap_newton.envs.clips import one_world_per_clip
+    from nap_newton.envs.clips import worlds_for_clips
     from nap_newton.eval import track as T
     from nap_newton.render.trajectory import Trajectory
 
     runs = {}
     for limit in (0.25, 0.5):
         cfg, tcfg = load_train_cfg("track")
-        cfg, tcfg = one_world_per_clip(cfg, tcfg, str(library), [0, 1], max_error=limit)
+        cfg, tcfg = worlds_for_clips(cfg, tcfg, str(library), [0, 1], max_error=limit)
         env = make_env("track", cfg, tcfg, "cpu")
         rows = T.evaluate_clips(env, lambda obs: torch.full((2, 69), 0.02), [0, 1], tmp_path / str(limit))
         runs[limit] = rows
@@ -401,3 +401,57 @@ def test_repeated_evaluation_reports_the_spread_under_perturbed_actions(library,
     assert res["success_rate"] == 1.0 and rep["success_rate"]["runs"] == [1.0, 0.0]
     assert rep["changing"] == ["slow_poses (clip 0)", "slow_poses (clip 1)"] and rep["action_noise"] == 3.0
     assert "over 2 runs (action noise 3): success 0.000 / 0.500 / 1.000" in capsys.readouterr().out
+
+
+def _clips_of_lengths(folder, frames: list[int]):
+    """A library of the slow-poses clip cut to these lengths (frames at 30 fps), in this order."""
+    from nap_newton.motion.amass import load_amass
+    from nap_newton.motion.library import save_library
+    from nap_newton.motion.retarget import ground, resample
+
+    clips = []
+    for i, n in enumerate(frames):
+        poses = np.zeros((n, 72))
+        poses[:, 0:3] = [np.pi / 2, 0.0, 0.0]
+        poses[:, 3 * 18 + 1] = np.linspace(0.0, n / 90, n)
+        trans = np.tile([0.0, 0.0, 0.9], (n, 1))
+        np.savez(folder / f"cut_{i}.npz", poses=poses, trans=trans, mocap_framerate=np.array(30.0))
+        clips.append(ground(resample(load_amass(folder / f"cut_{i}.npz"))))
+    save_library(clips, folder / "cuts.npz")
+    return folder / "cuts.npz"
+
+
+def test_fewer_worlds_take_the_clips_in_turn_longest_first(tmp_path):
+    """Four clips of 16, 61, 91 and 46 frames (15, 60, 90 and 45 steps after the first) on two worlds: the
+    longest two start (world 0 clip 2, world 1 clip 1); world 1 is free after 60 steps and takes clip 3 (the
+    longest left), world 0 after 90 takes clip 0; both are done at 105 steps. Every clip is tracked for as many
+    frames as when it has a world of its own and scores the same, under reference PD (every clip tracks) and
+    under a policy pushing every joint 0.02 off the reference, which loses a clip within about 22 frames: the
+    15-step clip ends first and passes, the others fail, whichever world played them."""
+    from nap_newton.compose import make_env
+    from nap_newton.envs.clips import run_clips, worlds_for_clips
+    from nap_newton.eval.track import evaluate_clips
+
+    lib = _clips_of_lengths(tmp_path, [16, 61, 91, 46])
+    rows, jobs = {}, []
+    for worlds in (4, 2):
+        cfg, tcfg = load_train_cfg("track")
+        cfg, tcfg = worlds_for_clips(cfg, tcfg, str(lib), [0, 1, 2, 3], worlds)
+        env = make_env("track", cfg, tcfg, "cpu")
+        for push in (0.0, 0.02):
+            rows[worlds, push] = evaluate_clips(env, lambda obs, n=worlds, a=push: torch.full((n, 69), a), [0, 1, 2, 3])
+    run = run_clips(env, [0, 1, 2, 3], lambda obs: torch.zeros(2, 69), lambda s, live, job: jobs.append(job.tolist()))
+    assert run.lengths == [15, 60, 90, 45] and not bool(run.failed.any())
+    assert len(jobs) == 105 and jobs[0] == jobs[59] == [2, 1] and jobs[60] == jobs[89] == [2, 3]
+    assert jobs[90] == jobs[104] == [0, 3]
+    for push, passed in ((0.0, [True] * 4), (0.02, [True, False, False, False])):
+        for one, shared in zip(rows[4, push], rows[2, push], strict=True):
+            assert shared["tracked_frames"] == one["tracked_frames"] and shared["success"] == one["success"]
+            assert shared["mpjpe_mm"] == pytest.approx(one["mpjpe_mm"], abs=0.01)  # float-level: 0.003 mm apart
+            assert shared["max_error_m"] == pytest.approx(one["max_error_m"], abs=1e-4)
+        assert [r["success"] for r in rows[2, push]] == passed
+    assert [r["tracked_frames"] for r in rows[2, 0.0]] == [14, 59, 89, 44]
+    assert all(10 < r["tracked_frames"] < 30 and r["max_error_m"] > 0.25 for r in rows[2, 0.02][1:])
+    assert all(0.005 < r["max_error_m"] < 0.1 for r in rows[2, 0.0])  # reference PD: 15-20 mm off on average
+    with pytest.raises(ValueError, match="5 worlds for 4 clips"):
+        worlds_for_clips(*load_train_cfg("track"), str(lib), [0, 1, 2, 3], 5)

@@ -106,6 +106,9 @@ def add_tracking_eval_args(p: argparse.ArgumentParser) -> None:
                    help="play the clips N times, every run after the first with its actions perturbed by "
                         "--action-noise: the spread of the success rate and the clips whose outcome changes "
                         "(default 1: one deterministic run)")  # fmt: skip
+    p.add_argument("--worlds", type=positive_int, default=None, metavar="N",
+                   help="worlds that play the clips, each taking the next clip once its own has ended (default: one "
+                        "per clip on a GPU, 16 on the CPU, where worlds are simulated one after another)")  # fmt: skip
     p.add_argument("--action-noise", type=positive_float, default=1e-3, metavar="STD",
                    help="std of the Gaussian noise added to every action in the repeated runs (default 0.001, "
                         "far below a tracker's training noise)")  # fmt: skip

@@ -33,7 +33,7 @@ def _collect(args: argparse.Namespace, collect_cfg) -> dict:
     latent model's encoder and decoder (data/collect.py)."""
     from nap_newton.compose import load_train_cfg, make_env
     from nap_newton.data.collect import collect
-    from nap_newton.envs.clips import one_world_per_clip
+    from nap_newton.envs.clips import worlds_for_clips
     from nap_newton.motion.library import MotionLibrary
     from nap_newton.motion.quality import usable_clips
     from nap_newton.prior.latent import load_latent_model
@@ -44,7 +44,7 @@ def _collect(args: argparse.Namespace, collect_cfg) -> dict:
     lib = MotionLibrary(library)
     clips, flagged = usable_clips(lib, task_cfg.exclude_flags, task_cfg.categories)
     model = load_latent_model(ckpt, args.device)
-    cfg, tcfg = one_world_per_clip(cfg, task_cfg, str(library), clips, residual_actions=False)
+    cfg, tcfg = worlds_for_clips(cfg, task_cfg, str(library), clips, residual_actions=False)
     env = make_env("distill", cfg, tcfg, args.device)
     header = {"latent": str(ckpt), "library": str(library), "categories": task_cfg.categories,
               "left_out": {Path(lib.sources[c]).stem: why for c, why in flagged.items()}}  # fmt: skip

@@ -134,7 +134,7 @@ def _tracking(args: argparse.Namespace, ckpt: Path) -> dict:
     def evaluate(library, include_flagged: bool = False, teacher: bool = False) -> dict:
         return evaluate_tracking("distill", args.config, library, ckpt, args.device, include_flagged, teacher=teacher,
                                  subset=args.subset, fail_error_m=args.fail_error, repeats=args.repeats,
-                                 action_noise=args.action_noise)  # fmt: skip
+                                 action_noise=args.action_noise, worlds=args.worlds)  # fmt: skip
 
     out: dict = {"tracking": {"student": evaluate(args.library)}}
     if not args.skip_teacher:

@@ -51,17 +51,16 @@ def main(argv: list[str] | None = None) -> int:
         "device": L.device_label(args.device),
         "training": L.load_ledger(ckpt.parent) if ckpt else None,  # samples, wall-clock and devices behind it
     }
+    opts = {"subset": args.subset, "fail_error_m": args.fail_error, "repeats": args.repeats,
+            "action_noise": args.action_noise, "worlds": args.worlds}  # fmt: skip
     result["library"] = evaluate_tracking("track", args.config, args.library, ckpt, args.device,
-                                          args.include_flagged, args.record, subset=args.subset,
-                                          fail_error_m=args.fail_error, repeats=args.repeats,
-                                          action_noise=args.action_noise)  # fmt: skip
+                                          args.include_flagged, args.record, **opts)  # fmt: skip
     if args.files:
         with tempfile.TemporaryDirectory() as tmp:
             held = library_of_files(args.files, Path(tmp) / "held_out.npz")
-            result["held_out"] = evaluate_tracking("track", args.config, held, ckpt, args.device, args.include_flagged,
-                                                   Path(args.record) / "held_out" if args.record else None,
-                                                   subset=args.subset, fail_error_m=args.fail_error,
-                                                   repeats=args.repeats, action_noise=args.action_noise)  # fmt: skip
+            record = Path(args.record) / "held_out" if args.record else None
+            result["held_out"] = evaluate_tracking("track", args.config, held, ckpt, args.device,
+                                                   args.include_flagged, record, **opts)  # fmt: skip
     for key in ("library", "held_out"):
         if key in result:
             r = result[key]

@@ -57,7 +57,7 @@ def collect(
     progress: bool = True,
 ) -> dict:
     """Run every pass of ``collect_cfg`` over ``clips`` in ``env`` (one world per clip, absolute actions:
-    ``envs.clips.one_world_per_clip``) with the latent ``model``; writes one shard per pass and
+    ``envs.clips.worlds_for_clips``) with the latent ``model``; writes one shard per pass and
     ``out/summary.json`` (``summary`` holds what the caller knows: the files, the clips left out) and returns it."""
     task = env.frame_env.task
     names = [Path(task.lib.sources[c]).stem + ("_mirror" if task.lib.mirrored[c] else "") for c in clips]
@@ -90,10 +90,12 @@ def _one_pass(env: ChunkedEnv, model: LatentActionModel, clips: list[int], names
     """One pass: every clip's frame records (the latent executed, the state after it) while it tracks; a clip
     whose episode failed, or that tracked under 2 frames, is dropped."""
     fe = env.frame_env
+    if fe.num_envs != len(clips):  # the records below are per world: each world must play one clip
+        raise ValueError(f"collecting records one world per clip: {fe.num_envs} worlds for {len(clips)} clips")
     s = fe.scene
     gen = torch.Generator(device=fe.device).manual_seed(p.seed)
 
-    def perturb(ids: torch.Tensor) -> None:
+    def perturb(ids: torch.Tensor, job: torch.Tensor) -> None:
         dof = s.dof_pos + torch.randn(s.dof_pos.shape, generator=gen, device=fe.device) * 0.1
         kick = (torch.rand(len(ids), 3, generator=gen, device=fe.device) * 2 - 1) * 0.5
         kick[:, 2] = 0
@@ -113,7 +115,7 @@ def _one_pass(env: ChunkedEnv, model: LatentActionModel, clips: list[int], names
             action = action + torch.randn(action.shape, generator=gen, device=fe.device) * p.action_noise
         return action
 
-    def record(step, live: torch.Tensor) -> None:
+    def record(step, live: torch.Tensor, job: torch.Tensor) -> None:
         # the state after the step, before an auto-reset overwrote it, is what the task judged: for worlds that
         # ended, their sequence stops at the previous frame (a failed one is dropped anyway)
         for k, v in {"z": latest["z"], **state_record(s)}.items():

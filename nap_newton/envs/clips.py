@@ -20,66 +20,94 @@ from nap_newton.envs.chunked import ChunkedEnv, ChunkOutput
 Act = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 
 
-def one_world_per_clip(cfg: Any, task_cfg: Any, library: str, clips: list[int], **task_overrides: Any):
+def worlds_for_clips(cfg: Any, task_cfg: Any, library: str, clips: list[int], worlds: int | None = None,
+                     **task_overrides: Any):  # fmt: skip
     """The training config ``cfg`` and the clip task's ``task_cfg`` set up for ``run_clips``: the given clips of
-    ``library``, each from its start, one world each (``task_overrides``: e.g. absolute actions)."""
+    ``library``, each from its start, on ``worlds`` worlds (default one per clip; ``task_overrides``: e.g.
+    absolute actions)."""
+    if worlds is not None and not 1 <= worlds <= len(clips):
+        raise ValueError(f"{worlds} worlds for {len(clips)} clips: give 1 to {len(clips)}")
     task_cfg = dataclasses.replace(
         task_cfg, motion_library=library, start_at_clip_begin=True, clips=list(clips), **task_overrides
     )
-    cfg.num_envs = len(clips)
+    cfg.num_envs = len(clips) if worlds is None else worlds
     return cfg, task_cfg
 
 
 @dataclass
 class ClipRun:
-    lengths: list[int]  # frames of each world's clip after its first
-    failed: torch.Tensor  # (n,) bool: the episode was terminated (not timed out) before the clip ended
+    lengths: list[int]  # frames of each clip after its first, in the order of ``clip_ids``
+    failed: torch.Tensor  # (clips,) bool: the episode was terminated (not timed out) before the clip ended
 
 
 def run_clips(
     env: ChunkedEnv,
     clip_ids: list[int],
     act: Act,
-    on_step: Callable[[ChunkOutput, torch.Tensor], None],
-    start: Callable[[torch.Tensor], None] | None = None,
+    on_step: Callable[[ChunkOutput, torch.Tensor, torch.Tensor], None],
+    start: Callable[[torch.Tensor, torch.Tensor], None] | None = None,
     label: str | None = "clips",
 ) -> ClipRun:
-    """Reset world i onto clip ``clip_ids[i]`` at time 0 (frame counters and the action layer's history too), call
-    ``start(ids)`` (e.g. to perturb the start), then step ``env`` with ``act(obs)`` until every clip has ended.
-    After each step, ``on_step(step, live)`` sees the step and which worlds are still on their clip after it
-    (``live``: active before the step and not done by it; a world that ended is reset by the env, so its state
-    is no longer its clip's). Progress is printed every 10 s under ``label`` (None: silent)."""
+    """Play every clip of ``clip_ids`` from time 0 under ``act(obs)``. With as many worlds as clips, world i plays
+        clip ``clip_ids[i]``; with fewer, each world takes the next clip as soon as its own has ended, the longest
+        clips first: on the CPU, where worlds are simulated one after another, a world whose clip has ended would
+        otherwise cost as much as one that tracks. A world starting a clip is reset onto it (its frame counter and
+        the action layer's history too), then ``start(ids, job)`` is called (e.g. to perturb the start; ``job``
+    below). After each step,
+        ``on_step(step, live, job)`` sees the step, which worlds are still on their clip after it (``live``: on a
+        clip before the step and not done by it; a world that ended is reset by the env, so its state is no longer
+        its clip's) and ``job``, the index into ``clip_ids`` of the clip each world was playing in that step.
+        Progress is printed every 10 s under ``label`` (None: silent)."""
     fe = env.frame_env
     task = fe.task
     if not isinstance(task, PlaysClips):
         raise ValueError(f"a clip rollout needs a task that plays clips, not {type(task).__name__}")
-    n = fe.num_envs
-    if n != len(clip_ids):
-        raise ValueError(f"one world per clip: {n} worlds for {len(clip_ids)} clips")
-    ids = torch.arange(n, device=fe.device)
+    n, count = fe.num_envs, len(clip_ids)
+    if not 1 <= n <= count:
+        raise ValueError(f"{n} worlds for {count} clips: a clip rollout needs 1 to {count} worlds")
     clips = torch.tensor(clip_ids, device=fe.device)
-    task.reset_to(ids, clips, torch.zeros(n, device=fe.device))
-    fe.frame_count.zero_()
-    env.layer.reset(ids, fe)
-    if start is not None:
-        start(ids)
     lengths = (task.lib.clip_length[clips] - 1).tolist()
+    order = list(range(count)) if n == count else sorted(range(count), key=lambda j: -lengths[j])
+    queue = order[n:]
+    job = torch.tensor(order[:n], device=fe.device)
+    span = torch.tensor(lengths, device=fe.device)  # a world leaves its clip after this many frames at most
+    played = torch.zeros(n, dtype=torch.long, device=fe.device)
+
+    def begin(ids: torch.Tensor) -> None:
+        task.reset_to(ids, clips[job[ids]], torch.zeros(len(ids), device=fe.device))
+        fe.frame_count[ids] = 0
+        env.layer.reset(ids, fe)
+        played[ids] = 0
+        if start is not None:
+            start(ids, job)
+
+    begin(torch.arange(n, device=fe.device))
     active = torch.ones(n, dtype=torch.bool, device=fe.device)
-    failed = torch.zeros(n, dtype=torch.bool, device=fe.device)
+    failed = torch.zeros(count, dtype=torch.bool, device=fe.device)
+    finished = 0
     obs = env.observations()
     t0 = last = time.monotonic()
-    for frame in range(max(lengths)):
+    frame = 0
+    while bool(active.any()):
         if label is not None and time.monotonic() - last > 10.0:
             last = time.monotonic()
-            print(f"[{label}] frame {frame}/{max(lengths)}, {int(active.sum())} of {n} clips still tracking, "
-                  f"{last - t0:.0f} s", flush=True)  # fmt: skip
+            print(f"[{label}] frame {frame}, {finished} of {count} clips done, {int(active.sum())} of {n} worlds "
+                  f"tracking, {last - t0:.0f} s", flush=True)  # fmt: skip
         step = env.step(act(obs))
+        frame += 1
+        played += 1
         done = step.done.bool()
-        on_step(step, active & ~done)
-        ended = active & done
-        failed |= ended & ~step.time_out
+        on_step(step, active & ~done, job)
+        ended = active & (done | (played >= span[job]))  # the clip's last frame (a time-out) or a termination
+        failed[job[ended]] = (done & ~step.time_out)[ended]
+        finished += int(ended.sum())
         active &= ~ended
         obs = step.observations
-        if not bool(active.any()):
-            break
+        if queue and bool(ended.any()):
+            ids = ended.nonzero().flatten()[: len(queue)]
+            job[ids] = torch.tensor(queue[: len(ids)], device=fe.device)
+            del queue[: len(ids)]
+            begin(ids)
+            active[ids] = True
+            obs = env.observations()
     return ClipRun(lengths, failed)

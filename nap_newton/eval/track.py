@@ -30,60 +30,56 @@ from nap_newton.eval.episodes import Policy, jerk
 def evaluate_clips(
     env: ChunkedEnv, policy: Policy, clip_ids: list[int], record: str | Path | None = None
 ) -> list[dict]:
-    """Run each clip in ``clip_ids`` in its own world (env.num_envs must equal len(clip_ids)). With ``record``,
-    every clip's simulated and reference body transforms are saved there as trajectory files
-    (``<index>_<clip>[_mirror]_sim.npz`` and ``..._ref.npz``) for side-by-side rendering."""
+    """Run each clip in ``clip_ids`` from its start on ``env``'s worlds (one per clip, or fewer taking the clips
+    in turn: envs/clips.py ``run_clips``). With ``record``, every clip's simulated and reference body transforms
+    are saved there as trajectory files (``<index>_<clip>[_mirror]_sim.npz`` and ``..._ref.npz``) for
+    side-by-side rendering."""
     fe = env.frame_env
     task = fe.task
-    n = fe.num_envs
-    err_g: list[list[float]] = [[] for _ in range(n)]
-    err_r: list[list[float]] = [[] for _ in range(n)]
-    poses: list[list[np.ndarray]] = [[] for _ in range(n)]
-    rots: list[list[np.ndarray]] = [[] for _ in range(n)]
-    refs: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in range(n)]
-    worst = torch.zeros(n, device=fe.device)  # the largest error the task judged while the world was on its clip
-    on_clip = torch.ones(n, dtype=torch.bool, device=fe.device)
+    n, count = fe.num_envs, len(clip_ids)
+    err_g: list[list[float]] = [[] for _ in range(count)]
+    err_r: list[list[float]] = [[] for _ in range(count)]
+    poses: list[list[np.ndarray]] = [[] for _ in range(count)]
+    rots: list[list[np.ndarray]] = [[] for _ in range(count)]
+    refs: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in range(count)]
+    worst = torch.zeros(count, device=fe.device)  # the largest error the task judged while a world was on the clip
+    on_clip = torch.zeros(n, dtype=torch.bool, device=fe.device)
+    playing = torch.zeros(n, dtype=torch.long, device=fe.device)  # the clip (index into clip_ids) of each world
 
     def judge(frame_env, alive: torch.Tensor) -> None:
         # every frame as judged, the one that ended the clip too (its state is gone once the step auto-resets)
         m = on_clip & alive
-        worst[m] = torch.maximum(worst[m], task.error[m])
+        j = playing[m]
+        worst[j] = torch.maximum(worst[j], task.error[m])
 
-    def measure(step, live: torch.Tensor) -> None:
+    def begin(ids: torch.Tensor, job: torch.Tensor) -> None:
+        on_clip[ids] = True
+        playing.copy_(job)
+
+    def measure(step, live: torch.Tensor, job: torch.Tensor) -> None:
         # the state a frame was judged on is gone after an auto-reset: only worlds still on their clip count
         s = fe.scene
         r = task.reference()
         gpos, rpos = s.body_pos, r.body_pos
         eg = (gpos - rpos).norm(dim=-1).mean(-1)
         er = ((gpos - gpos[:, :1]) - (rpos - rpos[:, :1])).norm(dim=-1).mean(-1)
-        for i in live.nonzero().flatten().tolist():
-            err_g[i].append(float(eg[i]))
-            err_r[i].append(float(er[i]))
-            poses[i].append(gpos[i].cpu().numpy().copy())
+        for i, j in zip(live.nonzero().flatten().tolist(), job[live].tolist(), strict=True):
+            err_g[j].append(float(eg[i]))
+            err_r[j].append(float(er[i]))
+            poses[j].append(gpos[i].cpu().numpy().copy())
             if record is not None:
-                rots[i].append(s.body_rot[i].cpu().numpy().copy())
-                refs[i].append((r.body_pos[i].cpu().numpy().copy(), r.body_rot[i].cpu().numpy().copy()))
+                rots[j].append(s.body_rot[i].cpu().numpy().copy())
+                refs[j].append((r.body_pos[i].cpu().numpy().copy(), r.body_rot[i].cpu().numpy().copy()))
         on_clip.copy_(live)
 
     env.frame_observers.append(judge)
     try:
-        run = run_clips(env, clip_ids, policy, measure, label="eval")
+        run = run_clips(env, clip_ids, policy, measure, start=begin, label="eval")
     finally:
         env.frame_observers.remove(judge)
     lengths, failed = run.lengths, run.failed
     if record is not None:
-        from nap_newton.render.trajectory import Trajectory
-
-        fps = 1.0 / fe.frame_dt
-        for i, c in enumerate(clip_ids):
-            if poses[i]:
-                name = f"{c:03d}_{Path(task.lib.sources[c]).stem}{'_mirror' if task.lib.mirrored[c] else ''}"
-                Trajectory(np.stack(poses[i]), np.stack(rots[i]), fps, label=f"{name} sim").save(
-                    Path(record) / f"{name}_sim.npz"
-                )
-                Trajectory(
-                    np.stack([p for p, _ in refs[i]]), np.stack([q for _, q in refs[i]]), fps, label=f"{name} reference"
-                ).save(Path(record) / f"{name}_ref.npz")
+        _save_trajectories(Path(record), task.lib, clip_ids, poses, rots, refs, 1.0 / fe.frame_dt)
     rows = []
     for i, c in enumerate(clip_ids):
         p = np.stack(poses[i]) if poses[i] else np.zeros((0, 24, 3))
@@ -102,6 +98,18 @@ def evaluate_clips(
             }
         )
     return rows
+
+
+def _save_trajectories(folder: Path, lib, clip_ids: list[int], poses: list, rots: list, refs: list, fps: float) -> None:
+    """Each played clip's simulated and reference body transforms as trajectory files for side-by-side renders."""
+    from nap_newton.render.trajectory import Trajectory
+
+    for i, c in enumerate(clip_ids):
+        if poses[i]:
+            name = f"{c:03d}_{Path(lib.sources[c]).stem}{'_mirror' if lib.mirrored[c] else ''}"
+            Trajectory(np.stack(poses[i]), np.stack(rots[i]), fps, label=f"{name} sim").save(folder / f"{name}_sim.npz")
+            ref_pos, ref_rot = np.stack([p for p, _ in refs[i]]), np.stack([q for _, q in refs[i]])
+            Trajectory(ref_pos, ref_rot, fps, label=f"{name} reference").save(folder / f"{name}_ref.npz")
 
 
 def summarise(rows: list[dict], training_error_m: float | None = None) -> dict:
