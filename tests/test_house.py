@@ -46,3 +46,20 @@ def test_no_function_over_80_lines_outside_tests():
                 if n > 80:
                     long.append(f"{f}:{node.lineno} {node.name} ({n} lines)")
     assert long == []
+
+
+def test_every_planted_bug_still_finds_its_code():
+    """scripts/mutation_check.py plants each bug by replacing a snippet that must stand exactly once in its file;
+    a change that rewrites the code leaves the plant stale (found only when the half-hour mutation run comes). CI
+    names such a plant at once, so it is mended with the change that moved its code."""
+    import importlib.util
+    import sys
+
+    spec = importlib.util.spec_from_file_location("mutation_check", REPO_ROOT / "scripts" / "mutation_check.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("mutation_check", module)  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    stale = [f"{m.name} ({m.file}: found {(REPO_ROOT / m.file).read_text().count(m.old)} times)"
+             for m in module.MUTATIONS if (REPO_ROOT / m.file).read_text().count(m.old) != 1]  # fmt: skip
+    assert len(module.MUTATIONS) > 100 and stale == []
