@@ -1,7 +1,8 @@
-"""One world per clip, each from its first frame: the rollout that tracking evaluation (eval/track.py) and the
-state-latent dataset (data/collect.py) share. It resets every world onto its clip, steps the chunked env with an
-acting function until every clip has ended, and tells the caller, frame by frame, which worlds are still on
-their clip; what is recorded of a frame is the caller's.
+"""Clips played from their first frame: the rollout that tracking evaluation (eval/track.py) and the
+state-latent dataset (data/collect.py) share. Each world is reset onto a clip (one world per clip, or fewer
+worlds taking the clips in turn), the chunked env is stepped with an acting function until every clip has ended,
+and the caller is told, frame by frame, which worlds are still on their clip and which clip each plays; what is
+recorded of a frame is the caller's.
 """
 
 from __future__ import annotations
@@ -49,15 +50,14 @@ def run_clips(
     label: str | None = "clips",
 ) -> ClipRun:
     """Play every clip of ``clip_ids`` from time 0 under ``act(obs)``. With as many worlds as clips, world i plays
-        clip ``clip_ids[i]``; with fewer, each world takes the next clip as soon as its own has ended, the longest
-        clips first: on the CPU, where worlds are simulated one after another, a world whose clip has ended would
-        otherwise cost as much as one that tracks. A world starting a clip is reset onto it (its frame counter and
-        the action layer's history too), then ``start(ids, job)`` is called (e.g. to perturb the start; ``job``
-    below). After each step,
-        ``on_step(step, live, job)`` sees the step, which worlds are still on their clip after it (``live``: on a
-        clip before the step and not done by it; a world that ended is reset by the env, so its state is no longer
-        its clip's) and ``job``, the index into ``clip_ids`` of the clip each world was playing in that step.
-        Progress is printed every 10 s under ``label`` (None: silent)."""
+    clip ``clip_ids[i]``; with fewer, each world takes the next clip as soon as its own has ended, the longest
+    clips first: on the CPU, where worlds are simulated one after another, a world whose clip has ended would
+    otherwise cost as much as one that tracks. A world starting a clip is reset onto it (its frame counter and
+    the action layer's history too), then ``start(ids, job)`` is called (e.g. to perturb the start). After each
+    step, ``on_step(step, live, job)`` sees the step, which worlds are still on their clip after it (``live``: on
+    a clip before the step and not done by it; a world that ended is reset by the env, so its state is no longer
+    its clip's) and ``job``, the index into ``clip_ids`` of the clip each world plays (an idle world keeps its
+    last). Progress is printed every 10 s under ``label`` (None: silent)."""
     fe = env.frame_env
     task = fe.task
     if not isinstance(task, PlaysClips):
