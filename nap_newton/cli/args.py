@@ -114,6 +114,12 @@ def add_tracking_eval_args(p: argparse.ArgumentParser) -> None:
                         "far below a tracker's training noise)")  # fmt: skip
 
 
+def tracking_eval_options(args: argparse.Namespace) -> dict:
+    """The keyword arguments of ``compose.evaluate_tracking`` that ``add_tracking_eval_args`` parsed."""
+    return {"subset": args.subset, "fail_error_m": args.fail_error, "repeats": args.repeats,
+            "action_noise": args.action_noise, "worlds": args.worlds}  # fmt: skip
+
+
 def success_text(summary: dict, result: dict | None = None) -> str:
     """A tracking summary's success at the evaluation's error and, where tighter, at the training termination's,
     e.g. "0.724 at 0.5 m (0.651 at 0.25 m)"; ``result``: the evaluation holding the thresholds (default

@@ -23,6 +23,7 @@ from nap_newton.cli.args import (
     positive_int,
     repeats_text,
     success_text,
+    tracking_eval_options,
     writable_file,
 )
 from nap_newton.cli.errors import command
@@ -133,8 +134,7 @@ def _tracking(args: argparse.Namespace, ckpt: Path) -> dict:
 
     def evaluate(library, include_flagged: bool = False, teacher: bool = False) -> dict:
         return evaluate_tracking("distill", args.config, library, ckpt, args.device, include_flagged, teacher=teacher,
-                                 subset=args.subset, fail_error_m=args.fail_error, repeats=args.repeats,
-                                 action_noise=args.action_noise, worlds=args.worlds)  # fmt: skip
+                                 **tracking_eval_options(args))  # fmt: skip
 
     out: dict = {"tracking": {"student": evaluate(args.library)}}
     if not args.skip_teacher:

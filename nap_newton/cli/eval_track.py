@@ -9,7 +9,14 @@ import sys
 import tempfile
 from pathlib import Path
 
-from nap_newton.cli.args import add_tracking_eval_args, device_arg, repeats_text, success_text, writable_file
+from nap_newton.cli.args import (
+    add_tracking_eval_args,
+    device_arg,
+    repeats_text,
+    success_text,
+    tracking_eval_options,
+    writable_file,
+)
 from nap_newton.cli.errors import command, error_exit
 from nap_newton.paths import latest_checkpoint
 
@@ -51,8 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         "device": L.device_label(args.device),
         "training": L.load_ledger(ckpt.parent) if ckpt else None,  # samples, wall-clock and devices behind it
     }
-    opts = {"subset": args.subset, "fail_error_m": args.fail_error, "repeats": args.repeats,
-            "action_noise": args.action_noise, "worlds": args.worlds}  # fmt: skip
+    opts = tracking_eval_options(args)
     result["library"] = evaluate_tracking("track", args.config, args.library, ckpt, args.device,
                                           args.include_flagged, args.record, **opts)  # fmt: skip
     if args.files:

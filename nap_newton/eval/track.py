@@ -16,6 +16,7 @@ gives both.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -179,16 +180,17 @@ def summarise_repeats(runs: list[list[dict]], categories: list[str] | None, acti
     if any([r["clip"] for r in rows] != [r["clip"] for r in runs[0]] for rows in runs):
         raise ValueError("repeated runs must play the same clips in the same order")
     stems = [Path(r["source"]).stem for r in runs[0]]
-    # a mirrored clip shares its source's name: such names carry the clip's index
-    names = [s if stems.count(s) == 1 else f"{s} (clip {r['clip']})" for s, r in zip(stems, runs[0], strict=True)]
+    uses = Counter(stems)  # a mirrored clip shares its source's name: such names carry the clip's index
+    names = [s if uses[s] == 1 else f"{s} (clip {r['clip']})" for s, r in zip(stems, runs[0], strict=True)]
 
     def spread(values: list[float]) -> dict:
         return {"runs": values, "min": float(np.min(values)), "median": float(np.median(values)),
                 "max": float(np.max(values))}  # fmt: skip
 
+    whole = [summarise(rows) for rows in runs]
     out = {"runs": len(runs), "action_noise": action_noise,
-           "success_rate": spread([summarise(rows)["success_rate"] for rows in runs]),
-           "mpjpe_mm": spread([summarise(rows)["mpjpe_mm"] for rows in runs])}  # fmt: skip
+           "success_rate": spread([s["success_rate"] for s in whole]),
+           "mpjpe_mm": spread([s["mpjpe_mm"] for s in whole])}  # fmt: skip
     if categories is not None:
         wanted = set(categories)
         inside = [summarise([r for r in rows if r["category"] in wanted]) for rows in runs]
