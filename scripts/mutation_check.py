@@ -374,6 +374,12 @@ MUTATIONS: tuple[Mutation, ...] = (
     M("the chain's subset not passed to the tracker's evaluation", "chain", "nap_newton/chain/stages.py",
       'cmd += ["--subset", *self.cfg.subset]', "pass",
       ("tests/test_chain.py", "-k", "subset")),
+    M("the student's teacher network from track.yaml, not from the committed tracker", "chain",
+      "nap_newton/chain/stages.py", 'fixed["actor"] = teacher["actor"]', "pass",
+      ("tests/test_chain.py", "-k", "every_window")),
+    M("running a stage that meets its target trains it afresh", "chain", "nap_newton/chain/stages.py",
+      'resume = status.state in ("unevaluated", "below", "met")', 'resume = status.state in ("unevaluated", "below")',
+      ("tests/test_chain.py", "-k", "every_window")),
     # faithful to the paper (issue 27)
     M("terrain curriculum by survival, not by the task's verdict", "faithful", "nap_newton/envs/base.py",
       "self.curriculum.update(env_ids, self.task.success(env_ids, failed))",

@@ -10,7 +10,9 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 
+from conftest import synthetic_library
 from nap_newton.chain.config import ChainCfg, StageCfg, Target, dig, load_chain
 from nap_newton.chain.stages import Chain, _flags, land
 from nap_newton.config import ConfigError, from_dict
@@ -248,3 +250,75 @@ def test_compact_prior_loads_as_the_original_and_resumes(tmp_path):
     for (k, pa), pb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
         assert pb.dtype == torch.float32, k
         assert torch.allclose(pa, pb, atol=2e-3, rtol=1e-3), k  # fp16 rounding of the weights only
+
+
+def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path):
+    """`chain.py next` as a GPU window runs it, on the CPU with tiny sizes: tracker, latent model (from the
+    committed tracker), dataset and prior (from the committed latent model), NaP far goal (from both), each trained,
+    exported, packed for the trip back and evaluated by the real scripts; then a second `run track` resumes the
+    tracker, which makes the latent model distilled from the first one stale. Figures by hand: the tracker's
+    ledger counts 2 iterations x 2 worlds x 4 steps = 16 frames per session; the prior saw 4 steps x 8 windows."""
+    from nap_newton.cli.chain import main as chain_main
+
+    lib = synthetic_library(tmp_path)
+    tiny = {"actor": {"hidden_dims": [32, 32]}, "critic": {"hidden_dims": [32, 32]}}
+    forgiving = {"task": {"max_error": 10.0}, "env": {"termination": {"fall_height": 0.0}}}  # collect keeps them
+    stages = {
+        "track": {"kind": "track", "config": "track.yaml", "num_envs": 2, "iterations": 2, "minutes": 1.0,
+                  "reserve_minutes": 0.1, "eval_out": str(tmp_path / "r/track.json"),
+                  "overrides": {"runner": {"num_steps_per_env": 4, "save_interval": 1}, **tiny},
+                  "targets": [{"key": "library.success_rate", "max": 0.5}]},
+        "distill": {"kind": "distill", "config": "distill.yaml", "needs": ["track"], "num_envs": 4, "iterations": 2,
+                    "minutes": 1.0, "reserve_minutes": 0.1, "eval_out": str(tmp_path / "r/latent.json"),
+                    "overrides": {"runner": {"num_steps_per_env": 8, "save_interval": 1}, **forgiving},
+                    "eval": {"episodes": 2, "skip_teacher": True},
+                    "targets": [{"key": "prior_rollouts.stay_up_fraction", "max": 0.5}]},
+        "prior": {"kind": "prior", "config": "prior.yaml", "needs": ["distill"], "iterations": 4, "minutes": 1.0,
+                  "reserve_minutes": 0.1, "eval_out": str(tmp_path / "r/prior.json"),
+                  "overrides": {"preset": "tiny", "window": 16, "stride": 8, "batch_size": 8, "warmup_steps": 2,
+                                "save_every": 2, "log_every": 1},
+                  "eval": {"episodes": 2, "seconds": 1.0, "batches": "1", "windows": 4}},
+        "goal": {"kind": "policy", "task": "goal", "config": "nap_goal.yaml", "needs": ["prior", "distill"],
+                 "num_envs": 3, "iterations": 2, "minutes": 1.0, "reserve_minutes": 0.1,
+                 "eval_out": str(tmp_path / "r/goal.json"),
+                 "overrides": {"action": {"chunk": 4}, "runner": {"num_steps_per_env": 4, "save_interval": 1}, **tiny},
+                 "eval": {"episodes": 3, "num_envs": 3}, "targets": [{"key": "success_rate", "max": 0.5}]},
+    }  # fmt: skip
+    cfg = {"library": str(lib), "checkpoints": str(tmp_path / "ck"), "work": str(tmp_path / "work"),
+           "subset": None, "stages": stages}  # fmt: skip
+    (tmp_path / "chain.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    out = tmp_path / "out"
+    common = ["--config", str(tmp_path / "chain.yaml"), "--device", "cpu", "--out", str(out)]
+    assert chain_main(["next", "--minutes", "30", *common]) == 0
+    ch = Chain(load_chain(tmp_path / "chain.yaml"), CONFIG_DIR.parent)
+    ck = tmp_path / "ck"
+    # every stage made from the committed checkpoints of the ones before it, and brought back whole
+    assert json.loads((ck / "distill/stage.json").read_text())["inputs"] == {"track": file_id(ck / "track/model.pt")}
+    assert json.loads((ck / "goal/stage.json").read_text())["inputs"] == {
+        "prior": file_id(ck / "prior/model.pt"), "distill": file_id(ck / "distill/model.pt")}  # fmt: skip
+    goal_cfg = yaml.safe_load((ck / "goal/config.yaml").read_text())
+    assert goal_cfg["action"]["prior"] == str(ck / "prior/model.pt") and goal_cfg["num_envs"] == 3
+    for name in stages:
+        with tarfile.open(out / f"{name}.tgz") as tar:
+            names = tar.getnames()
+        assert f"{str(ck)[1:]}/{name}/model.pt" in names and f"{str(ck)[1:]}/{name}/stage.json" in names
+    track = json.loads((ck / "track/training.json").read_text())
+    assert (track["iterations"], track["env_frames"]) == (2, 16)
+    prior = json.loads((ck / "prior/training.json").read_text())
+    assert (prior["steps"], prior["windows"]) == (4, 32)
+    # the evaluations ran on the committed models and were judged (targets an untrained chain meets, so that
+    # `next` stops once the chain is complete instead of training the tracker on)
+    rec = json.loads((ck / "track/stage.json").read_text())["eval"]
+    assert rec["model"] == file_id(ck / "track/model.pt")
+    assert rec["targets"] == [{"target": "library.success_rate <= 0.5", "value": 0.0, "met": True}]
+    assert json.loads((tmp_path / "r/goal.json").read_text())["episodes"] == 3
+    assert [ch.status(n).state for n in stages] == ["met"] * 4 and ch.next_stage() is None
+    # a second window trains the tracker on from its committed checkpoint; what was distilled from it is stale
+    first = file_id(ck / "track/model.pt")
+    assert chain_main(["run", "track", "--minutes", "10", "--no-eval", *common]) == 0
+    track = json.loads((ck / "track/training.json").read_text())
+    assert (track["iterations"], track["env_frames"]) == (4, 32)
+    sessions = json.loads((ck / "track/stage.json").read_text())["sessions"]
+    assert [s["resumed"] for s in sessions] == [False, True] and file_id(ck / "track/model.pt") != first
+    assert ch.status("track").state == "unevaluated" and ch.status("distill").state == "stale"
+    assert ch.next_stage() == "distill"

@@ -147,7 +147,7 @@ class Chain:
             raise StageError(f"stage {name} needs the committed checkpoint of {', '.join(absent)} ({where}): "
                              "run that stage first")  # fmt: skip
         status = self.status(name)
-        resume = status.state in ("unevaluated", "below")
+        resume = status.state in ("unevaluated", "below", "met")  # fresh: trained on (missing, stale: afresh)
         work, ck = self.work(name), self.ckpt_dir(name)
         shutil.rmtree(work, ignore_errors=True)  # a run folder belongs to one lineage: start it clean
         run_dir = work / "run"
@@ -211,6 +211,11 @@ class Chain:
                 fixed["task"]["categories"] = self.cfg.subset
         if st.kind == "distill":
             fixed["algorithm"] = {"teacher": self.rel(self.model("track"))}
+            # the teacher's network is the one the committed tracker was trained with, not track.yaml's default
+            # (distill.yaml's base): a tracker stage with other sizes needs no second override here
+            made = self.ckpt_dir("track") / "config.yaml"
+            if made.is_file() and "actor" in (teacher := yaml.safe_load(made.read_text()) or {}):
+                fixed["actor"] = teacher["actor"]
         if st.kind == "policy":
             act = {k: self.rel(self.model(n)) for k, n in (("prior", "prior"), ("latent", "distill")) if n in st.needs}
             if act:
