@@ -5,6 +5,7 @@
 #     walking through waypoints (runs/quickstart/goal.gif); until then, say plainly that none ships yet;
 #  2. show training working: a short run of the `stand` task (16 worlds, 50 PPO iterations, a few minutes) and
 #     20 evaluation episodes of it.
+if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 set -euo pipefail
 cd "$(dirname "$0")/.."
 python3 -m pip install -q torch==2.13.0

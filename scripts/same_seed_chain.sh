@@ -4,7 +4,7 @@
 # the "Mean ..." lines of the logs, the dataset arrays and the weights (docs/layout.md).
 #   bash scripts/same_seed_chain.sh /tmp/before   (then, on the new commit: ... /tmp/after)
 set -euo pipefail
-if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n 2,5p "$0"; exit 0; fi
+if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 cd "$(dirname "$0")/.."
 O=$(realpath -m "${1:?usage: same_seed_chain.sh OUT_FOLDER}"); rm -rf "$O"; mkdir -p "$O"
 export PYTHONHASHSEED=0

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Install the project with its dev tools and run lint, the layering contract and the test suite on the CPU (2 processes).
 # torch comes first from `pip install torch==2.13.0`, a CPU build (otherwise pip pulls a multi-GB CUDA build).
+if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # Headless rendering (MuJoCo's renderer through OSMesa) needs one system library.

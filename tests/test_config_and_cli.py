@@ -118,6 +118,20 @@ def test_scripts_have_help(script):
     assert r.returncode == 0 and "usage" in r.stdout.lower()
 
 
+@pytest.mark.parametrize("script", sorted(str(p.relative_to(ROOT)) for p in (ROOT / "scripts").rglob("*.sh")))
+def test_shell_scripts_have_help_and_do_nothing_else(script, tmp_path):
+    """``--help`` prints the script's opening comment and exits before any work (installing, packing, training):
+    run from a copy in an empty folder, where any work would fail or leave files."""
+    lines = (ROOT / script).read_text().splitlines()
+    header = lines[1 : next(i for i, ln in enumerate(lines) if i and not ln.startswith("#"))]
+    copy = tmp_path / "scripts" / "device" / Path(script).name
+    copy.parent.mkdir(parents=True)
+    copy.write_text("\n".join(lines) + "\n")
+    r = subprocess.run(["bash", str(copy), "--help"], cwd=tmp_path, capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0 and r.stdout.splitlines() == header and len(header) >= 2
+    assert {p.name for p in tmp_path.rglob("*")} == {"scripts", "device", Path(script).name}
+
+
 def test_train_script_rejects_unknown_task_and_resume():
     r = _run("scripts/train.py", "--task", "fly")
     assert r.returncode == 2 and "valid tasks: distill, goal, reach, sit, stand, track, velocity" in r.stderr

@@ -16,6 +16,7 @@
 #                   1000 episodes (EVAL_OUT, default $OUT/stand_eval.json) and record a rollout
 # On this machine afterwards: `python scripts/chain.py land <files_at>` puts the stages' files in place; commit.
 # wcache.tgz (the kernel cache) comes back too: carry it as .dev/wcache.tgz next time.
+if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 stage=${1:?stage: unpack | warm | next | run:STAGE | bench | stand}

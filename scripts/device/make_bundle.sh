@@ -10,6 +10,7 @@
 #   MOTIONS=<motion folder> WHEELS_SCRIPT=<wheel fetcher> bash scripts/device/make_bundle.sh   (paths: docs/data.md)
 # Then, back to back on one held machine, one part per call (carry [".dev/b1"] with command `true`, ...), the
 # last call starting with `bash scripts/device/gpu_session.sh unpack && ...` (see gpu_session.sh).
+if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 if [ ! -f .dev/wp1/NAME ] && [ -n "${WHEELS_SCRIPT:-}" ]; then bash "$WHEELS_SCRIPT"; fi

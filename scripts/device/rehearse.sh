@@ -6,24 +6,32 @@
 # `gpu_session.sh run:STAGE` on the CPU: unpack, motion library from the carried motion files, the stage trained for
 # 2 iterations at 8 worlds from the committed checkpoints, exported and packed into OUT. About 10 minutes on 2 cores.
 #   bash scripts/device/rehearse.sh [STAGE] [FOLDER]      (default: chain.py's next stage, /tmp/nap_rehearsal)
-#   PYTHON312=/path/to/python3.12 bash scripts/device/rehearse.sh
+#   PYTHON312=/path/to/python3.12 REHEARSAL_VENV=/path/to/venv bash scripts/device/rehearse.sh
 set -euo pipefail
-if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n 2,9p "$0"; exit 0; fi
+if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 cd "$(dirname "$0")/../.."
 ls .dev/b1/bpart_* > /dev/null 2>&1 || { echo "no bundle in .dev/b1 ..: run scripts/device/make_bundle.sh" >&2; exit 2; }
-py=${PYTHON312:-$(command -v python3.12 || ls "$HOME"/.pyenv/versions/3.12*/bin/python3.12 2>/dev/null | head -1 || true)}
-[ -x "$py" ] || { echo "no python3.12 (the device's Python; its wheels are cp312): set PYTHON312" >&2; exit 2; }
+py=${PYTHON312:-}
+if [ -z "$py" ]; then  # the first Python 3.12 that runs (a pyenv shim may name one it will not run)
+  for c in python3.12 "$HOME"/.pyenv/versions/3.12*/bin/python3.12 /usr/bin/python3.12; do
+    if "$c" -c 'import sys; assert sys.version_info[:2] == (3, 12)' 2>/dev/null; then py=$c; break; fi
+  done
+fi
+[ -n "$py" ] || { echo "no python3.12 (the device's Python; its wheels are cp312): set PYTHON312" >&2; exit 2; }
 stage=${1:-$(python scripts/chain.py status | sed -n 's/^next: \([a-z_]*\).*/\1/p')}
 work=$(realpath -m "${2:-/tmp/nap_rehearsal}")
 rm -rf "$work" && mkdir -p "$work"
 git clone -q . "$work/tree"
 mkdir -p "$work/tree/.dev" && cp -r .dev/b[0-9]* "$work/tree/.dev/"
-"$py" -m venv "$work/venv"
-"$work/venv/bin/pip" install -q torch==2.13.0 numpy scipy onnx tensorboard pyyaml cloudpickle absl-py \
-  "etils[epath]" glfw pyopengl websockets
+venv=${REHEARSAL_VENV:-$HOME/.cache/nap_rehearsal_venv}  # kept between rehearsals: torch for 3.12 is GBs
+if [ ! -x "$venv/bin/python" ]; then
+  "$py" -m venv "$venv"
+  "$venv/bin/pip" install -q torch==2.13.0 numpy scipy onnx tensorboard pyyaml cloudpickle absl-py \
+    "etils[epath]" glfw pyopengl websockets
+fi
 cd "$work/tree"
 # the shipped plan at CPU sizes: every stage 2 iterations (PPO) or steps (prior) on 8 worlds
-"$work/venv/bin/python" - <<'PY'
+"$venv/bin/python" - <<'PY'
 import yaml
 cfg = yaml.safe_load(open("rsl_configs/chain.yaml"))
 for st in cfg["stages"].values():
@@ -32,7 +40,7 @@ for st in cfg["stages"].values():
         st["num_envs"] = 8
 yaml.safe_dump(cfg, open("rehearsal_chain.yaml", "w"), sort_keys=False)
 PY
-PATH="$work/venv/bin:$PATH" OUT="$work/out" DEVICE=cpu CHAIN=rehearsal_chain.yaml CHAIN_ARGS="--no-eval" \
+PATH="$venv/bin:$PATH" OUT="$work/out" DEVICE=cpu CHAIN=rehearsal_chain.yaml CHAIN_ARGS="--no-eval" \
   bash scripts/device/gpu_session.sh "run:$stage" 30
 ls -l "$work/out"
 echo "rehearsal of $stage: passed (what came back is in $work/out)"
