@@ -34,14 +34,16 @@ stages:
     needs: [track]
     num_envs: 4096
     minutes: 4.5
-    reserve_minutes: 2.0  # student and teacher over every clip, 100 learned-prior rollouts
+    reserve_minutes: 2.5  # student and teacher over every clip three times (~20 s a run), 100 prior rollouts
     overrides:
       runner: {save_interval: 25}
       algorithm:
         # between the CPU preset (small) and PULSE's (reference: 17 M parameters, 34 MB in fp16): 2 M parameters,
         # a 7 MB compact checkpoint with the teacher, for a 31-minute library
         model: {encoder_dims: [512, 256], prior_dims: [512, 256], decoder_dims: [1024, 512]}
-    eval: {episodes: 100}
+    # like the tracker's: the clips twice more under action noise 0.001, student and teacher alike, so that the
+    # 0.9x target's ratio has a spread (run by run; ~4.5 min more on 2 CPU cores, where windows evaluate)
+    eval: {episodes: 100, repeats: 3}
     eval_out: docs/results/latent_eval.json
     targets:
       - {key: tracking.student.subset.success_rate, over: tracking.teacher.subset.success_rate, min: 0.9}

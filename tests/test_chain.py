@@ -102,9 +102,9 @@ def test_the_shipped_plan_loads_and_orders_its_needs():
     names = list(cfg.stages)
     assert names[:4] == ["track", "distill", "prior", "goal"]
     assert cfg.stages["goal"].needs == ["prior", "distill"]
-    # one window's stages after the transfers: distill, prior, goal (docs/chain.md's plan, about 18 minutes)
+    # one window's stages after the transfers: distill, prior, goal (docs/chain.md's plan, 19 minutes evaluated)
     plan = sum(cfg.stages[n].minutes + cfg.stages[n].reserve_minutes for n in ("distill", "prior", "goal"))
-    assert plan == pytest.approx(6.5 + 5.5 + 6.5)
+    assert plan == pytest.approx(7.0 + 5.5 + 6.5)
 
 
 def test_stage_config_is_self_contained_and_names_committed_inputs(tmp_path):
@@ -195,6 +195,37 @@ def test_a_repeated_evaluation_records_each_targets_spread(tmp_path, monkeypatch
     row = stage_rows(ck.parent)[0]
     assert "library.subset.success_rate >= 0.95: 0.96 (0.94-0.97 over 3 runs) (met)" in row
     assert "library.rest.success_rate >= 0.1: 0.2 (met)" in row
+
+
+def test_a_ratio_targets_spread_is_the_ratio_run_by_run(tmp_path, monkeypatch):
+    """The latent model's target (student's subset success over its teacher's) with both played three times: the
+    spread is run 1 over run 1, 2 over 2, 3 over 3: 0.72/0.80 = 0.9, 0.70/0.78 = 0.8974, 0.75/0.75 = 1.0; runs that
+    do not pair up give none."""
+    ch = _chain(tmp_path)
+    t = Target(key="tracking.student.subset.success_rate", over="tracking.teacher.subset.success_rate", min=0.9)
+    ch.cfg.stages["distill"].targets = [t]
+
+    def runs(*v: float) -> dict:
+        return {"runs": list(v), "min": min(v), "median": sorted(v)[len(v) // 2], "max": max(v)}
+
+    student = {"subset": {"success_rate": 0.72}, "repeats": {"subset_success_rate": runs(0.72, 0.70, 0.75)}}
+    teacher = {"subset": {"success_rate": 0.80}, "repeats": {"subset_success_rate": runs(0.80, 0.78, 0.75)}}
+    result = {"tracking": {"student": student, "teacher": teacher}}
+    _commit(ch, "track", b"tracker v1", {}, None)
+    _commit(ch, "distill", b"latent v1", {"track": file_id(ch.model("track"))}, None)
+    (ch.ckpt_dir("distill") / "config.yaml").write_text("{}\n")
+
+    def fake_call(cmd, log):
+        (tmp_path / "r").mkdir(exist_ok=True)
+        (tmp_path / "r/latent.json").write_text(json.dumps(result))
+
+    monkeypatch.setattr(ch, "call", fake_call)
+    [rec] = ch.evaluate("distill", tmp_path / "log")["targets"]
+    assert rec["target"] == "tracking.student.subset.success_rate / tracking.teacher.subset.success_rate >= 0.9"
+    assert (rec["value"], rec["met"]) == (0.9, True)
+    assert rec["spread"] == {"runs": 3, "min": 0.8974, "median": 0.9, "max": 1.0}
+    teacher["repeats"]["subset_success_rate"] = runs(0.80, 0.78)
+    assert t.spread(result) is None
 
 
 def test_eval_flags():

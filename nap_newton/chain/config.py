@@ -3,6 +3,7 @@ it trains in one device command, how it is judged. The numbers in the YAML are j
 
 from __future__ import annotations
 
+import statistics
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,24 +41,26 @@ class Target:
         return num
 
     def met(self, result: dict[str, Any]) -> bool:
+        """Within the bounds, up to float rounding (0.72 / 0.80 is 0.8999999999999999: it meets ">= 0.9")."""
         v = self.value(result)
-        return v is not None and (self.min is None or v >= self.min) and (self.max is None or v <= self.max)
+        if v is None:
+            return False
+        slack = 1e-9 * max(1.0, abs(v))
+        return (self.min is None or v >= self.min - slack) and (self.max is None or v <= self.max + slack)
 
     def spread(self, result: dict[str, Any]) -> dict[str, Any] | None:
         """The target's figure over the runs of an evaluation that played its clips several times (``repeats``,
-        eval/track.py: ``library.subset.success_rate`` -> ``library.repeats.subset_success_rate``), else None.
-        The target is judged on the plain run; this says how firm that judgement is."""
-        if self.over is not None:
+        eval/track.py: ``library.subset.success_rate`` -> ``library.repeats.subset_success_rate``), else None; with
+        ``over``, the ratio run by run (the student's first run over the teacher's first, ...). The target is judged
+        on the plain run; this says how firm that judgement is."""
+        num = _runs(result, self.key)
+        if self.over is None or num is None:
+            return num
+        den = _runs(result, self.over)
+        if den is None or len(den["runs"]) != len(num["runs"]) or not all(den["runs"]):
             return None
-        *parent, leaf = self.key.split(".")
-        if parent and parent[-1] == "subset":
-            parent, leaf = parent[:-1], f"subset_{leaf}"
-        data: Any = result
-        for part in [*parent, "repeats", leaf]:
-            if not isinstance(data, dict) or part not in data:
-                return None
-            data = data[part]
-        return data if isinstance(data, dict) else None
+        ratios = [a / b for a, b in zip(num["runs"], den["runs"], strict=True)]
+        return {"runs": ratios, "min": min(ratios), "median": float(statistics.median(ratios)), "max": max(ratios)}
 
     def describe(self) -> str:
         name = self.key + (f" / {self.over}" if self.over else "")
@@ -66,6 +69,19 @@ class Target:
             f"<= {self.max:g}" if self.max is not None else "",
         ]
         return f"{name} {' and '.join(b for b in bounds if b)}"
+
+
+def _runs(result: dict[str, Any], key: str) -> dict[str, Any] | None:
+    """The per-run record of ``key`` (``a.subset.x`` -> ``a.repeats.subset_x``, ``a.x`` -> ``a.repeats.x``)."""
+    *parent, leaf = key.split(".")
+    if parent and parent[-1] == "subset":
+        parent, leaf = parent[:-1], f"subset_{leaf}"
+    data: Any = result
+    for part in [*parent, "repeats", leaf]:
+        if not isinstance(data, dict) or part not in data:
+            return None
+        data = data[part]
+    return data if isinstance(data, dict) and "runs" in data else None
 
 
 def dig(data: Any, key: str) -> float | None:
