@@ -80,14 +80,18 @@ case "$stage" in
   next|run:*)
     library
     what=(next); [ "$stage" != next ] && what=(run "${stage#run:}")
+    began=$(mktemp)  # the stage logs this command writes are the ones newer than this
     # CHAIN_ARGS: e.g. "--scale 0.6 --no-eval" for a short window (docs/chain.md)
     # shellcheck disable=SC2086
     python3 scripts/chain.py "${what[@]}" --config "${CHAIN:-rsl_configs/chain.yaml}" --minutes "${minutes:-9.5}" \
       --device "$dev" --out "$out" ${CHAIN_ARGS:-} 2>&1 \
       | tee "$out/chain.log"
-    # whether the kernels precompiled on the CPU (precompile_kernels.py) were found: Warp says per module
-    echo "[gpu_session] Warp modules on the GPU: $(grep -c "on device 'cuda.*(compiled)" "$out/chain.log" || true)" \
-      "compiled here, $(grep -c "on device 'cuda.*(cached)" "$out/chain.log" || true) from the kernel cache" ;;
+    # whether the kernels precompiled on the CPU (precompile_kernels.py) were found: Warp says per module, in the
+    # stages' full logs (runs/chain/<stage>/stage.log; chain.log keeps only the progress lines)
+    mapfile -t logs < <(find runs -name stage.log -newer "$began" 2>/dev/null)
+    count() { cat "${logs[@]}" /dev/null | grep -c "load on device '${dev%%:*}.*($1)" || true; }
+    echo "[gpu_session] Warp modules on $dev: $(count compiled) compiled here, $(count cached) from the kernel cache" \
+      "(${#logs[@]} stage logs)" ;;
   bench)
     keep() { cp docs/results/sim_throughput.json docs/results/heightmap_cost.json docs/benchmarks.md "$out/" 2>/dev/null || true; }
     if [ -z "${NO_HEIGHTMAP:-}" ]; then

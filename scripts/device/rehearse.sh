@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Rehearse a device window on this CPU, so that a bundle that cannot run is found here and not in the first command
 # of a window: a clean clone of this checkout with only the bundle (.dev/b1 .. .dev/bN of make_bundle.sh), a Python
-# 3.12 venv with just what the device machine has (../shared/gpu/README.md: torch, numpy, scipy, onnx, tensorboard,
-# pyyaml, and the small packages the 2026-12-17 window found there: cloudpickle, absl-py, etils...), then
+# 3.12 venv with just what the device machine has (docs/data.md: torch, numpy, scipy, onnx, tensorboard, pyyaml,
+# and the small packages that rsl-rl and mujoco-warp imported there on 2026-12-17: cloudpickle, absl-py, etils...), then
 # `gpu_session.sh run:STAGE` on the CPU: unpack, motion library from the carried motion files, the stage trained for
 # 2 iterations at 8 worlds from the committed checkpoints, exported and packed into OUT. About 10 minutes on 2 cores.
 #   bash scripts/device/rehearse.sh [STAGE] [FOLDER]      (default: chain.py's next stage, /tmp/nap_rehearsal)
