@@ -118,6 +118,16 @@ def test_scripts_have_help(script):
     assert r.returncode == 0 and "usage" in r.stdout.lower()
 
 
+def test_help_and_the_error_handler_do_not_wait_for_torch():
+    """Every script's ``main`` is wrapped by cli/errors.py: importing it (and so ``--help``) must not import torch
+    (3-4 s here), which only the work itself needs."""
+    code = ("import runpy, sys; sys.argv = ['scripts/chain.py', '--help']\n"
+            "try:\n    runpy.run_path('scripts/chain.py', run_name='__main__')\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('torch', 'warp', 'newton') if m in sys.modules))")  # fmt: skip
+    r = _run("-c", code)
+    assert r.returncode == 0 and r.stdout.splitlines()[-1] == "[]", r.stdout + r.stderr
+
+
 @pytest.mark.parametrize("script", sorted(str(p.relative_to(ROOT)) for p in (ROOT / "scripts").rglob("*.sh")))
 def test_shell_scripts_have_help_and_do_nothing_else(script, tmp_path):
     """``--help`` prints the script's opening comment and exits before any work (installing, packing, training):

@@ -75,12 +75,17 @@ def test_truncated_newest_checkpoint_is_named_and_resume_falls_back(run, tmp_pat
     assert ledger["env_frames"] == 3 * 2 * 4
 
 
-def test_yaml_passed_as_checkpoint_is_named(tmp_path):
+def test_yaml_passed_as_checkpoint_is_named(tmp_path, capsys):
+    from nap_newton.cli.export import main as export_main
+
     bad = tmp_path / "model_5.pt"
     bad.write_text("seed: 1\nnum_envs: 4\n")
     with pytest.raises(UnreadableCheckpoint) as e:
         load_checkpoint(_runner(), bad)
     assert str(bad) in str(e.value) and "Traceback" not in str(e.value)
+    # and a script given it ends with that one line and exit code 2 (cli/errors.py), not a traceback
+    assert export_main([str(bad), "--out", str(tmp_path / "c.pt")]) == 2
+    assert capsys.readouterr().err == f"error: {e.value}\n"
 
 
 def test_checkpoint_of_another_network_says_what_it_was_made_for(run):

@@ -7,11 +7,20 @@ import functools
 import sys
 from collections.abc import Callable
 
-from nap_newton.rl.checkpoints import CheckpointError
 from nap_newton.rl.rundir import RunDirError
 
-# ConfigError, LibraryError and MotionFormatError are ValueErrors
-USER_ERRORS: tuple[type[BaseException], ...] = (FileNotFoundError, ValueError, CheckpointError, RunDirError)
+# ConfigError, LibraryError and MotionFormatError are ValueErrors; CheckpointError (rl/checkpoints.py) is one too
+USER_ERRORS: tuple[type[BaseException], ...] = (FileNotFoundError, ValueError, RunDirError)
+
+
+def is_user_error(error: BaseException) -> bool:
+    """One of ``USER_ERRORS``, or a ``CheckpointError``: looked up only once something failed, so that a script's
+    ``--help`` and its argument errors do not wait for torch (rl/checkpoints.py imports it; nothing can have raised
+    its error before it was imported)."""
+    if isinstance(error, USER_ERRORS):
+        return True
+    checkpoints = sys.modules.get("nap_newton.rl.checkpoints")
+    return checkpoints is not None and isinstance(error, checkpoints.CheckpointError)
 
 
 def error_exit(error: BaseException | str) -> int:
@@ -21,14 +30,16 @@ def error_exit(error: BaseException | str) -> int:
 
 
 def command(main: Callable[[list[str] | None], int]) -> Callable[[list[str] | None], int]:
-    """A script's ``main``: the user's mistakes (``USER_ERRORS``) end in ``error_exit``; anything else is a bug
+    """A script's ``main``: the user's mistakes (``is_user_error``) end in ``error_exit``; anything else is a bug
     and keeps its traceback."""
 
     @functools.wraps(main)
     def run(argv: list[str] | None = None) -> int:
         try:
             return main(argv)
-        except USER_ERRORS as e:
-            return error_exit(e)
+        except Exception as e:
+            if is_user_error(e):
+                return error_exit(e)
+            raise
 
     return run
