@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -118,14 +119,27 @@ def test_scripts_have_help(script):
     assert r.returncode == 0 and "usage" in r.stdout.lower()
 
 
-def test_help_and_the_error_handler_do_not_wait_for_torch():
-    """Every script's ``main`` is wrapped by cli/errors.py: importing it (and so ``--help``) must not import torch
-    (3-4 s here), which only the work itself needs."""
-    code = ("import runpy, sys; sys.argv = ['scripts/chain.py', '--help']\n"
-            "try:\n    runpy.run_path('scripts/chain.py', run_name='__main__')\nexcept SystemExit:\n    pass\n"
+@pytest.mark.parametrize("script", ["chain.py", "train.py", "play.py"])
+def test_help_does_not_wait_for_the_simulator(script):
+    """``--help`` imports neither torch nor Warp nor Newton (~9 s here), which only the work needs: cli/errors.py
+    looks CheckpointError up only once something failed, and the task registry names its tasks by module."""
+    code = (f"import runpy, sys; sys.argv = ['scripts/{script}', '--help']\n"
+            f"try:\n    runpy.run_path('scripts/{script}', run_name='__main__')\nexcept SystemExit:\n    pass\n"
             "print(sorted(m for m in ('torch', 'warp', 'newton') if m in sys.modules))")  # fmt: skip
     r = _run("-c", code)
     assert r.returncode == 0 and r.stdout.splitlines()[-1] == "[]", r.stdout + r.stderr
+
+
+def test_every_registered_task_resolves():
+    """The registry's "module:Name" references name real classes (a typo would surface only when training)."""
+    from nap_newton.envs.base import Task
+    from nap_newton.envs.registry import TASKS
+
+    for name, entry in TASKS.items():
+        assert issubclass(entry.task_cls, Task) and dataclasses.is_dataclass(entry.cfg_cls), name
+        assert (ROOT / "rsl_configs" / entry.config).is_file(), name
+    assert TASKS["distill"].task_cls is TASKS["track"].task_cls
+    assert [TASKS[n].task_cls.__name__ for n in ("stand", "goal", "sit")] == ["StandTask", "GoalTask", "SitTask"]
 
 
 @pytest.mark.parametrize("script", sorted(str(p.relative_to(ROOT)) for p in (ROOT / "scripts").rglob("*.sh")))
