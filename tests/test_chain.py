@@ -283,12 +283,15 @@ def test_compact_prior_loads_as_the_original_and_resumes(tmp_path):
         assert torch.allclose(pa, pb, atol=2e-3, rtol=1e-3), k  # fp16 rounding of the weights only
 
 
-def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path):
-    """`chain.py next` as a GPU window runs it, on the CPU with tiny sizes: tracker, latent model (from the
-    committed tracker), dataset and prior (from the committed latent model), NaP far goal (from both), each trained,
-    exported, packed for the trip back and evaluated by the real scripts; then a second `run track` resumes the
-    tracker, which makes the latent model distilled from the first one stale. Figures by hand: the tracker's
+def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path, monkeypatch):
+    """`chain.py run` stage by stage as a GPU window runs them (`--no-eval`), on the CPU with tiny sizes: tracker,
+    latent model (from the committed tracker), dataset and prior (from the committed latent model), NaP far goal
+    (from both, and evaluated by play.py), each trained, exported and packed for the trip back; the other stages'
+    evaluation commands as the chain writes them are read by their scripts' own parsers (running them would add a
+    minute of CI: tests/test_latent.py and test_prior.py run those scripts); then a second `run track` resumes
+    the tracker, which makes the latent model distilled from the first one stale. Figures by hand: the tracker's
     ledger counts 2 iterations x 2 worlds x 4 steps = 16 frames per session; the prior saw 4 steps x 8 windows."""
+    from nap_newton.cli import eval_latent, eval_prior, eval_track
     from nap_newton.cli.chain import main as chain_main
 
     lib = synthetic_library(tmp_path)
@@ -320,8 +323,11 @@ def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path):
     (tmp_path / "chain.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     out = tmp_path / "out"
     common = ["--config", str(tmp_path / "chain.yaml"), "--device", "cpu", "--out", str(out)]
-    assert chain_main(["next", "--minutes", "30", *common]) == 0
     ch = Chain(load_chain(tmp_path / "chain.yaml"), CONFIG_DIR.parent)
+    for name in ("track", "distill", "prior"):
+        assert ch.next_stage() == name
+        assert chain_main(["run", name, "--minutes", "10", "--no-eval", *common]) == 0
+    assert chain_main(["next", "--only", "goal", "--minutes", "10", *common]) == 0  # goal, trained and evaluated
     ck = tmp_path / "ck"
     # every stage made from the committed checkpoints of the ones before it, and brought back whole
     assert json.loads((ck / "distill/stage.json").read_text())["inputs"] == {"track": file_id(ck / "track/model.pt")}
@@ -337,13 +343,34 @@ def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path):
     assert (track["iterations"], track["env_frames"]) == (2, 16)
     prior = json.loads((ck / "prior/training.json").read_text())
     assert (prior["steps"], prior["windows"]) == (4, 32)
-    # the evaluations ran on the committed models and were judged (targets an untrained chain meets, so that
-    # `next` stops once the chain is complete instead of training the tracker on)
-    rec = json.loads((ck / "track/stage.json").read_text())["eval"]
-    assert rec["model"] == file_id(ck / "track/model.pt")
-    assert rec["targets"] == [{"target": "library.success_rate <= 0.5", "value": 0.0, "met": True}]
-    assert json.loads((tmp_path / "r/goal.json").read_text())["episodes"] == 3
-    assert [ch.status(n).state for n in stages] == ["met"] * 4 and ch.next_stage() is None
+    # the far goal's evaluation ran on its committed model and was judged (a target an untrained policy meets)
+    rec = json.loads((ck / "goal/stage.json").read_text())["eval"]
+    assert rec["model"] == file_id(ck / "goal/model.pt") and json.loads((tmp_path / "r/goal.json").read_text())[
+        "episodes"] == 3  # fmt: skip
+    assert rec["targets"] == [{"target": "success_rate <= 0.5", "value": 0.0, "met": True}]
+    assert [ch.status(n).state for n in stages] == ["unevaluated"] * 3 + ["met"] and ch.next_stage() == "track"
+    # what `chain.py eval STAGE` runs here after a window, read by each script's own parser, on files that exist
+    parsers = {"scripts/eval_track.py": eval_track.parse_args, "scripts/eval_latent.py": eval_latent.parse_args,
+               "scripts/eval_prior.py": eval_prior.parse_args}  # fmt: skip
+    seen = []
+
+    def parse_only(cmd, log):
+        args = parsers[cmd[0]](cmd[1:])
+        assert all(Path(a).is_file() for a in cmd if a.endswith((".pt", ".yaml"))), cmd
+        seen.append((cmd[0], vars(args)))
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps({"library": {"success_rate": 0.0}}))
+
+    monkeypatch.setattr(ch, "call", parse_only)
+    for name in ("track", "distill", "prior"):
+        ch.evaluate(name, tmp_path / "log")
+    (_, track_args), (_, latent_args), (_, prior_args) = seen
+    assert track_args["checkpoint"] == str(ck / "track/model.pt") and track_args["config"] == str(
+        ck / "track/config.yaml")  # fmt: skip
+    assert (latent_args["episodes"], latent_args["skip_teacher"]) == (2, True)
+    assert prior_args["latent"] == str(ck / "distill/model.pt") and prior_args["data"] == str(tmp_path / "work/dataset")
+    assert (prior_args["episodes"], prior_args["seconds"], prior_args["batches"]) == (2, 1.0, [1])
+    monkeypatch.undo()
     # a second window trains the tracker on from its committed checkpoint; what was distilled from it is stale
     first = file_id(ck / "track/model.pt")
     assert chain_main(["run", "track", "--minutes", "10", "--no-eval", *common]) == 0
@@ -352,4 +379,4 @@ def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path):
     sessions = json.loads((ck / "track/stage.json").read_text())["sessions"]
     assert [s["resumed"] for s in sessions] == [False, True] and file_id(ck / "track/model.pt") != first
     assert ch.status("track").state == "unevaluated" and ch.status("distill").state == "stale"
-    assert ch.next_stage() == "distill"
+    assert ch.next_stage() == "distill" and ch.status("prior").state == "unevaluated"
