@@ -119,12 +119,17 @@ def test_scripts_have_help(script):
     assert r.returncode == 0 and "usage" in r.stdout.lower()
 
 
-@pytest.mark.parametrize("script", ["chain.py", "train.py", "play.py"])
-def test_help_does_not_wait_for_the_simulator(script):
-    """``--help`` imports neither torch nor Warp nor Newton (~9 s here), which only the work needs: cli/errors.py
-    looks CheckpointError up only once something failed, and the task registry names its tasks by module."""
-    code = (f"import runpy, sys; sys.argv = ['scripts/{script}', '--help']\n"
-            f"try:\n    runpy.run_path('scripts/{script}', run_name='__main__')\nexcept SystemExit:\n    pass\n"
+@pytest.mark.parametrize(
+    "argv",
+    [["chain.py", "--help"], ["train.py", "--help"], ["play.py", "--help"], ["train.py", "--task", "fly"],
+     ["train.py", "--task", "stand", "--resume", "/no/such/run"]],
+)  # fmt: skip
+def test_help_and_refusals_do_not_wait_for_the_simulator(argv):
+    """``--help``, an unknown task and a missing ``--resume`` import neither torch nor Warp nor Newton (~9 s here),
+    which only the work needs: cli/errors.py looks CheckpointError up only once something failed, the task registry
+    names its tasks by module, train.py checks the task and the resume path first."""
+    code = (f"import runpy, sys; sys.argv = {['scripts/' + argv[0], *argv[1:]]!r}\n"
+            f"try:\n    runpy.run_path('scripts/{argv[0]}', run_name='__main__')\nexcept SystemExit:\n    pass\n"
             "print(sorted(m for m in ('torch', 'warp', 'newton') if m in sys.modules))")  # fmt: skip
     r = _run("-c", code)
     assert r.returncode == 0 and r.stdout.splitlines()[-1] == "[]", r.stdout + r.stderr

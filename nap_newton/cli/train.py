@@ -14,7 +14,7 @@ from pathlib import Path
 
 from nap_newton.cli.args import device_arg, positive_float, positive_int
 from nap_newton.cli.errors import command
-from nap_newton.envs.registry import TASKS
+from nap_newton.envs.registry import TASKS, get_task
 from nap_newton.paths import RUNS_DIR, latest_checkpoint
 
 
@@ -53,6 +53,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 @command
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    get_task(args.task)  # an unknown task and a wrong --resume are refused before the simulator is imported
+    resumed = latest_checkpoint(args.resume) if args.resume else None
     from nap_newton.compose import load_train_cfg
     from nap_newton.rl import runner as R
     from nap_newton.rl.rundir import RunLock, claim_run_dir
@@ -64,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg.seed = args.seed
     iterations = args.max_iterations if args.max_iterations is not None else cfg.max_iterations
     if args.resume:
-        run_dir = Path(args.run_dir) if args.run_dir else latest_checkpoint(args.resume).parent
+        run_dir = Path(args.run_dir) if args.run_dir else resumed.parent
     else:
         run_dir = Path(args.run_dir) if args.run_dir else RUNS_DIR / args.task / time.strftime("%Y-%m-%d_%H-%M-%S")
     rank, local_rank, world = R.distributed_rank()
