@@ -362,8 +362,10 @@ def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path, monkeypatch):
         Path(args.out).write_text(json.dumps({"library": {"success_rate": 0.0}}))
 
     monkeypatch.setattr(ch, "call", parse_only)
-    for name in ("track", "distill", "prior"):
-        ch.evaluate(name, tmp_path / "log")
+    for name in ("track", "distill", "prior"):  # judged on the stand-in results, recorded as `chain.py eval` does
+        record = json.loads((ck / name / "stage.json").read_text())
+        record["eval"] = ch.evaluate(name, tmp_path / "log")
+        (ck / name / "stage.json").write_text(json.dumps(record))
     (_, track_args), (_, latent_args), (_, prior_args) = seen
     assert track_args["checkpoint"] == str(ck / "track/model.pt") and track_args["config"] == str(
         ck / "track/config.yaml")  # fmt: skip
@@ -371,7 +373,10 @@ def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path, monkeypatch):
     assert prior_args["latent"] == str(ck / "distill/model.pt") and prior_args["data"] == str(tmp_path / "work/dataset")
     assert (prior_args["episodes"], prior_args["seconds"], prior_args["batches"]) == (2, 1.0, [1])
     monkeypatch.undo()
-    # a second window trains the tracker on from its committed checkpoint; what was distilled from it is stale
+    # the tracker meets its (stand-in) target, the student has no prior-rollout figure to meet its own
+    assert [ch.status(n).state for n in stages] == ["met", "below", "met", "met"]
+    # a later window trains the tracker on from its committed checkpoint (met or not); what was distilled from it
+    # is stale
     first = file_id(ck / "track/model.pt")
     assert chain_main(["run", "track", "--minutes", "10", "--no-eval", *common]) == 0
     track = json.loads((ck / "track/training.json").read_text())
@@ -379,4 +384,4 @@ def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path, monkeypatch):
     sessions = json.loads((ck / "track/stage.json").read_text())["sessions"]
     assert [s["resumed"] for s in sessions] == [False, True] and file_id(ck / "track/model.pt") != first
     assert ch.status("track").state == "unevaluated" and ch.status("distill").state == "stale"
-    assert ch.next_stage() == "distill" and ch.status("prior").state == "unevaluated"
+    assert ch.next_stage() == "distill" and ch.status("prior").state == "met"  # its latent model is unchanged
