@@ -85,7 +85,7 @@ case "$stage" in
     # shellcheck disable=SC2086
     python3 scripts/chain.py "${what[@]}" --config "${CHAIN:-rsl_configs/chain.yaml}" --minutes "${minutes:-9.5}" \
       --device "$dev" --out "$out" ${CHAIN_ARGS:-} 2>&1 \
-      | tee "$out/chain.log"
+      | tee "$out/chain.log" || rc=$?  # a failed stage still gets the lines below and the kernel cache packed
     # whether the kernels precompiled on the CPU (precompile_kernels.py) were found: Warp says per module, in the
     # stages' full logs (runs/chain/<stage>/stage.log; chain.log keeps only the progress lines)
     mapfile -t logs < <(find runs -name stage.log -newer "$began" 2>/dev/null)
@@ -124,4 +124,6 @@ case "$stage" in
       --record-seconds 6 2>&1 | grep -v '^Module' | tail -14 | tee runs/stand/stand_eval.log
     keep_run stand "$eval_out" runs/stand/stand_*.log runs/stand/stand_rollout.npz ;;
 esac
-tar czf "$out/wcache.tmp.tgz" -C .dev wcache 2>/dev/null && mv "$out/wcache.tmp.tgz" "$out/wcache.tgz" || true
+tar czf "$out/wcache.tmp.tgz" -C .dev wcache 2>/dev/null && mv "$out/wcache.tmp.tgz" "$out/wcache.tgz" \
+  || rm -f "$out/wcache.tmp.tgz"
+exit "${rc:-0}"
