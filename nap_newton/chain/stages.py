@@ -214,7 +214,7 @@ class Chain:
             # the teacher's network is the one the committed tracker was trained with, not track.yaml's default
             # (distill.yaml's base): a tracker stage with other sizes needs no second override here
             made = self.ckpt_dir("track") / "config.yaml"
-            if made.is_file() and "actor" in (teacher := yaml.safe_load(made.read_text()) or {}):
+            if made.is_file() and "actor" in (teacher := load_yaml(made)):
                 fixed["actor"] = teacher["actor"]
         if st.kind == "policy":
             act = {k: self.rel(self.model(n)) for k, n in (("prior", "prior"), ("latent", "distill")) if n in st.needs}
