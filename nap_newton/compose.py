@@ -116,9 +116,18 @@ def load_policy(
         if scripted is None:
             raise ValueError("no checkpoint to load and no scripted policy to act instead")
         return LoadedPolicy(vec, scripted(vec.unwrapped), None)
-    runner = make_runner(vec, cfg, None, device)
+    runner = make_runner(vec, for_inference(cfg), None, device)
     load_checkpoint(runner, checkpoint)
     return LoadedPolicy(vec, inference_policy(runner, device, teacher=teacher), runner)
+
+
+def for_inference(cfg: TrainCfg) -> TrainCfg:
+    """``cfg`` for a runner that only acts: no ``algorithm.mini_batch_size``, which must divide an iteration's
+    samples at the world count it trains with (the paper's 4096 of 4096 x 32), not at the one it is evaluated
+    with (1000 worlds: 32 000 samples), and splits no update here."""
+    if getattr(cfg.algorithm, "mini_batch_size", None) is None:
+        return cfg
+    return dataclasses.replace(cfg, algorithm=dataclasses.replace(cfg.algorithm, mini_batch_size=None))
 
 
 CPU_EVAL_WORLDS = 16  # see default_eval_worlds; docs/benchmarks.md "Tracking evaluation"

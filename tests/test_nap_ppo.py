@@ -132,6 +132,26 @@ def test_paper_ppo_settings_are_the_nap_defaults():
     assert cfg.actor.distribution_cfg.init_std == 0.37 and not cfg.actor.distribution_cfg.learn_std
 
 
+def test_mini_batch_size_splits_training_and_not_evaluation():
+    """The paper's 4096 samples a mini-batch: 4096 worlds x 32 steps are 32 mini-batches, 16 worlds (512 samples,
+    a CPU run) one; 1000 worlds (32 000 samples) cannot be split for training, and an evaluation at 1000 worlds,
+    which makes no update, is not refused for it (the chain's far-goal evaluation plays 1000 episodes at once)."""
+    from nap_newton.compose import for_inference, load_train_cfg
+    from nap_newton.config import ConfigError
+    from nap_newton.rl.runner import rsl_dict
+
+    cfg, _ = load_train_cfg("goal")
+    for worlds, minibatches in ((4096, 32), (8192, 64), (16, 1)):
+        cfg.num_envs = worlds
+        assert rsl_dict(cfg)["algorithm"]["num_mini_batches"] == minibatches
+    cfg.num_envs = 1000
+    with pytest.raises(ConfigError, match="1000 x 32 = 32000"):
+        rsl_dict(cfg)
+    acting = for_inference(cfg)
+    assert acting.algorithm.mini_batch_size is None and cfg.algorithm.mini_batch_size == 4096
+    assert rsl_dict(acting)["algorithm"]["num_mini_batches"] == cfg.algorithm.num_mini_batches
+
+
 def test_return_normalizer_divides_by_the_std_of_every_return_seen():
     """Two worlds, gamma 0.5, rewards (1, 3) then (1, 3) with world 1's episode ending at the first step:
     returns step 1: (1, 3); step 2: (0.5 + 1, 0 + 3) = (1.5, 3). Population std of {1, 3, 1.5, 3} by hand:

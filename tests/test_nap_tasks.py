@@ -244,6 +244,9 @@ def test_two_iterations_of_nap_training_then_evaluation(prior_setup, tmp_path, t
         f"base: {root / get_task(task).config}\naction:\n  prior: {prior_setup['prior']}\n"
         f"  latent: {prior_setup['latent']}\n  chunk: 4\nrunner:\n  num_steps_per_env: 4\n"
         "actor:\n  hidden_dims: [64, 32, 32]\ncritic:\n  hidden_dims: [64, 32, 32]\n"
+        # 3 worlds x 4 steps = 2 mini-batches of 6 in training; the evaluation at 2 worlds (8 samples) makes no
+        # update and must not be refused for it
+        "algorithm:\n  mini_batch_size: 6\n"
     )
     run = tmp_path / "run"
     args = ["--task", task, "--config", str(cfg), "--num-envs", "3", "--max-iterations", "2", "--run-dir", str(run)]
@@ -252,10 +255,10 @@ def test_two_iterations_of_nap_training_then_evaluation(prior_setup, tmp_path, t
     assert ledger["iterations"] == 2 and ledger["env_frames"] == 2 * 3 * 4 * 4
     out = tmp_path / "eval.json"
     rc = play_main(["--task", task, "--config", str(cfg), "--checkpoint", str(run), "--episodes", "3",
-                    "--num-envs", "3", "--out", str(out), "--fps-batches", "1,2"])  # fmt: skip
+                    "--num-envs", "2", "--out", str(out), "--fps-batches", "1,2"])  # fmt: skip
     assert rc == 0
     stats = json.loads(out.read_text())
-    assert stats["episodes"] == 3 and stats["task"] == task and stats["num_envs"] == 3
+    assert stats["episodes"] == 3 and stats["task"] == task and stats["num_envs"] == 2
     assert [row["num_envs"] for row in stats["speed"]] == [1, 2]
     assert stats["action"] == "nap" and stats["training"]["env_frames"] == 96
     # the results table reads it as NaP's row for the task, with the device, checkpoint and training samples
