@@ -80,10 +80,14 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
     records: list[dict] = []
     obs = env.observations()
     t0, last = time.monotonic(), time.monotonic()
+    steps = 0
+    # every world plays its quota one episode after another, none longer than the env's limit: a bound on the loop
+    bound = math.ceil(quota * fe.max_episode_frames / env.chunk)
     env.frame_observers.append(meter.observe)
     try:
         while min(counts) < quota:
             out = env.step(policy(obs))
+            steps += 1
             obs = out.observations
             ends = out.episodes
             if ends is not None:
@@ -123,7 +127,9 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
             if progress and time.monotonic() - last > 10.0:
                 last = time.monotonic()
                 done = sum(min(c, quota) for c in counts)
-                print(f"[eval] {done}/{n * quota} episodes, {last - t0:.0f} s", flush=True)
+                more = (last - t0) / steps * max(bound - steps, 0)
+                print(f"[eval] {done}/{n * quota} episodes, {last - t0:.0f} s, {steps} of at most {bound} steps "
+                      f"(at most {more:.0f} s more)", flush=True)  # fmt: skip
     finally:
         env.frame_observers.remove(meter.observe)
     return summarise_episodes(records, episodes, time.monotonic() - t0)
