@@ -7,7 +7,10 @@
 # from the carried motion files, the stage trained for 2 iterations at 8 worlds from the committed checkpoints,
 # exported and packed into a fresh OUT), then `chain.py land OUT` and a commit in the clone, so that the next call
 # reads what the last one brought back. Ends with the clone's `chain.py status`. About 10 minutes a stage on 2 cores.
-#   bash scripts/device/rehearse.sh [STAGE ...]      (default: chain.py's next stage; e.g. distill prior goal)
+# --eval: then `chain.py eval STAGE --device cpu` of each, as this machine evaluates after a window, at 200
+# episodes and worlds at most (200 x 32 samples, like 1000 x 32, is no multiple of NaP's 4096 mini-batch: the
+# evaluation's world count differs from the training's); ~10 more minutes a stage.
+#   bash scripts/device/rehearse.sh [--eval] [STAGE ...]   (default: chain.py's next stage; e.g. distill prior goal)
 #   PYTHON312=/path/to/python3.12 REHEARSAL_VENV=/path/to/venv REHEARSAL_DIR=/tmp/r bash scripts/device/rehearse.sh
 set -euo pipefail
 if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
@@ -20,6 +23,7 @@ if [ -z "$py" ]; then  # the first Python 3.12 that runs (a pyenv shim may name 
   done
 fi
 [ -n "$py" ] || { echo "no python3.12 (the device's Python; its wheels are cp312): set PYTHON312" >&2; exit 2; }
+evaluate=""; [ "${1:-}" = "--eval" ] && { evaluate=1; shift; }
 stages=("$@")
 [ ${#stages[@]} -gt 0 ] || stages=("$(python scripts/chain.py status | sed -n 's/^next: \([a-z_]*\).*/\1/p')")
 known=" $(python - <<'PY'
@@ -56,6 +60,10 @@ cfg["subset"] = ["turn", "start/stop"]
 # forgiving termination lets the prior's call collect from it (as tests/test_chain.py does)
 forgiving = {"task": {"max_error": 10.0}, "env": {"termination": {"fall_height": 0.0}}}
 cfg["stages"]["distill"].setdefault("overrides", {}).update(forgiving)
+for st in cfg["stages"].values():  # --eval: the evaluations at 200 episodes and worlds at most
+    for key in ("episodes", "num_envs"):
+        if key in st.get("eval", {}):
+            st["eval"][key] = min(st["eval"][key], 200)
 yaml.safe_dump(cfg, open("rehearsal_chain.yaml", "w"), sort_keys=False)
 PY
 git config user.email rehearsal@localhost && git config user.name rehearsal
@@ -69,5 +77,12 @@ for i in "${!stages[@]}"; do  # one device call each: a fresh OUT, the tree and 
   PYTHONPATH=. python scripts/chain.py land "$out"
   git add checkpoints docs/results && git commit -qm "rehearsal: $stage landed" && git log --oneline -1 --stat | tail -n +2
 done
+if [ -n "$evaluate" ]; then  # on this machine afterwards, from the committed files
+  for stage in "${stages[@]}"; do
+    echo "[rehearsal] evaluating $stage on the CPU"
+    PYTHONPATH=. python scripts/chain.py eval "$stage" --config rehearsal_chain.yaml --device cpu 2>&1 \
+      | grep -v '^Module\|^Warp'
+  done
+fi
 PYTHONPATH=. python scripts/chain.py status --config rehearsal_chain.yaml
 echo "rehearsal of ${stages[*]}: passed (what came back is in $work/out)"
