@@ -157,6 +157,41 @@ def test_a_subset_is_evaluated_and_judged_apart(tmp_path, monkeypatch):
         from_dict(ChainCfg, {"subset": ["dance"]})
 
 
+def test_a_trained_stage_comes_back_though_its_evaluation_fails(tmp_path, monkeypatch):
+    """A device command packs the stage it trained before evaluating it: an evaluation that fails (or that the
+    command's limit cuts off) must not leave only the last safety export, or nothing, in <stage>.tgz."""
+    from nap_newton.chain.stages import StageError
+
+    ch = _chain(tmp_path)
+    ch.out = tmp_path / "out"
+    ch.cfg.stages["track"].minutes = 1.0
+
+    def fake_call(cmd, log):
+        log.write_text("[train] done\n")
+        if cmd[0] == "scripts/train.py":
+            run = Path(cmd[cmd.index("--run-dir") + 1])
+            (tmp_path / run).mkdir(parents=True, exist_ok=True)
+            (tmp_path / run / "training.json").write_text('{"iterations": 3}')
+            return
+        raise StageError(f"{cmd[0]} exited with 2")
+
+    monkeypatch.setattr(ch, "call", fake_call)
+    monkeypatch.setattr(ch, "export", lambda name, run_dir: ch.model(name).write_bytes(b"trained weights"))
+
+    def write_config(name: str, path: Path) -> Path:
+        path.write_text("{}\n")
+        return path
+
+    monkeypatch.setattr(ch, "write_config", write_config)
+    with pytest.raises(StageError, match=r"eval_track\.py exited with 2"):
+        ch.run("track", deadline=1e12)
+    with tarfile.open(tmp_path / "out" / "track.tgz") as tar:
+        packed = {m.name: tar.extractfile(m).read() for m in tar.getmembers()}
+    model = str(Path(ch.cfg.checkpoints).relative_to(tmp_path) / "track" / "model.pt")
+    assert packed[model] == b"trained weights"
+    assert json.loads(packed[model.replace("model.pt", "stage.json")])["eval"] is None
+
+
 def test_a_repeated_evaluation_records_each_targets_spread(tmp_path, monkeypatch):
     """An evaluation that played its clips three times (``repeats``): each target whose figure has a spread keeps
     it beside the plain run's value (the subset's success and MPJPE; the whole library's success), a target

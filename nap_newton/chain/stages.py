@@ -192,6 +192,8 @@ class Chain:
         record = {"stage": name, "kind": st.kind, "inputs": inputs, "model": file_id(self.model(name)),
                   "sessions": sessions, "eval": None}  # fmt: skip
         (ck / "stage.json").write_text(json.dumps(record, indent=2) + "\n")
+        if self.out is not None and train:
+            self.pack(name)  # what was trained comes back even if its evaluation fails or outlasts the command
         if self.evaluate_here or not train:
             record["eval"] = self.evaluate(name, log)
             (ck / "stage.json").write_text(json.dumps(record, indent=2) + "\n")
