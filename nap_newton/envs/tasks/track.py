@@ -147,7 +147,7 @@ class TrackTask(Task, PlaysClips):
                   f"{self.cfg.exclude_flags}: {names}")  # fmt: skip
         if self.cfg.categories is not None:
             minutes = float(self.lib.clip_duration[clips].sum()) / 60
-            print(f"[track] training on the {len(clips)} usable clips ({minutes:.1f} min) of the categories "
+            print(f"[track] the {len(clips)} usable clips ({minutes:.1f} min) of the categories "
                   f"{', '.join(self.cfg.categories)}")  # fmt: skip
         return keep.to(self.env.device)
 
