@@ -129,7 +129,7 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
                 done = sum(min(c, quota) for c in counts)
                 more = (last - t0) / steps * max(bound - steps, 0)
                 print(f"[eval] {done}/{n * quota} episodes, {last - t0:.0f} s, {steps} of at most {bound} steps "
-                      f"(at most {more:.0f} s more)", flush=True)  # fmt: skip
+                      f"(at most ~{more:.0f} s more)", flush=True)  # fmt: skip
     finally:
         env.frame_observers.remove(meter.observe)
     return summarise_episodes(records, episodes, time.monotonic() - t0)
