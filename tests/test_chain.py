@@ -374,6 +374,9 @@ def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path, monkeypatch):
         with tarfile.open(out / f"{name}.tgz") as tar:
             names = tar.getnames()
         assert f"{str(ck)[1:]}/{name}/model.pt" in names and f"{str(ck)[1:]}/{name}/stage.json" in names
+    with tarfile.open(out / "goal.tgz") as tar:  # the evaluated stage comes back with its evaluation
+        packed = json.loads(tar.extractfile(f"{str(ck)[1:]}/goal/stage.json").read())
+    assert packed["eval"]["targets"][0]["target"] == "success_rate <= 0.5"
     track = json.loads((ck / "track/training.json").read_text())
     assert (track["iterations"], track["env_frames"]) == (2, 16)
     prior = json.loads((ck / "prior/training.json").read_text())

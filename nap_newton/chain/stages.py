@@ -197,8 +197,8 @@ class Chain:
         if self.evaluate_here or not train:
             record["eval"] = self.evaluate(name, log)
             (ck / "stage.json").write_text(json.dumps(record, indent=2) + "\n")
-        if self.out is not None:
-            self.pack(name)
+            if self.out is not None:
+                self.pack(name)  # again, with the evaluation
         return record
 
     def write_config(self, name: str, path: Path) -> Path:
