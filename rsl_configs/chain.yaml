@@ -68,10 +68,12 @@ stages:
     needs: [prior, distill]
     num_envs: 4096
     minutes: 5.0
-    reserve_minutes: 1.5  # 1000 evaluation episodes on 1000 worlds
+    reserve_minutes: 1.5  # 1000 evaluation episodes on 250 worlds
     overrides:
       runner: {save_interval: 10}
-    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 1000}
+    # 250 worlds of 4 episodes each: on 2 CPU cores, where windows' stages are evaluated, the same checkpoint's
+    # 1000 episodes took 1190 s against 1463 s on 1000 worlds, which all step until the longest episode ends
+    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 250}
     eval_out: docs/results/nap_goal.json
     targets:
       - {key: success_rate, min: 0.9}
@@ -85,7 +87,7 @@ stages:
     reserve_minutes: 1.5
     overrides:
       runner: {save_interval: 10}
-    eval: {overlay: [rsl_configs/eval_reach.yaml], episodes: 1000, num_envs: 1000}
+    eval: {overlay: [rsl_configs/eval_reach.yaml], episodes: 1000, num_envs: 250}
     eval_out: docs/results/nap_reach.json
     targets:
       - {key: success_rate, min: 0.9}
@@ -99,7 +101,7 @@ stages:
     reserve_minutes: 1.5
     overrides:
       runner: {save_interval: 10}
-    eval: {overlay: [rsl_configs/eval_velocity.yaml], episodes: 1000, num_envs: 1000}
+    eval: {overlay: [rsl_configs/eval_velocity.yaml], episodes: 1000, num_envs: 250}
     eval_out: docs/results/nap_velocity.json
     targets:
       - {key: success_rate, min: 0.9}
@@ -113,7 +115,7 @@ stages:
     reserve_minutes: 1.5
     overrides:
       runner: {save_interval: 10}
-    eval: {episodes: 1000, num_envs: 1000}
+    eval: {episodes: 1000, num_envs: 250}
     eval_out: docs/results/nap_sit.json
     targets:
       - {key: success_rate, min: 0.9}
@@ -127,7 +129,7 @@ stages:
     reserve_minutes: 1.5
     overrides:
       runner: {save_interval: 10}
-    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 1000}
+    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 250}
     eval_out: docs/results/nap_terrain_goal.json
     targets:
       - {key: success_rate, min: 0.9}
@@ -141,7 +143,7 @@ stages:
     reserve_minutes: 1.5
     overrides:
       runner: {save_interval: 10}
-    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 1000}
+    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 250}
     eval_out: docs/results/latent_goal.json
     targets:
       - {key: success_rate, min: 0.9}
@@ -154,7 +156,7 @@ stages:
     reserve_minutes: 1.5
     overrides:
       runner: {save_interval: 10}
-    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 1000}
+    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 250}
     eval_out: docs/results/raw_goal.json
     targets:
       - {key: success_rate, min: 0.9}
