@@ -117,6 +117,13 @@ def test_play_records_a_rollout(tmp_path):
     )
     traj = Trajectory.load(out)
     assert traj.num_frames == 15 and traj.body_pos[0, 0, 2] > 0.5
+    # a recording longer than an episode lengthens the episodes: 0.5 s at 30 fps is 15 frames, not the 0.3 s
+    # episode's 9 (the recording stops when world 0's episode ends)
+    short = tmp_path / "short.yaml"
+    short.write_text("env: {episode_length_s: 0.3}\n")
+    args = ["--task", "stand", "--checkpoint", str(run), "--overlay", str(short), "--episodes", "1"]
+    assert play_main([*args, "--record", str(out), "--record-seconds", "0.5"]) == 0
+    assert Trajectory.load(out).num_frames == 15
 
 
 def test_terrain_is_drawn():

@@ -34,8 +34,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", type=writable_file, default=None, help="write the statistics to this JSON file")
     p.add_argument("--record", default=None, help="save world 0's body transforms to this trajectory file (.npz)")
     p.add_argument(
-        "--record-seconds", type=positive_float, default=None, help="how much to record (default: one episode)"
-    )
+        "--record-seconds", type=positive_float, default=None,
+        help="how much to record (default: one episode; more than an episode lengthens the episodes)",
+    )  # fmt: skip
     p.add_argument(
         "--waypoints",
         default=None,
@@ -66,6 +67,11 @@ def main(argv: list[str] | None = None) -> int:
     cfg, task_cfg = load_train_cfg(args.task, args.config, args.overlay)
     ckpt = latest_checkpoint(args.checkpoint) if args.checkpoint else None
     cfg.num_envs = args.num_envs or min(args.episodes, max(cfg.num_envs, 1))
+    if args.record and args.record_seconds and args.record_seconds > cfg.env.episode_length_s:
+        # a recording stops when world 0's episode ends: lengthen the episodes rather than cut the recording short
+        print(f"[play] episodes of {args.record_seconds:g} s for --record-seconds (the config's: "
+              f"{cfg.env.episode_length_s:g} s)")  # fmt: skip
+        cfg.env.episode_length_s = args.record_seconds
     R.seed_everything(args.seed)
 
     def build(num_envs: int):
