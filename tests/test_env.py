@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 
 import pytest
 import torch
@@ -13,6 +14,7 @@ from conftest import stand_cfg
 from nap_newton.actions.identity import IdentityCfg, IdentityLayer
 from nap_newton.compose import build_env
 from nap_newton.envs.chunked import ChunkedEnv, chunk_weights
+from nap_newton.eval.episodes import run_episodes
 from nap_newton.humanoid import spec
 
 
@@ -227,7 +229,59 @@ def test_an_episode_ending_inside_a_chunk_is_counted_once_with_its_end_frame(mon
         return torch.zeros(2, 69)
 
     out = E.run_episodes(env, zero, episodes=4, progress=False)
-    got = sorted((r["world"], r["index"], round(r["length_s"] * 30), r["failed"]) for r in out["records"])
-    assert got == [(0, 0, 6, False), (0, 1, 6, False), (1, 0, 1, True), (1, 1, 6, False)]
+    got = sorted((r["world"], r["index"], round(r["length_s"] * 30), r["failed"], r["fell_reference"])
+                 for r in out["records"])  # fmt: skip
+    assert got == [(0, 0, 6, False, False), (0, 1, 6, False, False), (1, 0, 1, True, True), (1, 1, 6, False, False)]
     # frame counters before each chunk: world 1 restarts after chunk 1 while world 0 runs on, and so on
     assert seen[:4] == [[0, 0], [4, 0], [0, 4], [4, 0]]
+
+
+def _upright_at(env, height: float) -> None:
+    """Every world in the zero pose, upright, its pelvis origin ``height`` m above the ground."""
+    s = env.scene
+    ids = torch.arange(env.num_envs)
+    pos = torch.zeros(env.num_envs, 3)
+    pos[:, 2] = height
+    rot = torch.tensor([[0.0, 0.0, 0.0, 1.0]]).repeat(env.num_envs, 1)
+    s.reset(ids, pos, rot, torch.zeros(env.num_envs, s.dof_pos.shape[1]))
+
+
+def test_the_two_fall_rules_on_poses_worked_out_from_the_body_table():
+    """smpl_humanoid.md, zero pose upright: the knee capsules' lowest points lie 0.0914 + 0.3752 + 0.3184 + 0.0541 =
+    0.8391 m (left) and 0.0905 + 0.3826 + 0.3187 + 0.0541 = 0.8459 m (right) below the pelvis origin. With the
+    pelvis at 0.80 m both knees are in the ground (a non-foot contact) though the pelvis is far above 0.15 m; at
+    0.95 m the lowest knee is 0.104 m up (no contact); at 0.10 m the pelvis is low. The NaP tasks' configs end
+    episodes on the pelvis alone (``contact: false``), the reference on both."""
+    cfg, tcfg = stand_cfg(num_envs=1)
+    cfg.env.termination.contact = False
+    env = build_env("stand", cfg, tcfg, "cpu").unwrapped.frame_env
+    for height, low, contact in ((0.80, False, True), (0.95, False, False), (0.10, True, True)):
+        _upright_at(env, height)
+        assert (env.pelvis_low().item(), env.ground_contact().item()) == (low, contact), height
+        assert env.fallen().item() == low  # the pelvis rule alone
+    env.cfg.termination.contact = True
+    _upright_at(env, 0.80)
+    assert env.fallen().item()
+
+
+def test_an_evaluation_counts_the_reference_fall_where_the_task_does_not_end_on_it():
+    """World 1 starts on its back (pitched -90 deg about y, the pelvis origin 0.2 m up: the pelvis box's back and
+    the chest capsule 0.11 m and 0.08 m above the ground) and drops onto it within the first 5 frames of its
+    10-frame episode; world 0 stands. With the pelvis rule off (fall height 0) and ``contact: false`` neither
+    episode ends early, and only world 1's meets the reference's rule: 1 of 2, success without it 0.5."""
+    from nap_newton.eval.policies import zero_policy
+
+    cfg, tcfg = stand_cfg(num_envs=2)
+    tcfg.push_velocity = 0.0
+    cfg.env.episode_length_s = 10 / 30
+    cfg.env.termination.fall_height = 0.0
+    cfg.env.termination.contact = False
+    env = build_env("stand", cfg, tcfg, "cpu").unwrapped
+    s = env.frame_env.scene
+    pos, rot = s.root_pos.clone(), s.root_rot.clone()
+    pos[1, 2] = 0.2
+    rot[1] = torch.tensor([0.0, -math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4)])  # xyzw
+    s.reset(torch.tensor([1]), pos[1:], rot[1:], s.dof_pos[1:].clone())
+    out = run_episodes(env, zero_policy(env), episodes=2, progress=False)
+    assert (out["failed"], out["fell_reference"]) == (0, 1)
+    assert (out["success_rate"], out["success_rate_no_reference_fall"]) == (1.0, 0.5)

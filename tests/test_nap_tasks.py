@@ -271,7 +271,8 @@ def test_two_iterations_of_nap_training_then_evaluation(prior_setup, tmp_path, t
     lines = (tmp_path / "results.md").read_text().splitlines()
     mine = next(line for line in lines if "| NaP |" in line and "not evaluated" not in line)
     fps1 = stats["speed"][0]["frames_per_s"]
-    assert f"| {stats['success_rate']:.3f} |" in mine and f"| {fps1:.1f} | cpu | model_1.pt | 96 frames" in mine
+    falls = f"| {stats['failed']} / {stats['fell_reference']} of 3 |"
+    assert f"| {stats['success_rate']:.3f} {falls}" in mine and f"| {fps1:.1f} | cpu | model_1.pt | 96 frames" in mine
 
 
 @pytest.mark.parametrize("method", ["raw", "latent"])

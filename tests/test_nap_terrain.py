@@ -102,7 +102,8 @@ def test_success_is_broken_down_by_terrain_type_and_level():
 
     def rec(i, ok, t, lv):
         return {"world": i, "index": 0, "success": ok, "failed": not ok, "diverged": False, "length_s": 1.0,
-                "return": 1.0, "jerk": 10.0, "terrain_type": t, "terrain_level": lv}  # fmt: skip
+                "return": 1.0, "jerk": 10.0, "fell_reference": not ok, "terrain_type": t,
+                "terrain_level": lv}  # fmt: skip
 
     out = summarise_episodes([rec(0, True, "stairs_up", 0), rec(1, False, "stairs_up", 0),
                               rec(2, True, "smooth_slope", 2)], 3, 1.0)  # fmt: skip

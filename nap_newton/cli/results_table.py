@@ -34,7 +34,7 @@ def _fmt(v, spec: str) -> str:
 
 def row(method: str, task: str, r: dict | None) -> str:
     if r is None:
-        return f"| {TASKS[task]} | {METHODS[method]} | not evaluated yet | | | | | | |"
+        return f"| {TASKS[task]} | {METHODS[method]} | not evaluated yet | | | | | | | |"
     fps1 = next((s["frames_per_s"] for s in r.get("speed", []) if s["num_envs"] == 1), None)
     train = r.get("training") or {}
     samples = train.get("env_frames")
@@ -45,8 +45,10 @@ def row(method: str, task: str, r: dict | None) -> str:
     if r.get("sweep"):  # the guidance baseline at its best setting of a sweep (scripts/sweep_guidance.py)
         c = r["sweep"]["chosen"]
         label += f", best of {r['sweep']['of']}: scale {c['scale']:g}, N = {c['candidates']}, {c['schedule']}"
+    # falls by the paper's rule (the episodes it ended) and by the reference's (eval/episodes.py FallMeter)
+    falls = f"{r['failed']} / {_fmt(r.get('fell_reference'), 'd')} of {r['episodes']}"
     return (
-        f"| {TASKS[task]} | {label} | {_fmt(r['success_rate'], '.3f')} | {_fmt(r['jerk'], '.0f')} | "
+        f"| {TASKS[task]} | {label} | {_fmt(r['success_rate'], '.3f')} | {falls} | {_fmt(r['jerk'], '.0f')} | "
         f"{_fmt(verr, '.3f')} | {_fmt(fps1, '.1f')} | {r['device']} | {ckpt} | "
         f"{_fmt(samples, ',')} frames, {_fmt(wall and wall / 3600, '.2f')} h{_ppo_sizes(train)} |"
     )
@@ -88,8 +90,13 @@ def table(results: Path, checkpoints: Path | None = None) -> str:
         "1000 episodes, the paper's evaluation overlays). FPS: simulated frames per second of the whole loop for one",
         "character (batch 1), on the device named in the row.",
         "",
-        "| task | method | success | jerk | velocity error | FPS (batch 1) | device | checkpoint | training |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "Falls: episodes ended by the paper's rule (pelvis below 0.15 m) / episodes in which the reference's rule",
+        "(that, or a non-foot body on the ground) held at some frame; a character lying propped on its limbs passes",
+        'the first for seconds, and velocity control\'s success is "no fall" by the first.',
+        "",
+        "| task | method | success | falls (paper / reference) | jerk | velocity error | FPS (batch 1) | device "
+        "| checkpoint | training |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for task in TASKS:
         for method in METHODS:

@@ -298,19 +298,23 @@ class FrameEnv:
         return self.sensor.height_map(head, s.root_pos[:, 2], heading)
 
     def fallen(self) -> torch.Tensor:
-        """Pelvis below the fall height, or (optionally) a non-foot body touching the ground (heights are taken
-        above the terrain under each body when there is one)."""
-        t = self.cfg.termination
+        """The configured fall rule: the pelvis low, or (``termination.contact``) a non-foot body on the ground."""
+        fell = self.pelvis_low()
+        return (fell | self.ground_contact()) if self.cfg.termination.contact else fell
+
+    def pelvis_low(self) -> torch.Tensor:
+        """(num_envs,) bool: the pelvis below the fall height (above the terrain under it, when there is one)."""
+        s, t = self.scene, self.cfg.termination
+        return s.root_pos[:, 2] - self.ground_height(s.root_pos[:, :2]) < t.fall_height
+
+    def ground_contact(self) -> torch.Tensor:
+        """(num_envs,) bool: a non-foot body's lowest point within ``contact_margin`` of the ground under it, the
+        reference's second fall rule; evaluations count it (``eval/episodes.py``) where a task does not end on it."""
         s = self.scene
-        fell = s.root_pos[:, 2] < t.fall_height
-        if self.sensor is not None:  # height above the terrain under the pelvis
-            fell = s.root_pos[:, 2] - self.ground_height(s.root_pos[:, :2]) < t.fall_height
-        if t.contact:
-            low = lowest_points(s.body_pos, s.body_rot)[:, self._non_foot]
-            if self.sensor is not None:
-                low = low - self.ground_height(s.body_pos[:, self._non_foot, :2])
-            fell = fell | (low < t.contact_margin).any(dim=1)
-        return fell
+        low = lowest_points(s.body_pos, s.body_rot)[:, self._non_foot]
+        if self.sensor is not None:
+            low = low - self.ground_height(s.body_pos[:, self._non_foot, :2])
+        return (low < self.cfg.termination.contact_margin).any(dim=1)
 
     def diverged(self) -> torch.Tensor:
         """(num_envs,) bool: worlds the solver lost (non-finite or absurd state, or overflowed contacts). The fall

@@ -66,6 +66,25 @@ class JerkMeter:
         return torch.where(t > 0, self.total[env_ids] / t.clamp_min(1) * self.fps**3, float("nan"))
 
 
+class FallMeter:
+    """Per world, whether the current episode met the reference's fall rule (smpl_humanoid.md: the pelvis below
+    the fall height or a non-foot body on the ground) at any frame, whatever the task ends episodes on. The NaP
+    tasks end them on the pelvis height alone (the paper), which a character lying propped on its limbs passes
+    for seconds (the pelvis at 0.16 m, legs up); the count beside ``failed`` says how often."""
+
+    def __init__(self, frame_env: FrameEnv) -> None:
+        self.fell = torch.zeros(frame_env.num_envs, dtype=torch.bool, device=frame_env.device)
+
+    def start(self, env_ids: torch.Tensor) -> None:
+        self.fell[env_ids] = False
+
+    def observe(self, frame_env: FrameEnv, alive: torch.Tensor) -> None:
+        self.fell |= alive & (frame_env.pelvis_low() | frame_env.ground_contact())
+
+    def take(self, env_ids: torch.Tensor) -> torch.Tensor:
+        return self.fell[env_ids].clone()
+
+
 @torch.inference_mode()
 def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool = True) -> dict:
     """Each world contributes its first ``ceil(episodes / num_envs)`` episodes, so short (failed) episodes are
@@ -76,14 +95,14 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
     n = env.num_envs
     quota = math.ceil(episodes / n)
     counts = [0] * n
-    meter = JerkMeter(fe)
+    meter, falls = JerkMeter(fe), FallMeter(fe)
     records: list[dict] = []
     obs = env.observations()
     t0, last = time.monotonic(), time.monotonic()
     steps = 0
     # every world plays its quota one episode after another, none longer than the env's limit: a bound on the loop
     bound = math.ceil(quota * fe.max_episode_frames / env.chunk)
-    env.frame_observers.append(meter.observe)
+    env.frame_observers += [meter.observe, falls.observe]
     try:
         while min(counts) < quota:
             out = env.step(policy(obs))
@@ -91,8 +110,9 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
             obs = out.observations
             ends = out.episodes
             if ends is not None:
-                jerks = meter.take(ends.env_ids).tolist()
+                jerks, fell = meter.take(ends.env_ids).tolist(), falls.take(ends.env_ids).tolist()
                 meter.start(ends.env_ids, fe)
+                falls.start(ends.env_ids)
                 rows = zip(
                     ends.env_ids.tolist(),
                     ends.success.tolist(),
@@ -101,6 +121,7 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
                     ends.frames.tolist(),
                     ends.returns.tolist(),
                     jerks,
+                    fell,
                     strict=True,
                 )
                 metrics = {k: v.tolist() for k, v in ends.metrics.items()}
@@ -108,7 +129,7 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
                     types = fe.terrain.column_types
                     metrics["terrain_level"] = ends.terrain[0].tolist()
                     metrics["terrain_type"] = [types[c] for c in ends.terrain[1].tolist()]
-                for j, (i, ok, failed, diverged, frames, ret, jk) in enumerate(rows):
+                for j, (i, ok, failed, diverged, frames, ret, jk, down) in enumerate(rows):
                     if counts[i] < quota:
                         records.append(
                             {
@@ -120,6 +141,7 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
                                 "length_s": frames * fe.frame_dt,
                                 "return": ret,
                                 "jerk": jk,
+                                "fell_reference": bool(down),
                                 **{k: v[j] for k, v in metrics.items()},
                             }
                         )
@@ -132,6 +154,7 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
                       f"(at most ~{more:.0f} s more)", flush=True)  # fmt: skip
     finally:
         env.frame_observers.remove(meter.observe)
+        env.frame_observers.remove(falls.observe)
     return summarise_episodes(records, episodes, time.monotonic() - t0)
 
 
@@ -139,7 +162,7 @@ def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dic
     """The kept episodes' means; jerk over the episodes that did not fail."""
     records.sort(key=lambda r: (r["index"], r["world"]))
     kept = records[:episodes]
-    fixed = {"world", "index", "success", "failed", "diverged", "length_s", "return", "jerk"}
+    fixed = {"world", "index", "success", "failed", "diverged", "length_s", "return", "jerk", "fell_reference"}
     terrain = {"terrain_level", "terrain_type"}
     metric_keys = sorted({k for r in kept for k in r} - fixed - terrain)
 
@@ -154,6 +177,10 @@ def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dic
         "mean_return": mean([r["return"] for r in kept]),
         "failed": sum(r["failed"] for r in kept),
         "diverged": sum(r["diverged"] for r in kept),
+        # the reference's fall rule at any frame (FallMeter), and success without such a fall: for velocity
+        # control (success = no fall) the stricter reading of "no fall"
+        "fell_reference": sum(r["fell_reference"] for r in kept),
+        "success_rate_no_reference_fall": sum(r["success"] and not r["fell_reference"] for r in kept) / len(kept),
         "jerk": mean([r["jerk"] for r in kept if not r["failed"]]),
         "metrics": {k: mean([r[k] for r in kept if k in r]) for k in metric_keys},
         "wall_s": wall_s,
