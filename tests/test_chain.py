@@ -63,6 +63,36 @@ def test_next_completes_the_chain_before_improving_it(tmp_path):
     assert ch.next_stage() == "distill"
 
 
+def test_eval_without_a_stage_evaluates_each_unevaluated_one_and_names_a_failure(tmp_path, monkeypatch, capsys):
+    """After a window trained with --no-eval: the tracker and the prior await an evaluation (no record of one),
+    the latent model has one of its own weights. `chain.py eval` evaluates the two in the chain's order; the
+    tracker's failing does not stop the prior's, and the command exits 1 naming it."""
+    from nap_newton.chain.stages import StageError
+    from nap_newton.cli.chain import _evaluate
+
+    ch = _chain(tmp_path)
+    _commit(ch, "track", b"tracker", {}, None)
+    _commit(ch, "distill", b"latent", {"track": file_id(ch.model("track"))}, [{"target": "x", "value": 1, "met": True}])
+    _commit(ch, "prior", b"prior", {"distill": file_id(ch.model("distill"))}, None)
+    ran = []
+
+    def run(name, deadline, train=True):
+        ran.append((name, train))
+        if name == "track":
+            raise StageError("eval_track.py exited with 2")
+
+    monkeypatch.setattr(ch, "run", run)
+    assert _evaluate(ch, None, 1e12) == 1
+    assert ran == [("track", False), ("prior", False)]
+    out = capsys.readouterr()
+    assert "error: eval_track.py exited with 2" in out.err and "the evaluation of track failed" in out.out
+    _commit(ch, "track", b"tracker", {}, [{"target": "x", "value": 1, "met": True}])
+    _commit(ch, "prior", b"prior", {"distill": file_id(ch.model("distill"))}, [])
+    ran.clear()
+    assert _evaluate(ch, None, 1e12) == 0 and ran == []
+    assert "no stage awaits an evaluation" in capsys.readouterr().out
+
+
 def test_a_stage_cannot_run_without_its_inputs(tmp_path):
     from nap_newton.chain.stages import StageError
 

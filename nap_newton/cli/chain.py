@@ -6,6 +6,7 @@ NaP policies and baselines, each stage from the committed checkpoints of the sta
                                target), then the stages after it while their planned minutes still fit in M
   run STAGE --minutes M        run one stage (train, export, evaluate)
   eval STAGE                   evaluate a stage's committed checkpoint again (e.g. on the CPU) and record it
+  eval                         evaluate every unevaluated stage in turn (after a window that trained with --no-eval)
   land FOLDER                  put the <stage>.tgz files a device command brought back into the repository
 
 On a device, --out names the folder that comes back: each stage leaves <stage>.tgz there (and refreshes it every
@@ -60,8 +61,10 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(f"landed {w}" for w in written) or f"nothing to land in {args.stage}")
         return 0
     chain = Chain(cfg, REPO_ROOT, args.device, Path(args.out) if args.out else None, args.scale, not args.no_eval)
-    if args.command in ("run", "eval") and args.stage not in cfg.stages:
-        return error_exit(f"{args.command} needs a stage: one of {', '.join(cfg.stages)}")
+    named = args.command == "run" or (args.command == "eval" and args.stage is not None)
+    if named and args.stage not in cfg.stages:  # eval without a stage: every unevaluated one
+        what = f"unknown stage {args.stage!r}" if args.stage else f"{args.command} needs a stage"
+        return error_exit(f"{what}: one of {', '.join(cfg.stages)}")
     only = [s for s in (args.only or "").split(",") if s]
     unknown = [s for s in only if s not in cfg.stages]
     if unknown:
@@ -77,13 +80,36 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "run":
             chain.run(args.stage, deadline)
         elif args.command == "eval":
-            chain.run(args.stage, deadline, train=False)
+            return _evaluate(chain, [args.stage] if args.stage else None, deadline)
         else:
             return _next(chain, cfg, deadline, only)
     except StageError as e:  # a stage that ran and failed: exit 1, not a refused command
         error_exit(e)
         return 1
     return 0
+
+
+def _evaluate(chain, names: list[str] | None, deadline: float) -> int:
+    """Evaluate ``names``, or every unevaluated stage in the chain's order; one that fails is named and the others
+    still run (their evaluations do not depend on each other's)."""
+    from nap_newton.chain.stages import StageError
+
+    if names is None:
+        names = [n for n in chain.cfg.stages if chain.status(n).state == "unevaluated"]
+        if not names:
+            print("[chain] no stage awaits an evaluation", flush=True)
+            return 0
+        print(f"[chain] evaluating {', '.join(names)}", flush=True)
+    failed = []
+    for name in names:
+        try:
+            chain.run(name, deadline, train=False)
+        except StageError as e:
+            error_exit(e)
+            failed.append(name)
+    if failed:
+        print(f"[chain] the evaluation of {', '.join(failed)} failed (above)", flush=True)
+    return 1 if failed else 0
 
 
 def _next(chain, cfg, deadline: float, only: list[str]) -> int:
