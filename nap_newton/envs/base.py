@@ -298,9 +298,14 @@ class FrameEnv:
         return self.sensor.height_map(head, s.root_pos[:, 2], heading)
 
     def fallen(self) -> torch.Tensor:
-        """The configured fall rule: the pelvis low, or (``termination.contact``) a non-foot body on the ground."""
-        fell = self.pelvis_low()
-        return (fell | self.ground_contact()) if self.cfg.termination.contact else fell
+        """The configured fall rule: the reference's with ``termination.contact``, else the pelvis alone (the
+        paper's, which the NaP tasks end episodes on)."""
+        return self.reference_fallen() if self.cfg.termination.contact else self.pelvis_low()
+
+    def reference_fallen(self) -> torch.Tensor:
+        """(num_envs,) bool: the reference's fall rule (smpl_humanoid.md): the pelvis low or a non-foot body on
+        the ground; evaluations count it (``eval/episodes.py``) whatever the task ends episodes on."""
+        return self.pelvis_low() | self.ground_contact()
 
     def pelvis_low(self) -> torch.Tensor:
         """(num_envs,) bool: the pelvis below the fall height (above the terrain under it, when there is one)."""
@@ -308,8 +313,7 @@ class FrameEnv:
         return s.root_pos[:, 2] - self.ground_height(s.root_pos[:, :2]) < t.fall_height
 
     def ground_contact(self) -> torch.Tensor:
-        """(num_envs,) bool: a non-foot body's lowest point within ``contact_margin`` of the ground under it, the
-        reference's second fall rule; evaluations count it (``eval/episodes.py``) where a task does not end on it."""
+        """(num_envs,) bool: a non-foot body's lowest point within ``contact_margin`` of the ground under it."""
         s = self.scene
         low = lowest_points(s.body_pos, s.body_rot)[:, self._non_foot]
         if self.sensor is not None:

@@ -79,7 +79,7 @@ class FallMeter:
         self.fell[env_ids] = False
 
     def observe(self, frame_env: FrameEnv, alive: torch.Tensor) -> None:
-        self.fell |= alive & (frame_env.pelvis_low() | frame_env.ground_contact())
+        self.fell |= alive & frame_env.reference_fallen()
 
     def take(self, env_ids: torch.Tensor) -> torch.Tensor:
         return self.fell[env_ids].clone()
