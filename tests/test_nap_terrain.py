@@ -3,6 +3,7 @@ task MLP), goals on the terrain's surface, and a two-iteration terrain run with 
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
@@ -47,6 +48,33 @@ def test_task_mlp_takes_the_height_map_and_task_inputs():
     assert not torch.allclose(model(moved), model(obs))  # proprioception goes around it
 
 
+def test_the_exported_policy_acts_as_the_model(tmp_path):
+    """``as_onnx`` (export_controller.py's policy) on the groups concatenated in ``obs_groups`` order gives the
+    model's deterministic action, normaliser and split included, in eager torch and through onnxruntime."""
+    ort = pytest.importorskip("onnxruntime")
+    torch.manual_seed(0)
+    dist = {"class_name": "GaussianDistribution", "init_std": 0.37, "learn_std": False}
+    model = TaskEncoderMLPModel(_obs(), GROUPS, "actor", 5, [32, 16], "swish", True, dist,
+                                task_groups=["task", "height_map"], task_hidden_dims=[24, 8])  # fmt: skip
+    stats = _obs(64, seed=1)
+    for g in ("proprio", "task", "height_map"):
+        stats[g] = stats[g] * 3.0 + 2.0  # a normaliser far from the identity
+    model.update_normalization(stats)
+    obs = _obs(6, seed=2)
+    want = model(obs).detach()
+    flat = torch.cat([obs[g] for g in GROUPS["actor"]], dim=-1)
+    exported = model.as_onnx().eval()
+    from nap_newton.deploy.export import quiet_exporter
+
+    with torch.no_grad(), quiet_exporter():
+        torch.testing.assert_close(exported(flat), want)
+        path = tmp_path / "policy.onnx"
+        torch.onnx.export(exported, (flat,), path, input_names=["obs"], output_names=["actions"], dynamo=True,
+                          external_data=False, dynamic_shapes=({0: torch.export.Dim("batch", min=1)},))  # fmt: skip
+    got = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"obs": flat.numpy()})[0]
+    np.testing.assert_allclose(got, want.numpy(), atol=2e-5, rtol=0)
+
+
 def test_task_groups_must_be_some_of_the_groups():
     with pytest.raises(ValueError, match="must be some, not all"):
         TaskEncoderMLPModel(_obs(), GROUPS, "actor", 5, [8], "swish", task_groups=["terrain"])
@@ -70,31 +98,82 @@ def test_goals_lie_on_the_terrain_surface():
     assert obs["height_map"].shape == (4, 1024) and obs["task"].shape == (4, 3) and obs["proprio"].shape == (4, 358)
 
 
-def test_two_iterations_of_terrain_nap_then_evaluation(prior_setup, tmp_path):
-    import json
-
-    from nap_newton.cli.play import main as play_main
+@pytest.fixture(scope="module")
+def terrain_run(prior_setup, tmp_path_factory):
+    """NaP far goal on the uneven terrain trained two iterations (tiny networks, the tests' tiny prior)."""
     from nap_newton.cli.train import main as train_main
     from nap_newton.compose import load_train_cfg
 
     root = load_train_cfg.__globals__["CONFIG_DIR"]
-    cfg = tmp_path / "nap.yaml"
+    tmp = tmp_path_factory.mktemp("terrain_nap")
+    cfg = tmp / "nap.yaml"
     cfg.write_text(
         f"base: {root / 'nap_terrain_goal.yaml'}\naction:\n  prior: {prior_setup['prior']}\n"
-        f"  latent: {prior_setup['latent']}\nrunner:\n  num_steps_per_env: 4\n"
+        f"  latent: {prior_setup['latent']}\n  schedule: full_sequence\nrunner:\n  num_steps_per_env: 4\n"
         "actor:\n  hidden_dims: [64, 32]\n  task_hidden_dims: [32, 16]\n"
         "critic:\n  hidden_dims: [64, 32]\n  task_hidden_dims: [32, 16]\n"
     )
-    run = tmp_path / "run"
+    run = tmp / "run"
     args = ["--task", "goal", "--config", str(cfg), "--num-envs", "2", "--max-iterations", "2", "--run-dir", str(run)]
     assert train_main(args) == 0
-    out = tmp_path / "eval.json"
-    assert play_main(["--task", "goal", "--config", str(cfg), "--checkpoint", str(run), "--episodes", "2",
-                      "--num-envs", "2", "--out", str(out)]) == 0  # fmt: skip
+    return {"cfg": cfg, "run": run, "tmp": tmp}
+
+
+def test_two_iterations_of_terrain_nap_then_evaluation(terrain_run):
+    import json
+
+    from nap_newton.cli.play import main as play_main
+
+    out = terrain_run["tmp"] / "eval.json"
+    assert play_main(["--task", "goal", "--config", str(terrain_run["cfg"]), "--checkpoint", str(terrain_run["run"]),
+                      "--episodes", "2", "--num-envs", "2", "--out", str(out)]) == 0  # fmt: skip
     stats = json.loads(out.read_text())
     assert stats["episodes"] == 2
     cells = [c for levels in stats["success_by_terrain"].values() for c in levels.values()]
     assert sum(c["episodes"] for c in cells) == 2
+
+
+def test_a_terrain_controller_exports_and_walks_the_terrain(terrain_run, capsys):
+    """The exported terrain controller reads proprioception, task inputs and the height map (358 + 3 + 1024
+    numbers) in the layout's order and gives the training-time layer's latents for a terrain observation; the
+    standalone player walks it on the run's terrain."""
+    import json
+
+    pytest.importorskip("onnxruntime")
+    from nap_newton.cli.export_controller import main as export_main
+    from nap_newton.cli.play_exported import main as play_exported_main
+    from nap_newton.compose import build_env, load_train_cfg
+    from nap_newton.deploy.player import ExportedController
+    from nap_newton.rl import runner as R
+
+    out = terrain_run["tmp"] / "exported"
+    assert export_main(["--task", "goal", "--config", str(terrain_run["cfg"]), "--checkpoint",
+                        str(terrain_run["run"]), "--out", str(out)]) == 0  # fmt: skip
+    layout = json.loads((out / "controller.json").read_text())
+    assert layout["obs_dim"] == 1385 and layout["obs_groups"] == ["proprio", "task", "height_map"]
+    assert layout["terrain"] == "terrains/nap_uneven.yaml"
+    assert "height map (1024)" in layout["chunk.onnx"]["inputs"]["obs"]
+
+    cfg, tcfg = load_train_cfg("goal", terrain_run["cfg"])
+    cfg.num_envs = 1
+    vec = build_env("goal", cfg, tcfg, "cpu")
+    runner = R.make_runner(vec, cfg, None, "cpu")
+    R.load_checkpoint(runner, terrain_run["run"] / "model_1.pt")
+    policy = R.inference_policy(runner, "cpu")
+    env = vec.unwrapped
+    # level 0 is flat: vary the heights, so that feeding the groups in another order changes the action
+    obs = {k: v.clone() for k, v in env.observations().items()}
+    bumps = torch.randn(obs["height_map"].shape, generator=torch.Generator().manual_seed(0))
+    obs["height_map"] = obs["height_map"] + 0.3 * bumps
+    with torch.inference_mode():
+        env.layer.begin_chunk(policy(obs), env.frame_env)  # an episode's first chunk: no real frame yet
+    ctrl = ExportedController(out)
+    got = ctrl.chunk_graph.run(None, {"obs": ctrl.policy_input({g: obs[g] for g in ctrl.groups}),
+                                      "history": ctrl.history, "real_frames": ctrl.real})[0]  # fmt: skip
+    np.testing.assert_allclose(got, env.layer.latents.numpy(), atol=2e-5, rtol=0)
+    capsys.readouterr()
+    assert play_exported_main(["--controller", str(out), "--seconds", "0.3", "--waypoints", "1,0"]) == 0
+    assert "[play] 9 frames in" in capsys.readouterr().out  # 0.3 s at 30 frames/s
 
 
 def test_success_is_broken_down_by_terrain_type_and_level():

@@ -17,18 +17,31 @@ from nap_newton.cli.args import positive_int
 from nap_newton.cli.errors import command, error_exit
 from nap_newton.paths import latest_checkpoint
 
-OBS_LAYOUTS = {
-    "goal": "proprioception (358, docs/state_layouts.md), then the pelvis goal minus the pelvis in the heading "
-    "frame (3)",
-    "reach": "proprioception (358), then the right-hand target minus the pelvis in the heading frame (3)",
-    "velocity": "proprioception (358), then the target velocity (2) and direction (2) in the heading frame",
-    "sit": "proprioception (358), then the seat target minus the pelvis in the heading frame (3)",
+PROPRIO_LAYOUT = "proprioception (358, docs/state_layouts.md)"
+TASK_LAYOUTS = {
+    "goal": "the pelvis goal minus the pelvis in the heading frame (3)",
+    "reach": "the right-hand target minus the pelvis in the heading frame (3)",
+    "velocity": "the target velocity (2) and direction (2) in the heading frame",
+    "sit": "the seat target minus the pelvis in the heading frame (3)",
 }
+HEIGHT_MAP_LAYOUT = ("the height map (1024): terrain height minus root height at 32 x 32 points 0.125 m apart in a "
+                     "4 x 4 m window around the head, turned with the heading; row-major over (forward, left) "
+                     "offsets, forward slowest, both from negative to positive")  # fmt: skip
+
+
+def obs_layout(task: str, groups: list[str]) -> str:
+    """The policy's input in words: its observation groups in the order the exported graph concatenates them."""
+    parts = {"policy": f"{PROPRIO_LAYOUT}, then {TASK_LAYOUTS[task]}", "proprio": PROPRIO_LAYOUT,
+             "task": TASK_LAYOUTS[task], "height_map": HEIGHT_MAP_LAYOUT}  # fmt: skip
+    unknown = [g for g in groups if g not in parts]
+    if unknown:
+        raise ValueError(f"the policy reads observation groups {unknown} that the exporter cannot describe")
+    return ", then ".join(parts[g] for g in groups)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", required=True, choices=sorted(OBS_LAYOUTS))
+    p.add_argument("--task", required=True, choices=sorted(TASK_LAYOUTS))
     p.add_argument("--checkpoint", required=True, help="the NaP policy (model_N.pt or a run folder)")
     p.add_argument("--config", default=None, help="its training YAML (default: the task's)")
     p.add_argument("--out", required=True, help="folder for chunk.onnx, decoder.onnx and controller.json")
@@ -61,8 +74,11 @@ def main(argv: list[str] | None = None) -> int:
     chunk = ChunkDecision(policy, layer.prior, layer.stats, lc.chunk, lc.history, lc.ddim_steps, lc.schedule,
                           lc.noise == "latent_only")  # fmt: skip
     decoder = DecoderStep(layer.decoder)
-    obs_dim = int(vec.unwrapped.observations()["policy"].shape[-1])
-    meta = {"task": args.task, "obs_dim": obs_dim, "obs_layout": OBS_LAYOUTS[args.task],
+    groups = list(cfg.runner.obs_groups["actor"])
+    observations = vec.unwrapped.observations()
+    obs_dim = sum(int(observations[g].shape[-1]) for g in groups)
+    meta = {"task": args.task, "obs_dim": obs_dim, "obs_layout": obs_layout(args.task, groups), "obs_groups": groups,
+            "terrain": cfg.env.terrain, "terrain_seed": cfg.env.terrain_seed,
             "policy": {"file": str(ckpt), "id": file_id(ckpt)},
             "prior": {"file": str(layer.prior_file), "id": file_id(layer.prior_file)},
             "latent": {"file": str(layer.latent_file), "id": file_id(layer.latent_file)},

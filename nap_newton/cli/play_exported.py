@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     if r.trajectory is not None:
         from nap_newton.render.renderer import TrajectoryRenderer, label, write_video
 
-        renderer = TrajectoryRenderer([r.trajectory])
+        renderer = TrajectoryRenderer([r.trajectory], terrain=r.terrain)
         images = [label(f, [r.trajectory.label]) for f in renderer.frames()]
         renderer.close()
         for path in args.out:

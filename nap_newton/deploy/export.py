@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import json
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -88,6 +90,16 @@ class DecoderStep(nn.Module):
         return self.decoder.decode(proprio, z) * self.scale
 
 
+@contextmanager
+def quiet_exporter() -> Iterator[None]:
+    """torch 2.13's ONNX exporter warns about itself (its LeafSpec deprecation) and that one Dim shared by several
+    inputs keeps a single name: both say nothing about the exported graph, so they are silenced by message."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\)", category=FutureWarning)
+        warnings.filterwarnings("ignore", message=r"# The axis name: batch will not be used", category=UserWarning)
+        yield
+
+
 @dataclass
 class Exported:
     chunk: Path
@@ -104,11 +116,7 @@ def export_controller(chunk_module: ChunkDecision, decoder_module: DecoderStep, 
     ex_chunk = (torch.zeros(2, obs_dim), torch.zeros(2, h, FRAME_DIM), torch.full((2,), h, dtype=torch.long))
     batch = torch.export.Dim("batch", min=1)
     paths = Exported(out / "chunk.onnx", out / "decoder.onnx", out / "controller.json")
-    with torch.no_grad(), warnings.catch_warnings():
-        # torch 2.13's exporter warns about itself (its LeafSpec deprecation) and that one Dim shared by the inputs
-        # keeps a single name: both say nothing about the exported graph
-        warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\)", category=FutureWarning)
-        warnings.filterwarnings("ignore", message=r"# The axis name: batch will not be used", category=UserWarning)
+    with torch.no_grad(), quiet_exporter():
         torch.onnx.export(chunk_module, ex_chunk, paths.chunk, input_names=["obs", "history", "real_frames"],
                           output_names=["latents"], dynamo=True, external_data=False, optimize=False,
                           dynamic_shapes=({0: batch}, {0: batch}, {0: batch}))  # fmt: skip

@@ -35,11 +35,18 @@ class ExportedController:
         self.chunk_graph = ort.InferenceSession(str(folder / "chunk.onnx"), opts, providers=prov)
         self.decoder_graph = ort.InferenceSession(str(folder / "decoder.onnx"), opts, providers=prov)
         self.k, self.h = int(self.layout["chunk"]), int(self.layout["history"])
+        self.groups: list[str] = list(self.layout.get("obs_groups", ["policy"]))
         from nap_newton.prior.tokens import FRAME_DIM
 
         self.history = np.zeros((num_envs, self.h, FRAME_DIM), np.float32)
         self.real = np.zeros(num_envs, np.int64)
         self.latents = np.zeros((num_envs, self.k, 32), np.float32)
+
+    def policy_input(self, obs: dict) -> np.ndarray:
+        """The chunk graph's ``obs``: the task's observation groups (arrays or CPU tensors) concatenated in the
+        order the exported policy reads them (the layout's ``obs_groups``; proprioception and task inputs, then
+        the height map on terrain)."""
+        return np.concatenate([np.asarray(obs[g], dtype=np.float32) for g in self.groups], axis=-1)
 
     def reset(self, ids: np.ndarray) -> None:
         self.real[ids] = 0
@@ -72,11 +79,13 @@ class Walk:
     waypoints: int
     holding_goal: bool
     trajectory: object | None = None
+    terrain: object | None = None  # the terrain walked on (``TerrainData``), for the renderer; None: flat
 
 
 def walk(ctrl: ExportedController, points: list[tuple[float, float]], seconds: float, record: bool = False) -> Walk:
     """Step one Newton humanoid through ``points`` (far-goal task, waypoints) for ``seconds``, every action from
-    ``ctrl``; an episode that ends (a fall) restarts the character and its history."""
+    ``ctrl``; an episode that ends (a fall) restarts the character and its history. A controller exported from a
+    terrain run walks on that terrain (its YAML and seed are in the layout) and reads the height map."""
     import torch
 
     from nap_newton.envs.base import EnvCfg, FrameEnv
@@ -87,8 +96,13 @@ def walk(ctrl: ExportedController, points: list[tuple[float, float]], seconds: f
 
     if ctrl.layout.get("task") != "goal":
         raise ValueError(f"this player walks far-goal controllers; this one is for {ctrl.layout.get('task')}")
-    fe = FrameEnv(EnvCfg(scene=SceneCfg(num_envs=1, device="cpu"), episode_length_s=seconds + 1.0),
-                  GoalTask, GoalCfg())  # fmt: skip
+    terrain = ctrl.layout.get("terrain")
+    env_cfg = EnvCfg(scene=SceneCfg(num_envs=1, device="cpu"), episode_length_s=seconds + 1.0, terrain=terrain,
+                     terrain_seed=int(ctrl.layout.get("terrain_seed", 0)))  # fmt: skip
+    fe = FrameEnv(env_cfg, GoalTask, GoalCfg(height_map="height_map" in ctrl.groups))
+    missing = sorted(set(ctrl.groups) - set(fe.observations()))
+    if missing:
+        raise ValueError(f"the controller reads observation groups {missing} that the far-goal task does not give")
     commander = WaypointCommander(fe, points)
     recorder = None
     if record:
@@ -100,7 +114,7 @@ def walk(ctrl: ExportedController, points: list[tuple[float, float]], seconds: f
     done = 0
     while done < frames:
         t = time.perf_counter()
-        ctrl.begin_chunk(fe.observations()["policy"].numpy())
+        ctrl.begin_chunk(ctrl.policy_input(fe.observations()))
         decide_s += time.perf_counter() - t
         for i in range(ctrl.k):
             t = time.perf_counter()
@@ -118,4 +132,4 @@ def walk(ctrl: ExportedController, points: list[tuple[float, float]], seconds: f
             ctrl.reset(np.array([0]))
     traj = recorder.trajectory(label="exported NaP controller") if recorder is not None else None
     return Walk(done, time.perf_counter() - t0, decide_s, int(commander.index[0]) + 1, len(points),
-                bool(fe.task.reached.sum()), traj)  # fmt: skip
+                bool(fe.task.reached.sum()), traj, fe.terrain)  # fmt: skip

@@ -7,6 +7,7 @@ keeps everything else of ``MLPModel`` (observation groups and normalisation, out
 
 from __future__ import annotations
 
+import copy
 import itertools
 
 import torch
@@ -98,7 +99,43 @@ class TaskEncoderMLPModel(LayerNormMLPModel):
         return torch.cat((main, self.task_mlp(task)), dim=-1)
 
     def as_jit(self) -> nn.Module:
-        raise NotImplementedError("TaskEncoderMLPModel has no TorchScript export yet (the checkpoint loads as is)")
+        return _ExportTaskEncoderMLP(self)
 
     def as_onnx(self) -> nn.Module:
-        raise NotImplementedError("TaskEncoderMLPModel has no ONNX export yet (the checkpoint loads as is)")
+        return _ExportTaskEncoderMLP(self)
+
+
+class _ExportTaskEncoderMLP(nn.Module):
+    """``TaskEncoderMLPModel``'s deterministic action for export (ONNX or TorchScript): the input is its groups
+    concatenated in ``obs_groups`` order, as rsl-rl's exported ``MLPModel`` takes them; normalised, split into
+    the main and the task columns, the task MLP, the main MLP, the distribution's deterministic output."""
+
+    is_recurrent: bool = False
+
+    def __init__(self, model: TaskEncoderMLPModel) -> None:
+        super().__init__()
+        self.obs_normalizer = copy.deepcopy(model.obs_normalizer)
+        self.task_mlp = copy.deepcopy(model.task_mlp)
+        self.mlp = copy.deepcopy(model.mlp)
+        self.register_buffer("main_index", model.main_index.clone())
+        self.register_buffer("task_index", model.task_index.clone())
+        self.deterministic_output = (
+            model.distribution.as_deterministic_output_module() if model.distribution is not None else nn.Identity()
+        )
+        self.input_size = model.obs_dim
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.obs_normalizer(x)
+        main, task = x.index_select(-1, self.main_index), x.index_select(-1, self.task_index)
+        return self.deterministic_output(self.mlp(torch.cat((main, self.task_mlp(task)), dim=-1)))
+
+    def get_dummy_inputs(self) -> tuple[torch.Tensor]:
+        return (torch.zeros(1, self.input_size),)
+
+    @property
+    def input_names(self) -> list[str]:
+        return ["obs"]
+
+    @property
+    def output_names(self) -> list[str]:
+        return ["actions"]
