@@ -41,17 +41,13 @@ def exported(prior_setup, tmp_path_factory):
 def test_onnxruntime_gives_the_training_time_layers_actions(exported):
     """The NaP layer in a real scene (one world, after one chunk, so the history is real) against the exported
     graphs fed the same observation and history: the same latents and the same PD targets."""
-    from nap_newton.compose import build_env, load_train_cfg
+    from nap_newton.compose import load_policy, load_train_cfg
     from nap_newton.prior.tokens import FRAME_DIM
-    from nap_newton.rl import runner as R
 
     cfg, tcfg = load_train_cfg("goal", exported["cfg"])
     cfg.num_envs = 1
-    vec = build_env("goal", cfg, tcfg, "cpu")
-    runner = R.make_runner(vec, cfg, None, "cpu")
-    R.load_checkpoint(runner, exported["run"] / "model_0.pt")
-    policy = R.inference_policy(runner, "cpu")
-    env = vec.unwrapped
+    loaded = load_policy("goal", cfg, tcfg, "cpu", exported["run"] / "model_0.pt")
+    policy, env = loaded.policy, loaded.env
     layer, fe = env.layer, env.frame_env
     obs = env.observations()
     with torch.inference_mode():

@@ -142,9 +142,8 @@ def test_a_terrain_controller_exports_and_walks_the_terrain(terrain_run, capsys)
     pytest.importorskip("onnxruntime")
     from nap_newton.cli.export_controller import main as export_main
     from nap_newton.cli.play_exported import main as play_exported_main
-    from nap_newton.compose import build_env, load_train_cfg
+    from nap_newton.compose import load_policy, load_train_cfg
     from nap_newton.deploy.player import ExportedController
-    from nap_newton.rl import runner as R
 
     out = terrain_run["tmp"] / "exported"
     assert export_main(["--task", "goal", "--config", str(terrain_run["cfg"]), "--checkpoint",
@@ -156,11 +155,8 @@ def test_a_terrain_controller_exports_and_walks_the_terrain(terrain_run, capsys)
 
     cfg, tcfg = load_train_cfg("goal", terrain_run["cfg"])
     cfg.num_envs = 1
-    vec = build_env("goal", cfg, tcfg, "cpu")
-    runner = R.make_runner(vec, cfg, None, "cpu")
-    R.load_checkpoint(runner, terrain_run["run"] / "model_1.pt")
-    policy = R.inference_policy(runner, "cpu")
-    env = vec.unwrapped
+    loaded = load_policy("goal", cfg, tcfg, "cpu", terrain_run["run"] / "model_1.pt")
+    policy, env = loaded.policy, loaded.env
     # level 0 is flat: vary the heights, so that feeding the groups in another order changes the action
     obs = {k: v.clone() for k, v in env.observations().items()}
     bumps = torch.randn(obs["height_map"].shape, generator=torch.Generator().manual_seed(0))
