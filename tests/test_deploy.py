@@ -106,3 +106,22 @@ def test_a_partial_benchmark_run_replaces_its_rows_and_keeps_the_rest():
     assert merged == [("paper", "NaP k=8", 7.0), ("paper", "guidance 1", 2.0), ("paper", "guidance 4", 3.0),
                       ("paper", "guidance 20", 9.0), ("paper", "raw PPO", 4.0), ("small", "NaP k=8", 5.0)]  # fmt: skip
     assert merge_rows([], new) == new
+
+
+@pytest.mark.parametrize("task", ["goal", "reach", "velocity", "sit"])
+def test_the_layout_describes_each_tasks_real_observation(task):
+    """controller.json's words for the policy's input fit the task's real observation (358 + 3, 3, 4 and 8, the
+    tasks' docstrings); a width other than the described one is refused, not written down."""
+    from nap_newton.cli.export_controller import obs_layout
+    from nap_newton.envs.base import EnvCfg, FrameEnv
+    from nap_newton.envs.registry import get_task
+    from nap_newton.sim.scene import SceneCfg
+
+    entry = get_task(task)
+    scene = SceneCfg(num_envs=1, device="cpu", use_graph=False, nconmax=160)  # the sofa needs 150
+    fe = FrameEnv(EnvCfg(scene=scene), entry.task_cls, entry.cfg_cls())
+    width = int(fe.observations()["policy"].shape[-1])
+    assert width == 358 + {"goal": 3, "reach": 3, "velocity": 4, "sit": 8}[task]
+    assert obs_layout(task, {"policy": width}).startswith("proprioception (358")
+    with pytest.raises(RuntimeError, match="differ from the layout"):
+        obs_layout(task, {"policy": width + 1})

@@ -18,25 +18,36 @@ from nap_newton.cli.errors import command, error_exit
 from nap_newton.paths import latest_checkpoint
 
 PROPRIO_LAYOUT = "proprioception (358, docs/state_layouts.md)"
-TASK_LAYOUTS = {
-    "goal": "the pelvis goal minus the pelvis in the heading frame (3)",
-    "reach": "the right-hand target minus the pelvis in the heading frame (3)",
-    "velocity": "the target velocity (2) and direction (2) in the heading frame",
-    "sit": "the seat target minus the pelvis in the heading frame (3)",
+# the task inputs in words, with their width: the exporter checks it against the task's real observation
+TASK_LAYOUTS: dict[str, tuple[str, int]] = {
+    "goal": ("the pelvis goal minus the pelvis in the heading frame (3)", 3),
+    "reach": ("the right-hand target minus the pelvis in the heading frame (3)", 3),
+    "velocity": ("the target velocity (2) and direction (2) in the heading frame", 4),
+    "sit": (
+        "the seat target minus the pelvis (3), the sofa centre minus the pelvis (3) and the sofa's facing "
+        "direction (2), in the heading frame",
+        8,
+    ),
 }
 HEIGHT_MAP_LAYOUT = ("the height map (1024): terrain height minus root height at 32 x 32 points 0.125 m apart in a "
                      "4 x 4 m window around the head, turned with the heading; row-major over (forward, left) "
                      "offsets, forward slowest, both from negative to positive")  # fmt: skip
 
 
-def obs_layout(task: str, groups: list[str]) -> str:
-    """The policy's input in words: its observation groups in the order the exported graph concatenates them."""
-    parts = {"policy": f"{PROPRIO_LAYOUT}, then {TASK_LAYOUTS[task]}", "proprio": PROPRIO_LAYOUT,
-             "task": TASK_LAYOUTS[task], "height_map": HEIGHT_MAP_LAYOUT}  # fmt: skip
-    unknown = [g for g in groups if g not in parts]
+def obs_layout(task: str, widths: dict[str, int]) -> str:
+    """The policy's input in words: its observation groups (name -> width, in the order the exported graph
+    concatenates them). A group whose width is not the one described is an error, not a wrong document."""
+    text, n = TASK_LAYOUTS[task]
+    parts = {"policy": (f"{PROPRIO_LAYOUT}, then {text}", 358 + n), "proprio": (PROPRIO_LAYOUT, 358),
+             "task": (text, n), "height_map": (HEIGHT_MAP_LAYOUT, 1024)}  # fmt: skip
+    unknown = [g for g in widths if g not in parts]
     if unknown:
         raise ValueError(f"the policy reads observation groups {unknown} that the exporter cannot describe")
-    return ", then ".join(parts[g] for g in groups)
+    wrong = {g: w for g, w in widths.items() if w != parts[g][1]}
+    if wrong:
+        raise RuntimeError(f"{task}: observation group widths {wrong} differ from the layout described "
+                         f"({ {g: parts[g][1] for g in wrong} })")  # fmt: skip
+    return ", then ".join(parts[g][0] for g in widths)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -76,8 +87,9 @@ def main(argv: list[str] | None = None) -> int:
     decoder = DecoderStep(layer.decoder)
     groups = list(cfg.runner.obs_groups["actor"])
     observations = vec.unwrapped.observations()
-    obs_dim = sum(int(observations[g].shape[-1]) for g in groups)
-    meta = {"task": args.task, "obs_dim": obs_dim, "obs_layout": obs_layout(args.task, groups), "obs_groups": groups,
+    widths = {g: int(observations[g].shape[-1]) for g in groups}
+    obs_dim = sum(widths.values())
+    meta = {"task": args.task, "obs_dim": obs_dim, "obs_layout": obs_layout(args.task, widths), "obs_groups": groups,
             "terrain": cfg.env.terrain, "terrain_seed": cfg.env.terrain_seed,
             "policy": {"file": str(ckpt), "id": file_id(ckpt)},
             "prior": {"file": str(layer.prior_file), "id": file_id(layer.prior_file)},
