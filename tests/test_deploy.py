@@ -17,25 +17,29 @@ ort = pytest.importorskip("onnxruntime")
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def exported(prior_setup, tmp_path_factory):
-    """A NaP far-goal policy trained one iteration on the tests' tiny prior (k = 4, full-sequence sampling, to keep
-    the export short), exported."""
+def _export(task: str, prior_setup: dict, tmp: Path) -> dict:
+    """A NaP policy for ``task`` trained one iteration on the tests' tiny prior (k = 4, full-sequence sampling, to
+    keep the export short), exported."""
     from nap_newton.cli.export_controller import main as export_main
     from nap_newton.cli.train import main as train_main
 
-    tmp = tmp_path_factory.mktemp("deploy")
     cfg = tmp / "nap.yaml"
-    cfg.write_text(f"base: {ROOT / 'rsl_configs/nap_goal.yaml'}\naction:\n  prior: {prior_setup['prior']}\n"
+    cfg.write_text(f"base: {ROOT / f'rsl_configs/nap_{task}.yaml'}\naction:\n  prior: {prior_setup['prior']}\n"
                    f"  latent: {prior_setup['latent']}\n  chunk: 4\n  schedule: full_sequence\n"
                    "runner:\n  num_steps_per_env: 2\n"
                    "actor:\n  hidden_dims: [32, 32]\ncritic:\n  hidden_dims: [32]\n")  # fmt: skip
     run = tmp / "run"
-    assert train_main(["--task", "goal", "--config", str(cfg), "--num-envs", "2", "--max-iterations", "1",
+    assert train_main(["--task", task, "--config", str(cfg), "--num-envs", "2", "--max-iterations", "1",
                        "--run-dir", str(run)]) == 0  # fmt: skip
     out = tmp / "exported"
-    assert export_main(["--task", "goal", "--config", str(cfg), "--checkpoint", str(run), "--out", str(out)]) == 0
+    assert export_main(["--task", task, "--config", str(cfg), "--checkpoint", str(run), "--out", str(out)]) == 0
     return {"cfg": cfg, "run": run, "out": out}
+
+
+@pytest.fixture(scope="module")
+def exported(prior_setup, tmp_path_factory):
+    """The far goal's exported controller (``_export``)."""
+    return _export("goal", prior_setup, tmp_path_factory.mktemp("deploy"))
 
 
 def test_onnxruntime_gives_the_training_time_layers_actions(exported):
@@ -88,7 +92,28 @@ def test_the_standalone_player_needs_no_rsl_rl(exported):
             f"from nap_newton.cli.play_exported import main; sys.exit(main({argv!r}))")  # fmt: skip
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "[play] 15 frames in" in r.stdout
+    assert "[play] goal: 15 frames in" in r.stdout
+
+
+def test_a_velocity_controller_plays_timed_commands_from_its_layout(prior_setup, tmp_path, capsys):
+    """controller.json carries the training environment and task settings; the player rebuilds the velocity task
+    from them and steers it by timed commands. A flag that steers another task is refused by name."""
+    from nap_newton.cli.play_exported import main as play_main
+    from nap_newton.deploy.player import ExportedController, player_env
+
+    out = _export("velocity", prior_setup, tmp_path)["out"]
+    layout = json.loads((out / "controller.json").read_text())
+    assert layout["obs_dim"] == 362 and layout["env"]["episode_length_s"] == 6.6666667  # nap_velocity.yaml
+    assert "num_envs" not in layout["env"]["scene"] and layout["task_cfg"]["change_every_s"] == [2.0, 4.0]
+    fe = player_env(ExportedController(out), 1.0)
+    assert type(fe.task).__name__ == "VelocityTask" and fe.task.cfg.change_every_s == (2.0, 4.0)
+    assert fe.cfg.episode_length_s == 2.0  # the play's length (1 s) and a second more
+    capsys.readouterr()
+    assert play_main(["--controller", str(out), "--seconds", "0.4", "--velocities", "0:1,0 0.2:0,1"]) == 0
+    printed = capsys.readouterr().out
+    assert "[play] velocity: 12 frames in" in printed and "velocity_error" in printed
+    assert play_main(["--controller", str(out), "--waypoints", "1,0"]) == 2
+    assert "--waypoints steers a goal controller; this one is for velocity" in capsys.readouterr().err
 
 
 def test_a_partial_benchmark_run_replaces_its_rows_and_keeps_the_rest():

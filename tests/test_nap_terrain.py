@@ -143,14 +143,14 @@ def test_a_terrain_controller_exports_and_walks_the_terrain(terrain_run, capsys)
     from nap_newton.cli.export_controller import main as export_main
     from nap_newton.cli.play_exported import main as play_exported_main
     from nap_newton.compose import load_policy, load_train_cfg
-    from nap_newton.deploy.player import ExportedController
+    from nap_newton.deploy.player import ExportedController, player_env
 
     out = terrain_run["tmp"] / "exported"
     assert export_main(["--task", "goal", "--config", str(terrain_run["cfg"]), "--checkpoint",
                         str(terrain_run["run"]), "--out", str(out)]) == 0  # fmt: skip
     layout = json.loads((out / "controller.json").read_text())
     assert layout["obs_dim"] == 1385 and layout["obs_groups"] == ["proprio", "task", "height_map"]
-    assert layout["terrain"] == "terrains/nap_uneven.yaml"
+    assert layout["env"]["terrain"] == "terrains/nap_uneven.yaml"
     assert "height map (1024)" in layout["chunk.onnx"]["inputs"]["obs"]
 
     cfg, tcfg = load_train_cfg("goal", terrain_run["cfg"])
@@ -167,9 +167,10 @@ def test_a_terrain_controller_exports_and_walks_the_terrain(terrain_run, capsys)
     got = ctrl.chunk_graph.run(None, {"obs": ctrl.policy_input({g: obs[g] for g in ctrl.groups}),
                                       "history": ctrl.history, "real_frames": ctrl.real})[0]  # fmt: skip
     np.testing.assert_allclose(got, env.layer.latents.numpy(), atol=2e-5, rtol=0)
+    assert player_env(ctrl, 0.3).terrain.cfg.name == "nap_uneven"  # the player walks the run's terrain
     capsys.readouterr()
     assert play_exported_main(["--controller", str(out), "--seconds", "0.3", "--waypoints", "1,0"]) == 0
-    assert "[play] 9 frames in" in capsys.readouterr().out  # 0.3 s at 30 frames/s
+    assert "[play] goal: 9 frames in" in capsys.readouterr().out  # 0.3 s at 30 frames/s
 
 
 def test_success_is_broken_down_by_terrain_type_and_level():

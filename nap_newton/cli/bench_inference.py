@@ -119,7 +119,7 @@ def onnx_row(prior_preset: str, k: int, repeats: int, loop_s: float, threads: in
 
         ms = _median_ms(decide, "cpu", repeats)
         ctrl.reset(np.array([0]))
-        loop = walk(ctrl, [(3.0, 0.0)], loop_s)
+        loop = walk(ctrl, loop_s, [(3.0, 0.0)])
     return {
         "prior": f"{prior_preset} ({prior.num_parameters() / 1e6:.1f} M)",
         "method": f"NaP k={k} full_sequence, onnxruntime",

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from nap_newton.cli.args import positive_int
 from nap_newton.cli.errors import command, error_exit
+from nap_newton.config import to_dict
 from nap_newton.paths import latest_checkpoint
 
 PROPRIO_LAYOUT = "proprioception (358, docs/state_layouts.md)"
@@ -48,6 +49,14 @@ def obs_layout(task: str, widths: dict[str, int]) -> str:
         raise RuntimeError(f"{task}: observation group widths {wrong} differ from the layout described "
                          f"({ {g: parts[g][1] for g in wrong} })")  # fmt: skip
     return ", then ".join(parts[g][0] for g in widths)
+
+
+def env_layout(env_cfg) -> dict:
+    """The training environment as controller.json keeps it (the player rebuilds it: terrain, solver settings,
+    episode rules), without the world count and device, which are the player's."""
+    data = to_dict(env_cfg)
+    data["scene"] = {k: v for k, v in data["scene"].items() if k not in ("num_envs", "device")}
+    return data
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -90,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     widths = {g: int(observations[g].shape[-1]) for g in groups}
     obs_dim = sum(widths.values())
     meta = {"task": args.task, "obs_dim": obs_dim, "obs_layout": obs_layout(args.task, widths), "obs_groups": groups,
-            "terrain": cfg.env.terrain, "terrain_seed": cfg.env.terrain_seed,
+            "env": env_layout(cfg.env), "task_cfg": to_dict(task_cfg),
             "policy": {"file": str(ckpt), "id": file_id(ckpt)},
             "prior": {"file": str(layer.prior_file), "id": file_id(layer.prior_file)},
             "latent": {"file": str(layer.latent_file), "id": file_id(layer.latent_file)},

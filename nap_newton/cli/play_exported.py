@@ -1,7 +1,10 @@
 """Play an exported NaP controller (``chunk.onnx``, ``decoder.onnx``, ``controller.json``) in the Newton humanoid
 scene with onnxruntime deciding every action: no rsl-rl, no training config, no checkpoint (deploy/player.py).
+The task, its settings and the terrain come from controller.json; a far-goal controller walks waypoints, a
+velocity controller follows timed commands, reach and sit play their task's own targets.
 
   python scripts/play_exported.py --controller exported/goal --waypoints "3,0 3,3 0,3" --out walk.gif
+  python scripts/play_exported.py --controller exported/velocity --velocities "0:1,0 4:0,1.5" --seconds 8
 """
 
 from __future__ import annotations
@@ -10,13 +13,16 @@ import argparse
 import sys
 
 from nap_newton.cli.args import positive_float
-from nap_newton.cli.errors import command
+from nap_newton.cli.errors import command, error_exit
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--controller", required=True, help="folder with chunk.onnx, decoder.onnx, controller.json")
-    p.add_argument("--waypoints", default="3,0 3,3 0,3", help="'x,y x,y ...' (m, from the start)")
+    p.add_argument(
+        "--waypoints", default=None, help="far goal: 'x,y x,y ...' (m, from the start; default '3,0 3,3 0,3')"
+    )
+    p.add_argument("--velocities", default=None, help="velocity control: 't:vx,vy ...' (s: m/s) commands")
     p.add_argument("--seconds", type=positive_float, default=12.0)
     p.add_argument("--out", nargs="*", default=[], help=".gif and/or .mp4 of the walk")
     p.add_argument("--threads", type=int, default=None, help="onnxruntime threads (default: its own choice)")
@@ -29,13 +35,21 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         import nap_newton.render  # noqa: F401  (chooses MuJoCo's offscreen backend before any scene exists)
     from nap_newton.deploy.player import ExportedController, walk
-    from nap_newton.eval.commands import parse_points
+    from nap_newton.eval.commands import parse_points, parse_velocities
 
     ctrl = ExportedController(args.controller, 1, args.threads)
-    r = walk(ctrl, parse_points(args.waypoints), args.seconds, record=bool(args.out))
-    print(f"[play] {r.frames} frames in {r.wall_s:.1f} s ({r.frames / r.wall_s:.1f} frames/s with physics; the "
-          f"exported decision path alone {r.frames / max(r.decide_s, 1e-9):.1f} frames/s, onnxruntime on the CPU); "
-          f"waypoint {r.waypoint} of {r.waypoints}, goal held this frame: {r.holding_goal}")  # fmt: skip
+    task = ctrl.layout.get("task")
+    for flag, value, wants in (("--waypoints", args.waypoints, "goal"), ("--velocities", args.velocities, "velocity")):
+        if value is not None and task != wants:
+            return error_exit(f"{flag} steers a {wants} controller; this one is for {task}")
+    points = parse_points(args.waypoints or "3,0 3,3 0,3") if task == "goal" else None
+    velocities = parse_velocities(args.velocities) if args.velocities else None
+    r = walk(ctrl, args.seconds, points, velocities, record=bool(args.out))
+    steered = f"; waypoint {r.waypoint} of {r.waypoints}" if r.waypoints else ""
+    metrics = ", ".join(f"{k} {v:.3g}" for k, v in r.metrics.items())
+    print(f"[play] {task}: {r.frames} frames in {r.wall_s:.1f} s ({r.frames / r.wall_s:.1f} frames/s with physics; "
+          f"the exported decision path alone {r.frames / max(r.decide_s, 1e-9):.1f} frames/s, onnxruntime on the "
+          f"CPU); {r.restarts} early episode ends{steered}; last episode: {metrics}")  # fmt: skip
     if r.trajectory is not None:
         from nap_newton.render.renderer import TrajectoryRenderer, label, write_video
 

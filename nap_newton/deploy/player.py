@@ -1,8 +1,8 @@
 """Play an exported NaP controller (``chunk.onnx``, ``decoder.onnx``, ``controller.json``: export.py) in the Newton
 humanoid scene with onnxruntime deciding every action: no rsl-rl, no training config, no checkpoint. The scene and
-the far-goal task come from this package's simulator and task code, which know no rsl-rl; the loop is the one the
-JSON states (per chunk the chunk graph, per frame the decoder graph, the history kept here). The command is
-``scripts/play_exported.py`` (cli/play_exported.py).
+the task come from this package's simulator and task code, which know no rsl-rl, built as controller.json records
+the training environment; the loop is the one the JSON states (per chunk the chunk graph, per frame the decoder
+graph, the history kept here). The command is ``scripts/play_exported.py`` (cli/play_exported.py).
 """
 
 from __future__ import annotations
@@ -69,49 +69,65 @@ class ExportedController:
 
 @dataclass
 class Walk:
-    """What one walk did: frames played, wall time with physics, time in the exported decision path alone, the
-    waypoint reached, and the recorded trajectory (when asked for)."""
+    """What one play did: frames played, wall time with physics, time in the exported decision path alone, the
+    episodes that ended early (falls; each restarts the character and its history), the task's metrics for the
+    last episode (``Task.metrics``), the waypoint reached (far goal with waypoints; else 0 of 0), and the
+    recorded trajectory and terrain (when asked for)."""
 
     frames: int
     wall_s: float
     decide_s: float
-    waypoint: int
-    waypoints: int
-    holding_goal: bool
+    restarts: int
+    metrics: dict[str, float]
+    waypoint: int = 0
+    waypoints: int = 0
     trajectory: object | None = None
-    terrain: object | None = None  # the terrain walked on (``TerrainData``), for the renderer; None: flat
+    terrain: object | None = None  # the terrain played on (``TerrainData``), for the renderer; None: flat
 
 
-def walk(ctrl: ExportedController, points: list[tuple[float, float]], seconds: float, record: bool = False) -> Walk:
-    """Step one Newton humanoid through ``points`` (far-goal task, waypoints) for ``seconds``, every action from
-    ``ctrl``; an episode that ends (a fall) restarts the character and its history. A controller exported from a
-    terrain run walks on that terrain (its YAML and seed are in the layout) and reads the height map."""
-    import torch
+def player_env(ctrl: ExportedController, seconds: float):
+    """One world of the task the controller was trained for, as it was trained (the layout's ``env`` and
+    ``task_cfg``: terrain, solver settings, the task's distributions), its episode as long as the play."""
+    import dataclasses
 
+    from nap_newton.config import from_dict
     from nap_newton.envs.base import EnvCfg, FrameEnv
-    from nap_newton.envs.tasks.goal import GoalCfg, GoalTask
-    from nap_newton.eval.commands import WaypointCommander
-    from nap_newton.prior.tokens import state_record
-    from nap_newton.sim.scene import SceneCfg
+    from nap_newton.envs.registry import get_task, task_config
 
-    if ctrl.layout.get("task") != "goal":
-        raise ValueError(f"this player walks far-goal controllers; this one is for {ctrl.layout.get('task')}")
-    terrain = ctrl.layout.get("terrain")
-    env_cfg = EnvCfg(scene=SceneCfg(num_envs=1, device="cpu"), episode_length_s=seconds + 1.0, terrain=terrain,
-                     terrain_seed=int(ctrl.layout.get("terrain_seed", 0)))  # fmt: skip
-    fe = FrameEnv(env_cfg, GoalTask, GoalCfg(height_map="height_map" in ctrl.groups))
+    task = str(ctrl.layout.get("task"))
+    env_cfg = from_dict(EnvCfg, ctrl.layout.get("env", {}), "env")
+    scene = dataclasses.replace(env_cfg.scene, num_envs=1, device="cpu")
+    env_cfg = dataclasses.replace(env_cfg, scene=scene, episode_length_s=seconds + 1.0)
+    fe = FrameEnv(env_cfg, get_task(task).task_cls, task_config(task, ctrl.layout.get("task_cfg", {})))
     missing = sorted(set(ctrl.groups) - set(fe.observations()))
     if missing:
-        raise ValueError(f"the controller reads observation groups {missing} that the far-goal task does not give")
-    commander = WaypointCommander(fe, points)
+        raise ValueError(f"the controller reads observation groups {missing} that the {task} task does not give")
+    return fe
+
+
+def walk(ctrl: ExportedController, seconds: float, points: list[tuple[float, float]] | None = None,
+         velocities: list[tuple[float, float, float]] | None = None, record: bool = False) -> Walk:  # fmt: skip
+    """Step one Newton humanoid for ``seconds`` in the controller's task, every action from ``ctrl``: a far-goal
+    controller through ``points`` (waypoints), a velocity controller by the timed ``velocities``, or the task's
+    own targets. An episode that ends early (a fall) restarts the character and its history. A terrain
+    controller plays on its terrain and reads the height map."""
+    import torch
+
+    from nap_newton.eval.commands import VelocityCommander, WaypointCommander
+    from nap_newton.prior.tokens import state_record
+
+    fe = player_env(ctrl, seconds)
+    waypoints = WaypointCommander(fe, points) if points else None
+    if velocities:
+        VelocityCommander(fe, velocities)
     recorder = None
     if record:
         from nap_newton.render.record import TrajectoryRecorder
 
         recorder = TrajectoryRecorder(fe, world=0, max_frames=round(seconds / fe.frame_dt))
-    s = fe.scene
+    s, world = fe.scene, torch.tensor([0])
     frames, decide_s, t0 = round(seconds / fe.frame_dt), 0.0, time.perf_counter()
-    done = 0
+    done = restarts = 0
     while done < frames:
         t = time.perf_counter()
         ctrl.begin_chunk(ctrl.policy_input(fe.observations()))
@@ -127,9 +143,10 @@ def walk(ctrl: ExportedController, points: list[tuple[float, float]], seconds: f
             if bool((out.terminated | out.truncated)[0]) or done >= frames:
                 break
         if bool((out.terminated | out.truncated)[0]) and done < frames:
-            ids = torch.tensor([0])
-            fe.end_episodes(ids, out.terminated[ids], torch.zeros(1))
+            fe.end_episodes(world, out.terminated[world], torch.zeros(1))
             ctrl.reset(np.array([0]))
+            restarts += 1
+    metrics = {k: float(v[0]) for k, v in fe.task.metrics(world).items()}
     traj = recorder.trajectory(label="exported NaP controller") if recorder is not None else None
-    return Walk(done, time.perf_counter() - t0, decide_s, int(commander.index[0]) + 1, len(points),
-                bool(fe.task.reached.sum()), traj, fe.terrain)  # fmt: skip
+    reached = (int(waypoints.index[0]) + 1, len(points)) if waypoints is not None else (0, 0)
+    return Walk(done, time.perf_counter() - t0, decide_s, restarts, metrics, *reached, traj, fe.terrain)
