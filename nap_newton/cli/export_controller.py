@@ -120,9 +120,9 @@ def main(argv: list[str] | None = None) -> int:
 def check(chunk, decoder, paths, obs_dim: int, history: int, batch: int) -> dict[str, float]:
     """onnxruntime (CPU) against the eager modules on the same random inputs: the largest absolute difference."""
     import numpy as np
-    import onnxruntime as ort
     import torch
 
+    from nap_newton.deploy.player import session
     from nap_newton.humanoid.features import PROPRIO_DIM
     from nap_newton.prior.tokens import FRAME_DIM
 
@@ -135,9 +135,9 @@ def check(chunk, decoder, paths, obs_dim: int, history: int, batch: int) -> dict
         want = chunk(obs, frames, real).numpy()
         proprio, z = torch.randn(batch, PROPRIO_DIM, generator=g), torch.randn(batch, 32, generator=g)
         want_pd = decoder(proprio, z).numpy()
-    s1 = ort.InferenceSession(str(paths.chunk), providers=["CPUExecutionProvider"])
+    s1 = session(paths.chunk)
     got = s1.run(None, {"obs": obs.numpy(), "history": frames.numpy(), "real_frames": real.numpy()})[0]
-    s2 = ort.InferenceSession(str(paths.decoder), providers=["CPUExecutionProvider"])
+    s2 = session(paths.decoder)
     got_pd = s2.run(None, {"proprio": proprio.numpy(), "z": z.numpy()})[0]
     return {"latents": float(np.abs(got - want).max()), "pd_targets": float(np.abs(got_pd - want_pd).max())}
 

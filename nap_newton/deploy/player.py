@@ -15,12 +15,24 @@ from pathlib import Path
 import numpy as np
 
 
+def session(path: str | Path, threads: int | None = None):
+    """An onnxruntime CPU session for an exported graph. Its warnings are off: on every load onnxruntime warns
+    that it cannot constant-fold the exporter's CastLike nodes (hundreds for the autoregressive sampler), which
+    says nothing about the results; letting torch's exporter optimise them away gives the same speed (25.3 vs
+    27.5 ms a chunk, small prior, k = 8) and makes exporting six times longer (114 vs 690 s). Errors still raise."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.log_severity_level = 3  # errors and fatal only
+    if threads:
+        opts.intra_op_num_threads = threads
+    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+
+
 class ExportedController:
     """The two ONNX graphs and the history they need, for ``num_envs`` characters."""
 
     def __init__(self, folder: str | Path, num_envs: int = 1, threads: int | None = None) -> None:
-        import onnxruntime as ort
-
         folder = Path(folder)
         layout_path = folder / "controller.json"
         if not layout_path.is_file():
@@ -28,12 +40,8 @@ class ExportedController:
         self.layout = json.loads(layout_path.read_text())
         if self.layout.get("format") != "nap-newton controller 1":
             raise ValueError(f"{layout_path}: not a nap-newton controller layout")
-        opts = ort.SessionOptions()
-        if threads:
-            opts.intra_op_num_threads = threads
-        prov = ["CPUExecutionProvider"]
-        self.chunk_graph = ort.InferenceSession(str(folder / "chunk.onnx"), opts, providers=prov)
-        self.decoder_graph = ort.InferenceSession(str(folder / "decoder.onnx"), opts, providers=prov)
+        self.chunk_graph = session(folder / "chunk.onnx", threads)
+        self.decoder_graph = session(folder / "decoder.onnx", threads)
         self.k, self.h = int(self.layout["chunk"]), int(self.layout["history"])
         self.groups: list[str] = list(self.layout.get("obs_groups", ["policy"]))
         from nap_newton.prior.tokens import FRAME_DIM
