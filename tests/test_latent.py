@@ -154,3 +154,18 @@ def test_eval_latent_writes_all_three_parts(latent_setup, tmp_path):
     assert res["tracking"]["student"]["clips"] == 2 and res["tracking"]["teacher"]["clips"] == 2
     assert res["prior_rollouts"]["episodes"] == 2 and len(res["kl_per_dim"]) == 32
     assert res["training"]["iterations"] == 1 and res["device"] == "cpu"
+
+
+def test_the_students_logged_std_moves_with_the_student():
+    """rsl-rl logs ``output_std`` as the policy's noise; before the first forward pass it is the student's
+    zeros, which must follow the student to its device and dtype (``double()`` stands in for ``cuda()`` here)."""
+    import torch
+    from tensordict import TensorDict
+
+    from nap_newton.rl.distill import LatentStudent
+
+    obs = TensorDict({"policy": torch.zeros(2, 358 + 10)}, batch_size=[2])
+    tiny = {"encoder_dims": [16], "encoder_out": 8, "prior_dims": [16], "decoder_dims": [16]}
+    student = LatentStudent(obs, {"actor": ["policy"]}, "actor", 69, tiny).double()
+    assert student.output_std.dtype == torch.float64 and student.output_std.shape == (32,)
+    assert "_std" not in student.state_dict()  # not a weight: checkpoints are unchanged

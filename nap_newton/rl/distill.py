@@ -103,7 +103,8 @@ class LatentStudent(nn.Module):
         self.model = LatentActionModel(self.cfg, task_dim=dim - PROPRIO_DIM)
         if output_dim != 69:
             raise ValueError(f"the latent model decodes 69 PD targets, the env has {output_dim} actions")
-        self._std = torch.zeros(self.cfg.latent_dim)
+        # a buffer, so that it moves with the model to its device before the first forward pass sets it
+        self.register_buffer("_std", torch.zeros(self.cfg.latent_dim), persistent=False)
 
     def split(self, obs: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
         x = torch.cat([obs[g] for g in self.obs_groups], dim=-1)
