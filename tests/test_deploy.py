@@ -150,3 +150,18 @@ def test_the_layout_describes_each_tasks_real_observation(task):
     assert obs_layout(task, {"policy": width}).startswith("proprioception (358")
     with pytest.raises(RuntimeError, match="differ from the layout"):
         obs_layout(task, {"policy": width + 1})
+
+
+def test_a_task_of_ones_own_is_described_by_its_width(monkeypatch):
+    """A registered task without ``obs_words`` still exports; its inputs are named by their width and method."""
+    from nap_newton.cli.export_controller import obs_layout
+    from nap_newton.envs import registry
+    from nap_newton.envs.tasks.goal import GoalCfg, GoalTask
+
+    class MineTask(GoalTask):
+        obs_words = None
+
+    monkeypatch.setitem(registry.TASKS, "mine", registry.TaskEntry(MineTask, GoalCfg, "nap_goal.yaml"))
+    assert obs_layout("mine", {"proprio": 358, "task": 7}) == (
+        "proprioception (358, docs/state_layouts.md), then the task's inputs (7, MineTask.task_obs)"
+    )

@@ -19,17 +19,6 @@ from nap_newton.config import to_dict
 from nap_newton.paths import latest_checkpoint
 
 PROPRIO_LAYOUT = "proprioception (358, docs/state_layouts.md)"
-# the task inputs in words, with their width: the exporter checks it against the task's real observation
-TASK_LAYOUTS: dict[str, tuple[str, int]] = {
-    "goal": ("the pelvis goal minus the pelvis in the heading frame (3)", 3),
-    "reach": ("the right-hand target minus the pelvis in the heading frame (3)", 3),
-    "velocity": ("the target velocity (2) and direction (2) in the heading frame", 4),
-    "sit": (
-        "the seat target minus the pelvis (3), the sofa centre minus the pelvis (3) and the sofa's facing "
-        "direction (2), in the heading frame",
-        8,
-    ),
-}
 HEIGHT_MAP_LAYOUT = ("the height map (1024): terrain height minus root height at 32 x 32 points 0.125 m apart in a "
                      "4 x 4 m window around the head, turned with the heading; row-major over (forward, left) "
                      "offsets, forward slowest, both from negative to positive")  # fmt: skip
@@ -37,9 +26,16 @@ HEIGHT_MAP_LAYOUT = ("the height map (1024): terrain height minus root height at
 
 def obs_layout(task: str, widths: dict[str, int]) -> str:
     """The policy's input in words: its observation groups (name -> width, in the order the exported graph
-    concatenates them). A group whose width is not the one described is an error, not a wrong document."""
-    text, n = TASK_LAYOUTS[task]
-    parts = {"policy": (f"{PROPRIO_LAYOUT}, then {text}", 358 + n), "proprio": (PROPRIO_LAYOUT, 358),
+    concatenates them). The task inputs are in the task's own words (``ControlTask.obs_words``); a group whose
+    width is not the one described is an error, not a wrong document. A task of one's own without words is
+    described by its width alone."""
+    from nap_newton.envs.registry import get_task
+    from nap_newton.humanoid.features import PROPRIO_DIM
+
+    task_cls = get_task(task).task_cls
+    n = widths["task"] if "task" in widths else widths.get("policy", PROPRIO_DIM) - PROPRIO_DIM
+    text, n = getattr(task_cls, "obs_words", None) or (f"the task's inputs ({n}, {task_cls.__name__}.task_obs)", n)
+    parts = {"policy": (f"{PROPRIO_LAYOUT}, then {text}", PROPRIO_DIM + n), "proprio": (PROPRIO_LAYOUT, PROPRIO_DIM),
              "task": (text, n), "height_map": (HEIGHT_MAP_LAYOUT, 1024)}  # fmt: skip
     unknown = [g for g in widths if g not in parts]
     if unknown:
@@ -47,7 +43,7 @@ def obs_layout(task: str, widths: dict[str, int]) -> str:
     wrong = {g: w for g, w in widths.items() if w != parts[g][1]}
     if wrong:
         raise RuntimeError(f"{task}: observation group widths {wrong} differ from the layout described "
-                         f"({ {g: parts[g][1] for g in wrong} })")  # fmt: skip
+                           f"({ {g: parts[g][1] for g in wrong} })")  # fmt: skip
     return ", then ".join(parts[g][0] for g in widths)
 
 
@@ -61,7 +57,7 @@ def env_layout(env_cfg) -> dict:
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", required=True, choices=sorted(TASK_LAYOUTS))
+    p.add_argument("--task", required=True, help="a NaP task (goal, reach, velocity, sit, or one of your own)")
     p.add_argument("--checkpoint", required=True, help="the NaP policy (model_N.pt or a run folder)")
     p.add_argument("--config", default=None, help="its training YAML (default: the task's)")
     p.add_argument("--out", required=True, help="folder for chunk.onnx, decoder.onnx and controller.json")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 
@@ -92,7 +93,10 @@ def hold_frames(seconds: float, frame_dt: float) -> int:
 
 class ControlTask(Task):
     """A task of steering the character: observations are proprioception then ``task_obs()`` (both groups);
-    each adds its target markers for rendering."""
+    each adds its target markers for rendering. ``obs_words`` says what ``task_obs`` holds and how many numbers,
+    for layouts read outside the training stack (an exported controller's controller.json)."""
+
+    obs_words: ClassVar[tuple[str, int] | None] = None
 
     def task_obs(self) -> torch.Tensor:
         """(n, d) the task's inputs in the character's heading frame."""

@@ -70,6 +70,7 @@ class GoalCfg(StartCfg):
 
 class GoalTask(ControlTask, SteerableByGoals):
     cfg: GoalCfg
+    obs_words = ("the pelvis goal minus the pelvis in the heading frame (3)", 3)
 
     def __init__(self, cfg: GoalCfg, env) -> None:
         super().__init__(cfg, env)

@@ -46,6 +46,7 @@ class ReachCfg(StartCfg):
 
 class ReachTask(ControlTask):
     cfg: ReachCfg
+    obs_words = ("the right-hand target minus the pelvis in the heading frame (3)", 3)
 
     def __init__(self, cfg: ReachCfg, env) -> None:
         super().__init__(cfg, env)

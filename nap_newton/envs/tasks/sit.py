@@ -78,6 +78,8 @@ def seated_pelvis_height(c: SitCfg) -> float:
 
 class SitTask(ControlTask):
     cfg: SitCfg
+    obs_words = ("the seat target minus the pelvis (3), the sofa centre minus the pelvis (3) and the sofa's facing "
+                 "direction (2), in the heading frame", 8)  # fmt: skip
 
     @classmethod
     def add_static(cls, cfg: SitCfg, builder: newton.ModelBuilder, num_envs: int) -> None:

@@ -42,6 +42,7 @@ class VelocityCfg(StartCfg):
 
 class VelocityTask(ControlTask, SteerableByVelocity):
     cfg: VelocityCfg
+    obs_words = ("the target velocity (2) and direction (2) in the heading frame", 4)
 
     def __init__(self, cfg: VelocityCfg, env) -> None:
         super().__init__(cfg, env)
