@@ -100,7 +100,7 @@ def onnx_row(prior_preset: str, k: int, repeats: int, loop_s: float, threads: in
     import numpy as np
 
     from nap_newton.deploy.export import ChunkDecision, DecoderStep, export_controller
-    from nap_newton.deploy.player import ExportedController, walk
+    from nap_newton.deploy.player import ExportedController, play
     from nap_newton.prior.tokens import TokenStats
 
     prior, decoder, policy = random_modules(prior_preset, "cpu")
@@ -119,7 +119,7 @@ def onnx_row(prior_preset: str, k: int, repeats: int, loop_s: float, threads: in
 
         ms = _median_ms(decide, "cpu", repeats)
         ctrl.reset(np.array([0]))
-        loop = walk(ctrl, loop_s, [(3.0, 0.0)])
+        loop = play(ctrl, loop_s, [(3.0, 0.0)])
     return {
         "prior": f"{prior_preset} ({prior.num_parameters() / 1e6:.1f} M)",
         "method": f"NaP k={k} full_sequence, onnxruntime",

@@ -24,7 +24,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--velocities", default=None, help="velocity control: 't:vx,vy ...' (s: m/s) commands")
     p.add_argument("--seconds", type=positive_float, default=12.0)
-    p.add_argument("--out", nargs="*", default=[], help=".gif and/or .mp4 of the walk")
+    p.add_argument("--out", nargs="*", default=[], help=".gif and/or .mp4 of the play")
     p.add_argument("--threads", type=int, default=None, help="onnxruntime threads (default: its own choice)")
     return p.parse_args(argv)
 
@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if args.out:
         import nap_newton.render  # noqa: F401  (chooses MuJoCo's offscreen backend before any scene exists)
-    from nap_newton.deploy.player import ExportedController, walk
+    from nap_newton.deploy.player import ExportedController, play
     from nap_newton.eval.commands import parse_points, parse_velocities
 
     ctrl = ExportedController(args.controller, 1, args.threads)
@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
             return error_exit(f"{flag} steers a {wants} controller; this one is for {task}")
     points = parse_points(args.waypoints or "3,0 3,3 0,3") if task == "goal" else None
     velocities = parse_velocities(args.velocities) if args.velocities else None
-    r = walk(ctrl, args.seconds, points, velocities, record=bool(args.out))
+    r = play(ctrl, args.seconds, points, velocities, record=bool(args.out))
     steered = f"; waypoint {r.waypoint} of {r.waypoints}" if r.waypoints else ""
     metrics = ", ".join(f"{k} {v:.3g}" for k, v in r.metrics.items())
     print(f"[play] {task}: {r.frames} frames in {r.wall_s:.1f} s ({r.frames / r.wall_s:.1f} frames/s with physics; "

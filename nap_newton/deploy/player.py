@@ -76,7 +76,7 @@ class ExportedController:
 
 
 @dataclass
-class Walk:
+class Play:
     """What one play did: frames played, wall time with physics, time in the exported decision path alone, the
     episodes that ended early (falls; each restarts the character and its history), the task's metrics for the
     last episode (``Task.metrics``), the waypoint reached (far goal with waypoints; else 0 of 0), and the
@@ -113,8 +113,8 @@ def player_env(ctrl: ExportedController, seconds: float):
     return fe
 
 
-def walk(ctrl: ExportedController, seconds: float, points: list[tuple[float, float]] | None = None,
-         velocities: list[tuple[float, float, float]] | None = None, record: bool = False) -> Walk:  # fmt: skip
+def play(ctrl: ExportedController, seconds: float, points: list[tuple[float, float]] | None = None,
+         velocities: list[tuple[float, float, float]] | None = None, record: bool = False) -> Play:  # fmt: skip
     """Step one Newton humanoid for ``seconds`` in the controller's task, every action from ``ctrl``: a far-goal
     controller through ``points`` (waypoints), a velocity controller by the timed ``velocities``, or the task's
     own targets. An episode that ends early (a fall) restarts the character and its history. A terrain
@@ -157,4 +157,4 @@ def walk(ctrl: ExportedController, seconds: float, points: list[tuple[float, flo
     metrics = {k: float(v[0]) for k, v in fe.task.metrics(world).items()}
     traj = recorder.trajectory(label="exported NaP controller") if recorder is not None else None
     reached = (int(waypoints.index[0]) + 1, len(points)) if waypoints is not None else (0, 0)
-    return Walk(done, time.perf_counter() - t0, decide_s, restarts, metrics, *reached, traj, fe.terrain)
+    return Play(done, time.perf_counter() - t0, decide_s, restarts, metrics, *reached, traj, fe.terrain)
