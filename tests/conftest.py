@@ -9,7 +9,7 @@ import torch
 import warp as wp
 
 os.environ.setdefault("WARP_CACHE_PATH", os.path.expanduser("~/.cache/warp"))
-wp.config.quiet = True
+wp.config.log_level = wp.LOG_WARNING  # Warp 1.19: no banner, no module-load lines (its old `quiet` is gone)
 torch.set_num_threads(1)
 
 

@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     import warp as wp
     import warp._src.context as wctx
 
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING  # Warp 1.19: no banner, no module-load lines (its old `quiet` is gone)
     wp.init()
     for item in args.scenes:
         task, _, config = item.partition(":")
