@@ -15,12 +15,14 @@ import sys
 from nap_newton.cli.args import positive_float
 from nap_newton.cli.errors import command, error_exit
 
+DEFAULT_WAYPOINTS = "3,0 3,3 0,3"  # a far-goal controller's walk when --waypoints is not given
+
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--controller", required=True, help="folder with chunk.onnx, decoder.onnx, controller.json")
     p.add_argument(
-        "--waypoints", default=None, help="far goal: 'x,y x,y ...' (m, from the start; default '3,0 3,3 0,3')"
+        "--waypoints", default=None, help=f"far goal: 'x,y x,y ...' (m, from the start; default '{DEFAULT_WAYPOINTS}')"
     )
     p.add_argument("--velocities", default=None, help="velocity control: 't:vx,vy ...' (s: m/s) commands")
     p.add_argument("--seconds", type=positive_float, default=12.0)
@@ -42,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     for flag, value, wants in (("--waypoints", args.waypoints, "goal"), ("--velocities", args.velocities, "velocity")):
         if value is not None and task != wants:
             return error_exit(f"{flag} steers a {wants} controller; this one is for {task}")
-    points = parse_points(args.waypoints or "3,0 3,3 0,3") if task == "goal" else None
+    points = parse_points(args.waypoints or DEFAULT_WAYPOINTS) if task == "goal" else None
     velocities = parse_velocities(args.velocities) if args.velocities else None
     r = play(ctrl, args.seconds, points, velocities, record=bool(args.out))
     steered = f"; waypoint {r.waypoint} of {r.waypoints}" if r.waypoints else ""

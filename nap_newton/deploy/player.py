@@ -18,8 +18,9 @@ import numpy as np
 def session(path: str | Path, threads: int | None = None):
     """An onnxruntime CPU session for an exported graph. Its warnings are off: on every load onnxruntime warns
     that it cannot constant-fold the exporter's CastLike nodes (hundreds for the autoregressive sampler), which
-    says nothing about the results; letting torch's exporter optimise them away gives the same speed (25.3 vs
-    27.5 ms a chunk, small prior, k = 8) and makes exporting six times longer (114 vs 690 s). Errors still raise."""
+    says nothing about the results; letting torch's exporter optimise them away runs no faster (27.5 ms a chunk
+    against 25.3 unoptimised, small prior, k = 8) and makes exporting six times longer (690 vs 114 s). Errors still
+    raise."""
     import onnxruntime as ort
 
     opts = ort.SessionOptions()
@@ -148,9 +149,10 @@ def play(ctrl: ExportedController, seconds: float, points: list[tuple[float, flo
             state = torch.cat(list(state_record(s).values()), -1)
             ctrl.observe(i, state.numpy())
             done += 1
-            if bool((out.terminated | out.truncated)[0]) or done >= frames:
+            ended = bool((out.terminated | out.truncated)[0])
+            if ended or done >= frames:
                 break
-        if bool((out.terminated | out.truncated)[0]) and done < frames:
+        if ended and done < frames:
             fe.end_episodes(world, out.terminated[world], torch.zeros(1))
             ctrl.reset(np.array([0]))
             restarts += 1
