@@ -168,9 +168,23 @@ def test_a_terrain_controller_exports_and_walks_the_terrain(terrain_run, capsys)
                                       "history": ctrl.history, "real_frames": ctrl.real})[0]  # fmt: skip
     np.testing.assert_allclose(got, env.layer.latents.numpy(), atol=2e-5, rtol=0)
     assert player_env(ctrl, 0.3).terrain.cfg.name == "nap_uneven"  # the player walks the run's terrain
+    # a held tile: nap_uneven's 20 columns are 5 smooth slopes, 3 rough, then stairs up (columns 8-12); level 3's
+    # stairs-up tile centre is (4 + 3 x 8 + 4, 4 + 8 x 8 + 4) = (32, 72) m (border 4, tiles 8 m)
+    fe = player_env(ctrl, 0.3, ("stairs_up", 3))
+    np.testing.assert_allclose(fe.scene.root_pos[0, :2].numpy(), [32.0, 72.0], atol=1e-4)
+    fe.end_episodes(torch.tensor([0]), torch.tensor([True]), torch.zeros(1))  # a fall would demote it in training
+    np.testing.assert_allclose(fe.scene.root_pos[0, :2].numpy(), [32.0, 72.0], atol=1e-4)
+    with pytest.raises(ValueError, match="'lava' is not in this terrain"):
+        player_env(ctrl, 0.3, ("lava", 1))
+    with pytest.raises(ValueError, match=r"level 5 is outside 0..4"):
+        player_env(ctrl, 0.3, ("stairs_up", 5))
     capsys.readouterr()
-    assert play_exported_main(["--controller", str(out), "--seconds", "0.3", "--waypoints", "1,0"]) == 0
-    assert "[play] goal: 9 frames in" in capsys.readouterr().out  # 0.3 s at 30 frames/s
+    assert play_exported_main(["--controller", str(out), "--seconds", "0.3", "--waypoints", "1,0",
+                               "--tile", "stairs_down:2"]) == 0  # fmt: skip
+    printed = capsys.readouterr().out
+    assert "[play] goal: 9 frames in" in printed and "on stairs_down level 2" in printed  # 0.3 s at 30 frames/s
+    assert play_exported_main(["--controller", str(out), "--seconds", "0.3", "--tile", "stairs_down"]) == 2
+    assert "expected 'TYPE:LEVEL'" in capsys.readouterr().err
 
 
 def test_success_is_broken_down_by_terrain_type_and_level():

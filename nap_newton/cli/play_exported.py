@@ -5,6 +5,7 @@ velocity controller follows timed commands, reach and sit play their task's own 
 
   python scripts/play_exported.py --controller exported/goal --waypoints "3,0 3,3 0,3" --out walk.gif
   python scripts/play_exported.py --controller exported/velocity --velocities "0:1,0 4:0,1.5" --seconds 8
+  python scripts/play_exported.py --controller exported/goal_terrain --tile stairs_up:3 --out stairs.gif
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--waypoints", default=None, help=f"far goal: 'x,y x,y ...' (m, from the start; default '{DEFAULT_WAYPOINTS}')"
     )
     p.add_argument("--velocities", default=None, help="velocity control: 't:vx,vy ...' (s: m/s) commands")
+    p.add_argument(
+        "--tile", default=None, help="terrain controllers: 'TYPE:LEVEL' tile to play on (default: the first level)"
+    )
     p.add_argument("--seconds", type=positive_float, default=12.0)
     p.add_argument("--out", nargs="*", default=[], help=".gif and/or .mp4 of the play")
     p.add_argument("--threads", type=int, default=None, help="onnxruntime threads (default: its own choice)")
@@ -37,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         import nap_newton.render  # noqa: F401  (chooses MuJoCo's offscreen backend before any scene exists)
     from nap_newton.deploy.player import ExportedController, play
-    from nap_newton.eval.commands import parse_points, parse_velocities
+    from nap_newton.eval.commands import parse_points, parse_tile, parse_velocities
 
     ctrl = ExportedController(args.controller, 1, args.threads)
     task = ctrl.layout.get("task")
@@ -46,8 +50,11 @@ def main(argv: list[str] | None = None) -> int:
             return error_exit(f"{flag} steers a {wants} controller; this one is for {task}")
     points = parse_points(args.waypoints or DEFAULT_WAYPOINTS) if task == "goal" else None
     velocities = parse_velocities(args.velocities) if args.velocities else None
-    r = play(ctrl, args.seconds, points, velocities, record=bool(args.out))
+    tile = parse_tile(args.tile) if args.tile else None
+    r = play(ctrl, args.seconds, points, velocities, record=bool(args.out), tile=tile)
     steered = f"; waypoint {r.waypoint} of {r.waypoints}" if r.waypoints else ""
+    if tile:
+        steered += f"; on {tile[0]} level {tile[1]}"
     metrics = ", ".join(f"{k} {v:.3g}" for k, v in r.metrics.items())
     print(f"[play] {task}: {r.frames} frames in {r.wall_s:.1f} s ({r.frames / r.wall_s:.1f} frames/s with physics; "
           f"the exported decision path alone {r.frames / max(r.decide_s, 1e-9):.1f} frames/s, onnxruntime on the "

@@ -94,10 +94,13 @@ class Play:
     terrain: object | None = None  # the terrain played on (``TerrainData``), for the renderer; None: flat
 
 
-def player_env(ctrl: ExportedController, seconds: float):
+def player_env(ctrl: ExportedController, seconds: float, tile: tuple[str, int] | None = None):
     """One world of the task the controller was trained for, as it was trained (the layout's ``env`` and
-    ``task_cfg``: terrain, solver settings, the task's distributions), its episode as long as the play."""
+    ``task_cfg``: terrain, solver settings, the task's distributions), its episode as long as the play. A terrain
+    controller starts on its curriculum's first level unless ``tile`` (terrain type, level) holds it elsewhere."""
     import dataclasses
+
+    import torch
 
     from nap_newton.config import from_dict
     from nap_newton.envs.base import EnvCfg, FrameEnv
@@ -111,21 +114,27 @@ def player_env(ctrl: ExportedController, seconds: float):
     missing = sorted(set(ctrl.groups) - set(fe.observations()))
     if missing:
         raise ValueError(f"the controller reads observation groups {missing} that the {task} task does not give")
+    if tile is not None:
+        if fe.curriculum is None:
+            raise ValueError("a terrain tile was asked for, but this controller was trained on flat ground")
+        fe.curriculum.hold(tile[1], tile[0])
+        fe.reset(torch.arange(fe.num_envs, device=fe.device))
     return fe
 
 
 def play(ctrl: ExportedController, seconds: float, points: list[tuple[float, float]] | None = None,
-         velocities: list[tuple[float, float, float]] | None = None, record: bool = False) -> Play:  # fmt: skip
+         velocities: list[tuple[float, float, float]] | None = None, record: bool = False,
+         tile: tuple[str, int] | None = None) -> Play:  # fmt: skip
     """Step one Newton humanoid for ``seconds`` in the controller's task, every action from ``ctrl``: a far-goal
     controller through ``points`` (waypoints), a velocity controller by the timed ``velocities``, or the task's
     own targets. An episode that ends early (a fall) restarts the character and its history. A terrain
-    controller plays on its terrain and reads the height map."""
+    controller plays on its terrain and reads the height map, on ``tile`` (terrain type, level) if given."""
     import torch
 
     from nap_newton.eval.commands import VelocityCommander, WaypointCommander
     from nap_newton.prior.tokens import state_record
 
-    fe = player_env(ctrl, seconds)
+    fe = player_env(ctrl, seconds, tile)
     waypoints = WaypointCommander(fe, points) if points else None
     if velocities:
         VelocityCommander(fe, velocities)

@@ -24,6 +24,14 @@ def parse_points(text: str) -> list[tuple[float, float]]:
     return pts  # type: ignore[return-value]
 
 
+def parse_tile(text: str) -> tuple[str, int]:
+    """'stairs_up:3' -> ('stairs_up', 3): a terrain type (a sub-terrain's name) and a curriculum level."""
+    name, sep, level = text.partition(":")
+    if not sep or not name or not level.strip().isdigit():
+        raise ValueError(f"tile: expected 'TYPE:LEVEL' (e.g. 'stairs_up:3'), got {text!r}")
+    return name, int(level)
+
+
 def parse_velocities(text: str) -> list[tuple[float, float, float]]:
     out = []
     try:

@@ -22,7 +22,8 @@ class TerrainCurriculum:
         cfg = terrain.cfg
         self.enabled = enabled and cfg.curriculum
         self.num_levels = cfg.num_levels
-        self.num_columns = len(terrain.column_types)
+        self.column_types = list(terrain.column_types)
+        self.num_columns = len(self.column_types)
         self.unlock_rewards = cfg.unlock_rewards
         self.device = device
         self.gen = torch.Generator(device="cpu").manual_seed(seed)
@@ -34,6 +35,20 @@ class TerrainCurriculum:
         self.columns = torch.randint(self.num_columns, (num_envs,), generator=self.gen).to(device)
         self.mean_return = 0.0
         self._episodes = 0
+        self.held = False
+
+    def hold(self, level: int, column_type: str) -> None:
+        """Put every world on one tile for good (a play, or a look at a policy on one tile): ``level`` and the
+        first column of ``column_type``; episodes' verdicts no longer move them. Bad names and levels are named
+        errors."""
+        types = self.column_types
+        if column_type not in types:
+            raise ValueError(f"terrain type {column_type!r} is not in this terrain; it has {sorted(set(types))}")
+        if not 0 <= level < self.num_levels:
+            raise ValueError(f"terrain level {level} is outside 0..{self.num_levels - 1}")
+        self.levels[:] = level
+        self.columns[:] = types.index(column_type)
+        self.held = True
 
     def origins(self, env_ids: torch.Tensor) -> torch.Tensor:
         """Spawn points (n, 3) of the worlds' current tiles."""
@@ -44,7 +59,7 @@ class TerrainCurriculum:
         task's own rule: a far goal reached, a hand target hit, no fall), within the unlocked levels, and give it
         a random column. (Distance walked would keep hand reaching, whose targets lie within a metre, at level 0
         for ever, and demote a far-goal episode that succeeded on a near goal.)"""
-        if env_ids.numel() == 0:
+        if env_ids.numel() == 0 or self.held:
             return
         if self.enabled:
             ok = success.to(self.device).bool()
