@@ -63,3 +63,20 @@ def test_every_planted_bug_still_finds_its_code():
     stale = [f"{m.name} ({m.file}: found {(REPO_ROOT / m.file).read_text().count(m.old)} times)"
              for m in module.MUTATIONS if (REPO_ROOT / m.file).read_text().count(m.old) != 1]  # fmt: skip
     assert len(module.MUTATIONS) > 100 and stale == []
+
+
+def test_the_documented_task_inputs_are_the_tasks_own():
+    """docs/state_layouts.md's table of the NaP tasks' inputs says what each task's ``obs_words`` says (the words
+    controller.json carries): the same widths, part by part, and 358 more in the total."""
+    import re
+
+    from nap_newton.envs.registry import get_task
+
+    text = (REPO_ROOT / "docs/state_layouts.md").read_text()
+    rows = re.findall(r"^\| `(\w+)` \| ([^|]+) \| (\d+) \|$", text, flags=re.M)
+    assert [r[0] for r in rows] == ["goal", "reach", "velocity", "sit"]
+    for name, parts, total in rows:
+        words, width = get_task(name).task_cls.obs_words
+        documented = [int(n) for n in re.findall(r"\((\d+)\)", parts)]
+        assert sum(documented) == width and int(total) == 358 + width, name
+        assert [int(n) for n in re.findall(r"\((\d+)\)", words)] == documented, name
