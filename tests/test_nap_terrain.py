@@ -131,6 +131,14 @@ def test_two_iterations_of_terrain_nap_then_evaluation(terrain_run):
     assert stats["episodes"] == 2
     cells = [c for levels in stats["success_by_terrain"].values() for c in levels.values()]
     assert sum(c["episodes"] for c in cells) == 2
+    # held on one tile, episode after episode: every episode is on level 4 of the stairs up (training would
+    # have started at level 0 on random columns, and moved the worlds after each episode)
+    held = ["--episodes", "4", "--num-envs", "2", "--tile", "stairs_up:4", "--out", str(out)]
+    assert play_main(["--task", "goal", "--config", str(terrain_run["cfg"]), "--checkpoint", str(terrain_run["run"]),
+                      *held]) == 0  # fmt: skip
+    stats = json.loads(out.read_text())
+    assert stats["tile"] == "stairs_up:4" and list(stats["success_by_terrain"]) == ["stairs_up"]
+    assert {lv: c["episodes"] for lv, c in stats["success_by_terrain"]["stairs_up"].items()} == {"4": 4}
 
 
 def test_a_terrain_controller_exports_and_walks_the_terrain(terrain_run, capsys):

@@ -48,6 +48,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="velocity control: 't:vx,vy ...' (s: m/s) commands instead of one random target",
     )
     p.add_argument(
+        "--tile", default=None,
+        help="terrain policies: play every episode on one tile, 'TYPE:LEVEL' (e.g. stairs_up:3), not the curriculum's",
+    )  # fmt: skip
+    p.add_argument(
         "--fps-batches", type=world_counts, default=None,
         help="also time the whole loop (policy, action layer, physics) at these world counts, e.g. 1,4096",
     )  # fmt: skip
@@ -95,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     stats = {
         "task": args.task, "checkpoint": str(ckpt) if ckpt is not None else None, "policy": args.policy,
         "config": str(args.config) if args.config else None, "overlays": [str(o) for o in args.overlay],
+        "tile": args.tile,
         "action": cfg.action.get("name", "identity"),  # the method: nap, identity (raw PPO), latent, guidance
         "action_inputs": env.layer.identity(),  # chunk, and the prior and latent model by content
         "device": L.device_label(args.device), "num_envs": env.num_envs,
@@ -108,9 +113,19 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _steer_and_record(args: argparse.Namespace, env, episode_s: float):
-    """The waypoint and velocity commanders asked for, and the recorder of world 0 (None without --record)."""
-    from nap_newton.eval.commands import VelocityCommander, WaypointCommander, parse_points, parse_velocities
+    """The tile asked for, the waypoint and velocity commanders asked for, and the recorder of world 0 (None
+    without --record)."""
+    from nap_newton.eval.commands import (
+        VelocityCommander,
+        WaypointCommander,
+        hold_tile,
+        parse_points,
+        parse_tile,
+        parse_velocities,
+    )
 
+    if args.tile:
+        hold_tile(env.frame_env, parse_tile(args.tile))
     if args.waypoints:
         WaypointCommander(env.frame_env, parse_points(args.waypoints))
     if args.velocities:

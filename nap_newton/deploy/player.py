@@ -100,11 +100,10 @@ def player_env(ctrl: ExportedController, seconds: float, tile: tuple[str, int] |
     controller starts on its curriculum's first level unless ``tile`` (terrain type, level) holds it elsewhere."""
     import dataclasses
 
-    import torch
-
     from nap_newton.config import from_dict
     from nap_newton.envs.base import EnvCfg, FrameEnv
     from nap_newton.envs.registry import get_task, task_config
+    from nap_newton.eval.commands import hold_tile
 
     task = str(ctrl.layout.get("task"))
     env_cfg = from_dict(EnvCfg, ctrl.layout.get("env", {}), "env")
@@ -115,10 +114,7 @@ def player_env(ctrl: ExportedController, seconds: float, tile: tuple[str, int] |
     if missing:
         raise ValueError(f"the controller reads observation groups {missing} that the {task} task does not give")
     if tile is not None:
-        if fe.curriculum is None:
-            raise ValueError("a terrain tile was asked for, but this controller was trained on flat ground")
-        fe.curriculum.hold(tile[1], tile[0])
-        fe.reset(torch.arange(fe.num_envs, device=fe.device))
+        hold_tile(fe, tile)
     return fe
 
 
