@@ -115,7 +115,7 @@ def test_a_velocity_controller_plays_timed_commands_from_its_layout(prior_setup,
     assert play_main(["--controller", str(out), "--waypoints", "1,0"]) == 2
     assert "--waypoints steers a goal controller; this one is for velocity" in capsys.readouterr().err
     assert play_main(["--controller", str(out), "--seconds", "0.4", "--tile", "stairs_up:1"]) == 2
-    assert "a terrain tile was asked for, but this controller was trained on flat ground" in capsys.readouterr().err
+    assert "but this environment is flat ground (no env.terrain)" in capsys.readouterr().err
 
 
 def test_a_partial_benchmark_run_replaces_its_rows_and_keeps_the_rest():

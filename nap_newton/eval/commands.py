@@ -36,7 +36,7 @@ def hold_tile(fe: FrameEnv, tile: tuple[str, int]) -> None:
     """Restart every world of ``fe`` on one terrain tile (type, level) and keep it there for good, episode after
     episode (``TerrainCurriculum.hold``): a play on stairs, or a policy's success on one tile."""
     if fe.curriculum is None:
-        raise ValueError("a terrain tile was asked for, but this controller was trained on flat ground")
+        raise ValueError("a terrain tile was asked for, but this environment is flat ground (no env.terrain)")
     fe.curriculum.hold(tile[1], tile[0])
     fe.reset(torch.arange(fe.num_envs, device=fe.device))
 
