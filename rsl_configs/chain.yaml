@@ -129,7 +129,8 @@ stages:
     reserve_minutes: 1.5
     overrides:
       runner: {save_interval: 10}
-    eval: {overlay: [rsl_configs/eval_goal.yaml], episodes: 1000, num_envs: 250}
+    # every tile alike (eval_terrain.yaml): the curriculum would start all 250 worlds on its flat first level
+    eval: {overlay: [rsl_configs/eval_goal.yaml, rsl_configs/eval_terrain.yaml], episodes: 1000, num_envs: 250}
     eval_out: docs/results/nap_terrain_goal.json
     targets:
       - {key: success_rate, min: 0.9}

@@ -252,3 +252,24 @@ def test_the_curriculum_moves_worlds_by_the_tasks_verdict_on_real_episodes(task)
             far = torch.maximum(far, d)
         assert float(far[0]) <= 4.8 + 1e-4 and float(far[1]) <= 2.4 + 1e-4
         assert float(far[0]) > 2.4  # level 3 draws beyond level 1's reach
+
+
+def test_the_terrain_evaluation_plays_every_level_not_the_curriculums_first():
+    """eval_terrain.yaml turns the curriculum off: 32 worlds start on all five levels of nap_uneven (with it, every
+    world starts on level 0, which is flat) and draw a new level after each episode instead of being demoted."""
+    from nap_newton.compose import load_train_cfg
+    from nap_newton.envs.base import FrameEnv
+    from nap_newton.envs.tasks.goal import GoalTask
+    from nap_newton.sim.scene import SceneCfg
+
+    cfg, tcfg = load_train_cfg("goal", "rsl_configs/nap_terrain_goal.yaml", ["rsl_configs/eval_terrain.yaml"])
+    assert cfg.env.terrain_curriculum is False
+    cfg.env.scene = SceneCfg(num_envs=32, device="cpu", use_graph=False)
+    fe = FrameEnv(cfg.env, GoalTask, tcfg)
+    ids = torch.arange(32)
+    assert sorted(set(fe.curriculum.levels.tolist())) == [0, 1, 2, 3, 4]
+    before = fe.curriculum.levels.clone()
+    fe.end_episodes(ids, torch.ones(32, dtype=torch.bool), torch.zeros(32))  # every episode failed
+    after = fe.curriculum.levels
+    assert sorted(set(after.tolist())) == [0, 1, 2, 3, 4] and not torch.equal(after, before)
+    np.testing.assert_allclose(fe.spawn_xy.numpy(), fe.curriculum.origins(ids)[:, :2].numpy())

@@ -48,6 +48,10 @@ class EnvCfg:
     termination: TerminationCfg = field(default_factory=TerminationCfg)
     terrain: str | None = None  # a terrains/*.yaml curriculum; None: flat ground plane
     terrain_seed: int = 0
+    # False: every episode on a tile drawn uniformly from every level and column, whatever the terrain YAML's
+    # `curriculum` says (evaluation: rsl_configs/eval_terrain.yaml); a curriculum would start every world on
+    # its first level, which is flat
+    terrain_curriculum: bool = True
 
 
 @dataclass
@@ -236,7 +240,9 @@ class FrameEnv:
             from nap_newton.terrain.heightmap import TerrainSensor
 
             self.sensor = TerrainSensor(self.terrain, self.num_envs, cfg.scene.device)
-            self.curriculum = TerrainCurriculum(self.terrain, self.num_envs, self.device, seed=cfg.terrain_seed)
+            self.curriculum = TerrainCurriculum(
+                self.terrain, self.num_envs, self.device, enabled=cfg.terrain_curriculum, seed=cfg.terrain_seed
+            )
         self.spawn_xy = torch.zeros(self.num_envs, 2, device=self.device)
         self.frame_dt = self.scene.control_dt
         self.max_episode_frames = round(cfg.episode_length_s / self.frame_dt)

@@ -57,14 +57,17 @@ class TerrainCurriculum:
     def update(self, env_ids: torch.Tensor, success: torch.Tensor) -> None:
         """After episodes end: move each world up a level if its episode succeeded and down one if it failed (the
         task's own rule: a far goal reached, a hand target hit, no fall), within the unlocked levels, and give it
-        a random column. (Distance walked would keep hand reaching, whose targets lie within a metre, at level 0
-        for ever, and demote a far-goal episode that succeeded on a near goal.)"""
+        a random column; without the curriculum, a random level and column. (Distance walked would keep hand
+        reaching, whose targets lie within a metre, at level 0 for ever, and demote a far-goal episode that
+        succeeded on a near goal.)"""
         if env_ids.numel() == 0 or self.held:
             return
         if self.enabled:
             ok = success.to(self.device).bool()
             step = ok.long() - (~ok).long()
             self.levels[env_ids] = (self.levels[env_ids] + step.to(self.device)).clamp(0, self.max_level)
+        else:  # every level alike, a new draw per episode
+            self.levels[env_ids] = torch.randint(self.num_levels, (len(env_ids),), generator=self.gen).to(self.device)
         self.columns[env_ids] = torch.randint(self.num_columns, (len(env_ids),), generator=self.gen).to(self.device)
 
     def level_fraction(self, env_ids: torch.Tensor) -> torch.Tensor:
