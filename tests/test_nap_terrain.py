@@ -139,6 +139,19 @@ def test_two_iterations_of_terrain_nap_then_evaluation(terrain_run):
     stats = json.loads(out.read_text())
     assert stats["tile"] == "stairs_up:4" and list(stats["success_by_terrain"]) == ["stairs_up"]
     assert {lv: c["episodes"] for lv, c in stats["success_by_terrain"]["stairs_up"].items()} == {"4": 4}
+    # the results table gives it the paper's terrain row and a breakdown by tile
+    from nap_newton.cli.results_table import main as table_main
+
+    results = terrain_run["tmp"] / "results"
+    results.mkdir(exist_ok=True)
+    (results / "nap_terrain_goal.json").write_text(out.read_text())
+    assert table_main(["--results", str(results), "--out", str(results / "results.md")]) == 0
+    text = (results / "results.md").read_text()
+    rate = stats["success_by_terrain"]["stairs_up"]["4"]["success_rate"]
+    assert f"| far goal (terrain) | NaP | {stats['success_rate']:.3f} |" in text
+    assert "| far goal (terrain) | raw PPO |" not in text  # no terrain baseline is listed before it exists
+    assert "| far goal (terrain) | 1788 | 0.86 | — | PULSE 0.966 at jerk 2830 |" in text  # Table 4 of the paper
+    assert f"| type | level 4 |\n|---|---|\n| stairs_up | {rate:.2f} (4) |" in text
 
 
 def test_a_terrain_controller_exports_and_walks_the_terrain(terrain_run, capsys):

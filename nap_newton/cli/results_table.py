@@ -17,7 +17,12 @@ from nap_newton.eval import EVAL_FAIL_ERROR_M
 
 METHODS = {"nap": "NaP", "latent": "latent PPO (PULSE-style)", "guidance": "guidance (UniPhys-style)",
            "raw": "raw PPO"}  # fmt: skip
-TASKS = {"goal": "far goal (flat)", "reach": "hand reach (flat)", "velocity": "velocity (flat)", "sit": "sofa sitting"}
+TASKS = {"goal": "far goal (flat)", "reach": "hand reach (flat)", "velocity": "velocity (flat)", "sit": "sofa sitting",
+         "terrain_goal": "far goal (terrain)", "terrain_reach": "hand reach (terrain)",
+         "terrain_velocity": "velocity (terrain)"}  # fmt: skip
+# the methods listed for a task before they are evaluated (others get a row once their JSON exists): on terrain
+# the paper compares NaP with PULSE, which this project has no terrain config for
+LISTED = {t: ("nap",) if t.startswith("terrain_") else tuple(METHODS) for t in TASKS}
 # The paper's numbers (nap_method.md "Paper results to beat"): task -> (NaP jerk, NaP success, NaP velocity
 # error or None, best other as written there)
 PAPER = {
@@ -25,6 +30,9 @@ PAPER = {
     "reach": (1146, 0.991, None, "PULSE 0.998 at jerk 3631"),
     "velocity": (752, 0.990, 0.175, "UniPhys jerk 401 err 0.797; PULSE err 0.046 at jerk 2273"),
     "sit": (491, 0.979, None, "PULSE 0.999 at jerk 1373"),
+    "terrain_goal": (1788, 0.860, None, "PULSE 0.966 at jerk 2830"),
+    "terrain_reach": (1520, 0.909, None, "PULSE 0.980 at jerk 3976"),
+    "terrain_velocity": (1358, 0.950, 0.165, "PULSE 0.995"),
 }
 
 
@@ -52,6 +60,20 @@ def row(method: str, task: str, r: dict | None) -> str:
         f"{_fmt(verr, '.3f')} | {_fmt(fps1, '.1f')} | {r['device']} | {ckpt} | "
         f"{_fmt(samples, ',')} frames, {_fmt(wall and wall / 3600, '.2f')} h{_ppo_sizes(train)} |"
     )
+
+
+def by_tile(title: str, r: dict) -> list[str]:
+    """A terrain evaluation's success by type (rows) and level (columns), "rate (episodes)" per tile played."""
+    table = r["success_by_terrain"]
+    levels = sorted({int(lv) for cells in table.values() for lv in cells})
+    head = " | ".join(f"level {lv}" for lv in levels)
+    lines = [f"{title}: success by terrain type and level (episodes in brackets; {r['episodes']} in all)", "",
+             f"| type | {head} |", "|---|" + "---|" * len(levels)]  # fmt: skip
+    for kind, cells in sorted(table.items()):
+        shown = [cells.get(str(lv)) for lv in levels]
+        text = " | ".join("—" if c is None else f"{c['success_rate']:.2f} ({c['episodes']})" for c in shown)
+        lines.append(f"| {kind} | {text} |")
+    return lines
 
 
 def _ppo_sizes(ledger: dict) -> str:
@@ -98,10 +120,15 @@ def table(results: Path, checkpoints: Path | None = None) -> str:
         "| checkpoint | training |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
+    found = {}
     for task in TASKS:
         for method in METHODS:
             path = results / f"{method}_{task}.json"
-            lines.append(row(method, task, json.loads(path.read_text()) if path.is_file() else None))
+            r = json.loads(path.read_text()) if path.is_file() else None
+            if r is not None or method in LISTED[task]:
+                lines.append(row(method, task, r))
+            if r is not None and r.get("success_by_terrain"):
+                found[(method, task)] = r
     lines += [
         "",
         "The paper (its hardware; NaP's numbers and the best other method's, as nap_method.md lists them):",
@@ -111,6 +138,8 @@ def table(results: Path, checkpoints: Path | None = None) -> str:
     ]
     for task, (jerk, ok, err, other) in PAPER.items():
         lines.append(f"| {TASKS[task]} | {jerk} | {ok} | {_fmt(err, '.3f')} | {other} |")
+    for (method, task), r in found.items():
+        lines += ["", *by_tile(f"{METHODS[method]}, {TASKS[task]}", r)]
     stages = stage_rows(checkpoints) if checkpoints is not None else []
     if stages:
         lines += [
