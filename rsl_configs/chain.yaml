@@ -134,6 +134,34 @@ stages:
     eval_out: docs/results/nap_terrain_goal.json
     targets:
       - {key: success_rate, min: 0.9}
+  terrain_reach:
+    kind: policy
+    task: reach
+    config: nap_terrain_reach.yaml
+    needs: [prior, distill]
+    num_envs: 4096
+    minutes: 6.0
+    reserve_minutes: 1.5
+    overrides:
+      runner: {save_interval: 10}
+    eval: {overlay: [rsl_configs/eval_reach.yaml, rsl_configs/eval_terrain.yaml], episodes: 1000, num_envs: 250}
+    eval_out: docs/results/nap_terrain_reach.json
+    targets:
+      - {key: success_rate, min: 0.9}
+  terrain_velocity:
+    kind: policy
+    task: velocity
+    config: nap_terrain_velocity.yaml
+    needs: [prior, distill]
+    num_envs: 4096  # the paper's 1536 x 32 samples fill 3 of its 16 384-sample mini-batches; 4096 fill 8
+    minutes: 6.0
+    reserve_minutes: 1.5
+    overrides:
+      runner: {save_interval: 10}
+    eval: {overlay: [rsl_configs/eval_velocity.yaml, rsl_configs/eval_terrain.yaml], episodes: 1000, num_envs: 250}
+    eval_out: docs/results/nap_terrain_velocity.json
+    targets:
+      - {key: success_rate, min: 0.9}
   latent_goal:
     kind: policy
     task: goal

@@ -453,3 +453,18 @@ def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path, monkeypatch):
     assert [s["resumed"] for s in sessions] == [False, True] and file_id(ck / "track/model.pt") != first
     assert ch.status("track").state == "unevaluated" and ch.status("distill").state == "stale"
     assert ch.next_stage() == "distill" and ch.status("prior").state == "met"  # its latent model is unchanged
+
+
+def test_a_stage_file_missing_from_the_repository_is_named_before_any_work(tmp_path, capsys):
+    """The shipped chain names only files the repository has; a misspelled overlay stops every command of the
+    chain at once (status included), naming the stage and the path, before a device window is spent on it."""
+    from nap_newton.cli.chain import main as chain_main
+
+    assert Chain(load_chain(CONFIG_DIR / "chain.yaml"), CONFIG_DIR.parent).missing_files() == []
+    text = (CONFIG_DIR / "chain.yaml").read_text().replace("/eval_terrain.yaml", "/eval_terain.yaml")
+    (tmp_path / "chain.yaml").write_text(text)
+    capsys.readouterr()
+    assert chain_main(["status", "--config", str(tmp_path / "chain.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "stages.terrain_goal: no file rsl_configs/eval_terain.yaml" in err
+    assert "stages.terrain_velocity: no file rsl_configs/eval_terain.yaml" in err

@@ -77,6 +77,15 @@ class Chain:
         self.evaluate_here = evaluate  # False: leave the evaluation to another machine (chain.py eval)
         self.python = sys.executable
 
+    def missing_files(self) -> list[str]:
+        """Every stage's config and evaluation overlays that are not in the repository, named by stage: found
+        before a device window is spent, not at an evaluation after it."""
+        out = []
+        for name, st in self.cfg.stages.items():
+            paths = [f"rsl_configs/{st.config}", *st.eval.get("overlay", [])]
+            out += [f"stages.{name}: no file {p}" for p in paths if not (self.root / p).is_file()]
+        return out
+
     def minutes(self, st: StageCfg) -> float:
         return st.minutes * self.scale
 

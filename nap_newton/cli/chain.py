@@ -65,15 +65,19 @@ def main(argv: list[str] | None = None) -> int:
     if named and args.stage not in cfg.stages:  # eval without a stage: every unevaluated one
         what = f"unknown stage {args.stage!r}" if args.stage else f"{args.command} needs a stage"
         return error_exit(f"{what}: one of {', '.join(cfg.stages)}")
+    missing = chain.missing_files()
+    if missing:
+        return error_exit("; ".join(missing))
     only = [s for s in (args.only or "").split(",") if s]
     unknown = [s for s in only if s not in cfg.stages]
     if unknown:
         return error_exit(f"--only: unknown stage(s) {', '.join(unknown)}; stages: {', '.join(cfg.stages)}")
     try:
         if args.command == "status":
+            width = max(map(len, cfg.stages)) + 1
             for name in cfg.stages:
                 s = chain.status(name)
-                print(f"{name:14s} {s.state:12s} {s.detail}")
+                print(f"{name:{width}s} {s.state:12s} {s.detail}")
             nxt = chain.next_stage()
             print(f"next: {nxt or 'nothing (every stage meets its target)'}")
             print(f"training subset (track, distill, the prior's data): {', '.join(cfg.subset or ['every clip'])}")
