@@ -31,11 +31,15 @@ class TerrainCurriculum:
         self.max_level = 0 if self.enabled else self.num_levels - 1
         self.levels = torch.zeros(num_envs, dtype=torch.long, device=device)
         if not self.enabled:  # spread over every level and column
-            self.levels = torch.randint(self.num_levels, (num_envs,), generator=self.gen).to(device)
-        self.columns = torch.randint(self.num_columns, (num_envs,), generator=self.gen).to(device)
+            self.levels = self._draw(self.num_levels, num_envs)
+        self.columns = self._draw(self.num_columns, num_envs)
         self.mean_return = 0.0
         self._episodes = 0
         self.held = False
+
+    def _draw(self, high: int, n: int) -> torch.Tensor:
+        """``n`` uniform draws from 0 .. high - 1 on the curriculum's own seeded generator (a reproducible deal)."""
+        return torch.randint(high, (n,), generator=self.gen).to(self.device)
 
     def hold(self, level: int, column_type: str) -> None:
         """Put every world on one tile for good (a play, or a look at a policy on one tile): ``level`` and the
@@ -67,8 +71,8 @@ class TerrainCurriculum:
             step = ok.long() - (~ok).long()
             self.levels[env_ids] = (self.levels[env_ids] + step.to(self.device)).clamp(0, self.max_level)
         else:  # every level alike, a new draw per episode
-            self.levels[env_ids] = torch.randint(self.num_levels, (len(env_ids),), generator=self.gen).to(self.device)
-        self.columns[env_ids] = torch.randint(self.num_columns, (len(env_ids),), generator=self.gen).to(self.device)
+            self.levels[env_ids] = self._draw(self.num_levels, len(env_ids))
+        self.columns[env_ids] = self._draw(self.num_columns, len(env_ids))
 
     def level_fraction(self, env_ids: torch.Tensor) -> torch.Tensor:
         """(n,) how far up the levels each world is, (level + 1) / levels: 1 / L at the bottom, 1 at the top."""
