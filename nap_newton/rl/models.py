@@ -14,6 +14,7 @@ import torch
 import torch.nn as nn
 from rsl_rl.models import MLPModel
 from rsl_rl.utils import resolve_nn_activation
+from torch import Tensor
 
 
 class LayerNormMLP(nn.Sequential):
@@ -56,6 +57,12 @@ class LayerNormMLPModel(MLPModel):
             self.distribution.init_mlp_weights(self.mlp)
 
 
+def _encode_task(x: torch.Tensor, main_index: torch.Tensor, task_index: torch.Tensor, task_mlp: nn.Module) -> Tensor:
+    """The main MLP's input: the main columns of the normalised ``x`` as they are, then the task MLP's output of
+    the task columns; one function for training and export, so the exported path is the trained one."""
+    return torch.cat((x.index_select(-1, main_index), task_mlp(x.index_select(-1, task_index))), dim=-1)
+
+
 class TaskEncoderMLPModel(LayerNormMLPModel):
     """The paper's terrain policy: proprioception goes to the main MLP directly, the height map and the task
     inputs (``task_groups``) first through a task MLP (``task_hidden_dims``, [512, 256]) whose output joins it.
@@ -95,8 +102,7 @@ class TaskEncoderMLPModel(LayerNormMLPModel):
 
     def get_latent(self, obs, masks=None, hidden_state=None) -> torch.Tensor:
         x = super().get_latent(obs, masks, hidden_state)  # concatenated and normalised
-        main, task = x.index_select(-1, self.main_index), x.index_select(-1, self.task_index)
-        return torch.cat((main, self.task_mlp(task)), dim=-1)
+        return _encode_task(x, self.main_index, self.task_index, self.task_mlp)
 
     def as_jit(self) -> nn.Module:
         return _ExportTaskEncoderMLP(self)
@@ -125,9 +131,8 @@ class _ExportTaskEncoderMLP(nn.Module):
         self.input_size = model.obs_dim
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = self.obs_normalizer(x)
-        main, task = x.index_select(-1, self.main_index), x.index_select(-1, self.task_index)
-        return self.deterministic_output(self.mlp(torch.cat((main, self.task_mlp(task)), dim=-1)))
+        x = _encode_task(self.obs_normalizer(x), self.main_index, self.task_index, self.task_mlp)
+        return self.deterministic_output(self.mlp(x))
 
     def get_dummy_inputs(self) -> tuple[torch.Tensor]:
         return (torch.zeros(1, self.input_size),)
