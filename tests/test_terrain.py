@@ -150,6 +150,21 @@ def test_promotion_and_demotion():
     assert float(log["/terrain/level_4_fraction"]) == 0.5
 
 
+def test_a_held_tile_type_spreads_worlds_over_its_columns_and_stays():
+    """nap_uneven's 20 columns by its proportions [0.25, 0.15, 0.25, 0.25, 0.1]: smooth 0-4, rough 5-7, stairs up
+    8-12, stairs down 13-17, blocks 18-19. Held on blocks level 2, seven worlds take columns 18, 19, 18, ... and
+    keep them (and the level) whatever their episodes say."""
+    t = generate(load_terrain_cfg(ROOT / "terrains/nap_uneven.yaml"), 0)
+    cur = TerrainCurriculum(t, 7, torch.device("cpu"))
+    cur.hold(2, "discrete_blocks")
+    assert cur.columns.tolist() == [18, 19, 18, 19, 18, 19, 18] and (cur.levels == 2).all()
+    cur.record_returns(torch.full((200,), 150.0))  # everything unlocked
+    cur.update(torch.arange(7), torch.tensor([True, False] * 3 + [True]))
+    assert cur.columns.tolist() == [18, 19, 18, 19, 18, 19, 18] and (cur.levels == 2).all()
+    cur.hold(0, "stairs_up")
+    assert cur.columns.tolist() == [8, 9, 10, 11, 12, 8, 9]
+
+
 @pytest.mark.parametrize(
     ("patch", "needle"),
     [

@@ -42,16 +42,18 @@ class TerrainCurriculum:
         return torch.randint(high, (n,), generator=self.gen).to(self.device)
 
     def hold(self, level: int, column_type: str) -> None:
-        """Put every world on one tile for good (a play, or a look at a policy on one tile): ``level`` and the
-        first column of ``column_type``; episodes' verdicts no longer move them. Bad names and levels are named
-        errors."""
+        """Put every world on one kind of tile for good (a play, or a look at a policy on one tile): ``level``, and
+        the columns of ``column_type`` in turn (world i on the type's column i mod their count; one world: the
+        first), so an evaluation sees every random variant of the recipe (block heights, slope noise); episodes'
+        verdicts no longer move them. Bad names and levels are named errors."""
         types = self.column_types
         if column_type not in types:
             raise ValueError(f"terrain type {column_type!r} is not in this terrain; it has {sorted(set(types))}")
         if not 0 <= level < self.num_levels:
             raise ValueError(f"terrain level {level} is outside 0..{self.num_levels - 1}")
         self.levels[:] = level
-        self.columns[:] = types.index(column_type)
+        mine = torch.tensor([c for c, t in enumerate(types) if t == column_type], device=self.device)
+        self.columns[:] = mine[torch.arange(len(self.columns), device=self.device) % len(mine)]
         self.held = True
 
     def origins(self, env_ids: torch.Tensor) -> torch.Tensor:
