@@ -413,6 +413,16 @@ MUTATIONS: tuple[Mutation, ...] = (
     M("autoregressive guidance blind to the finished frames", "faithful", "nap_newton/prior/guidance.py",
       "cost(torch.cat((done.clone(), x0), 1))", "cost(x0)",
       ("tests/test_prior_math.py", "-k", "identity")),
+    # terrain evaluation
+    M("a terrain policy evaluated on the curriculum's flat first level", "eval", "nap_newton/envs/base.py",
+      "enabled=cfg.terrain_curriculum", "enabled=True",
+      ("tests/test_nap_terrain.py", "-k", "every_level")),
+    M("a held tile type played on its first column only", "eval", "nap_newton/terrain/curriculum.py",
+      "mine[torch.arange(len(self.columns), device=self.device) % len(mine)]", "mine[0]",
+      ("tests/test_terrain.py", "-k", "held")),
+    M("held worlds moved by their episodes' verdicts", "eval", "nap_newton/terrain/curriculum.py",
+      "if env_ids.numel() == 0 or self.held:", "if env_ids.numel() == 0:",
+      ("tests/test_terrain.py", "-k", "held")),
     # the device kit
     M("precompiled kernels filed under the module name cut at its first dot", "device",
       "scripts/device/precompile_kernels.py",
