@@ -102,6 +102,7 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
     steps = 0
     # every world plays its quota one episode after another, none longer than the env's limit: a bound on the loop
     bound = math.ceil(quota * fe.max_episode_frames / env.chunk)
+    kept = "" if n * quota == episodes else f" ({n} worlds play {quota} each; {episodes} are kept, in world order)"
     env.frame_observers += [meter.observe, falls.observe]
     try:
         while min(counts) < quota:
@@ -150,7 +151,7 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
                 last = time.monotonic()
                 done = sum(min(c, quota) for c in counts)
                 more = (last - t0) / steps * max(bound - steps, 0)
-                print(f"[eval] {done}/{n * quota} episodes, {last - t0:.0f} s, {steps} of at most {bound} steps "
+                print(f"[eval] {done}/{n * quota} episodes{kept}, {last - t0:.0f} s, {steps} of at most {bound} steps "
                       f"(at most ~{more:.0f} s more)", flush=True)  # fmt: skip
     finally:
         env.frame_observers.remove(meter.observe)
