@@ -283,3 +283,31 @@ def test_the_cached_context_samples_what_the_whole_sequence_does(schedule):
             want = torch.cat(frames, 1)
         got = sample_chunk(model, history, noise, 5, schedule)
     torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("schedule", ["full_sequence", "autoregressive"])
+def test_sampling_never_waits_on_the_host_so_a_cuda_graph_can_hold_it(schedule):
+    """A CUDA graph (prior/graphed.py) records kernels only: an op that reads a device value back to Python
+    (``.item()``, ``bool()``, a 0-d tensor used as an index: ``_local_scalar_dense``; ``nonzero``) or makes a
+    tensor from host data (``torch.tensor``: ``lift_fresh``, a host-to-device copy on CUDA) cannot be captured.
+    Every op the sampler dispatches is checked here on the CPU, for a history of 4 and of 0 frames."""
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    from nap_newton.prior.graphed import GraphedSampler
+
+    host = {"_local_scalar_dense", "lift_fresh", "nonzero", "is_nonzero", "equal"}
+    seen: list[str] = []
+
+    class Watch(TorchDispatchMode):
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            seen.append(func.overloadpacket.__name__)
+            return func(*args, **(kwargs or {}))
+
+    model = CausalDenoiser(DENOISER_PRESETS["tiny"]).eval()
+    for h in (4, 0):
+        history, noise = torch.randn(2, h, TOKEN_DIM), torch.randn(2, 4, TOKEN_DIM)
+        with Watch():
+            sample_chunk(model, history, noise, 5, schedule)
+    assert "addmm" in seen and not host & set(seen), sorted(host & set(seen))
+    with pytest.raises(ValueError, match="needs the prior on a CUDA device, it is on cpu"):
+        GraphedSampler(model, 1, 4, 8)

@@ -1,8 +1,9 @@
 """Time the decision path of each method, without physics: per-decision latency (median ms) and the
 frames per second the decision path alone can produce, at batch 1 and a large batch, for NaP (k = 8 and 4, both
-sampling schedules), test-time guidance (its candidates and DDIM steps, cost gradients through the denoiser),
-latent PPO and raw PPO, with the paper-size prior (12 x 768, 67 M parameters) and the small one. Weights are
-random, of the right shapes (timing does not depend on them; trained checkpoints replace them when they exist).
+sampling schedules; on a GPU also with the sampler replayed as one CUDA graph), test-time guidance (its
+candidates and DDIM steps, cost gradients through the denoiser), latent PPO and raw PPO, with the paper-size
+prior (12 x 768, 67 M parameters) and the small one. Weights are random, of the right shapes (timing does not
+depend on them; trained checkpoints replace them when they exist).
 With --loop, each method also plays Newton humanoids (one by default; --loop-batches) deciding from the live
 observations, physics every frame (frames/s summed over the worlds); with --onnx, NaP exported to ONNX runs under
 onnxruntime (decision path and standalone player). --methods re-measures a few rows, keeping the others.
@@ -157,6 +158,7 @@ def methods(prior_preset: str, device, batch: int, candidates: tuple[int, ...] =
 
     from nap_newton.humanoid.pd import scale_actions
     from nap_newton.prior.diffusion import sample_chunk
+    from nap_newton.prior.graphed import GraphedSampler
     from nap_newton.prior.guidance import guided_chunk
     from nap_newton.prior.tokens import LATENT_DIM, TOKEN_DIM
 
@@ -172,15 +174,20 @@ def methods(prior_preset: str, device, batch: int, candidates: tuple[int, ...] =
 
         return frame
 
-    def nap(k: int, schedule: str) -> Method:
+    def nap(k: int, schedule: str, graphed: bool = False) -> Method:
         held: dict = {}
 
         def begin(obs):
             with torch.no_grad():
                 w = nap_policy(obs).clamp(-1, 1)[:, None].expand(-1, k, -1)
-                held["z"] = sample_chunk(prior, hist, w, 5, schedule)[..., :LATENT_DIM]
+                if not graphed:
+                    held["z"] = sample_chunk(prior, hist, w, 5, schedule)[..., :LATENT_DIM]
+                    return
+                if "sampler" not in held:  # recorded on first use, so rows left out by --methods cost nothing
+                    held["sampler"] = GraphedSampler(prior, len(obs), hist.shape[1], k, 5, schedule)
+                held["z"] = held["sampler"](hist, w)[..., :LATENT_DIM]
 
-        return Method(f"NaP k={k} {schedule}", k, begin, decoded(held))
+        return Method(f"NaP k={k} {schedule}" + (", CUDA graph" if graphed else ""), k, begin, decoded(held))
 
     def guidance(k: int, candidates: int) -> Method:
         hist_n = hist.repeat_interleave(candidates, 0)
@@ -208,6 +215,8 @@ def methods(prior_preset: str, device, batch: int, candidates: tuple[int, ...] =
         return Method(name, 1, lambda obs: held.update(obs=obs), frame)
 
     out = [nap(k, schedule) for k in (8, 4) for schedule in ("full_sequence", "autoregressive")]
+    if torch.device(device).type == "cuda":  # the sampler replayed as one CUDA graph (prior/graphed.py)
+        out += [nap(k, schedule, True) for k in (8, 4) for schedule in ("full_sequence", "autoregressive")]
     out += [guidance(8, c) for c in (candidates if batch <= 64 else (1,))]
     out += [
         per_frame("latent PPO", lambda obs, p: decoder.decode(p, decoder.prior_dist(p)[0] + latent_policy(obs))),

@@ -112,20 +112,40 @@ def gaussian_noise_policy(env: ChunkedEnv, seed: int = 0):
 
 @torch.no_grad()
 def chunk_latency_ms(
-    model: CausalDenoiser, batch: int, chunk: int, history: int, ddim_steps: int, schedule: str, repeats: int = 20
+    model: CausalDenoiser,
+    batch: int,
+    chunk: int,
+    history: int,
+    ddim_steps: int,
+    schedule: str,
+    repeats: int = 20,
+    cuda_graph: bool = False,
 ) -> float:
     """Median wall time (ms) of one chunk (DDIM from noise, given ``history`` frames) at ``batch`` worlds, after
-    a warm-up; CUDA is synchronised around each call."""
+    a warm-up; CUDA is synchronised around each call. ``cuda_graph``: the chunk replayed as one recorded CUDA
+    graph (prior/graphed.py), inputs copied in and the output out as a caller would."""
+    from nap_newton.prior.graphed import GraphedSampler
+
     dev = next(model.parameters()).device
     hist = torch.randn(batch, history, TOKEN_DIM, device=dev)
     noise = torch.randn(batch, chunk, TOKEN_DIM, device=dev).clamp(-1, 1)
+    if cuda_graph:
+        graphed = GraphedSampler(model, batch, history, chunk, ddim_steps, schedule)
+
+        def run() -> torch.Tensor:
+            return graphed(hist, noise)
+    else:
+
+        def run() -> torch.Tensor:
+            return sample_chunk(model, hist, noise, ddim_steps, schedule)
+
     for _ in range(3):
-        sample_chunk(model, hist, noise, ddim_steps, schedule)
+        run()
     times = []
     for _ in range(repeats):
         sync(dev)
         t0 = time.perf_counter()
-        sample_chunk(model, hist, noise, ddim_steps, schedule)
+        run()
         sync(dev)
         times.append((time.perf_counter() - t0) * 1000.0)
     return statistics.median(times)
@@ -193,10 +213,15 @@ def speed_part(model: CausalDenoiser, make_env, batches: list[int], chunk: int, 
         row: dict = {"batch": batch}
         for sched in ("full_sequence", "autoregressive"):
             row[f"chunk_ms_{sched}"] = chunk_latency_ms(model, batch, chunk, 4, ddim_steps, sched)
+            if next(model.parameters()).is_cuda:  # at batch 1 a chunk is launch-bound: one graph launch instead
+                row[f"chunk_ms_{sched}_cuda_graph"] = chunk_latency_ms(model, batch, chunk, 4, ddim_steps, sched,
+                                                                       cuda_graph=True)  # fmt: skip
         env = make_env(batch)
         row["loop_frames_per_s"] = loop_frames_per_s(env, gaussian_noise_policy(env, seed))
         rows.append(row)
+        graphs = "".join(f", {row[f'chunk_ms_{s}_cuda_graph']:.2f} ms {s} as a CUDA graph"
+                         for s in ("full_sequence", "autoregressive") if f"chunk_ms_{s}_cuda_graph" in row)  # fmt: skip
         print(f"(c) batch {batch}: chunk {row['chunk_ms_full_sequence']:.2f} ms full sequence, "
-              f"{row['chunk_ms_autoregressive']:.2f} ms autoregressive; loop "
+              f"{row['chunk_ms_autoregressive']:.2f} ms autoregressive{graphs}; loop "
               f"{row['loop_frames_per_s']:,.0f} frames/s ({schedule})", flush=True)  # fmt: skip
     return rows

@@ -233,7 +233,9 @@ def sample_chunk(
         raise ValueError(f"schedule must be full_sequence or autoregressive, got {schedule!r}")
     sch = model.schedule
     levels = sch.ddim_levels(ddim_steps)
-    stab = torch.tensor(model.cfg.stabilisation_level, device=noise.device)
+    # a one-element level made on the device: a scalar index (torch.tensor(level)) would read it back to the
+    # host, a synchronisation that a CUDA graph cannot hold (prior/graphed.py)
+    stab = torch.full((1,), model.cfg.stabilisation_level, dtype=torch.long, device=noise.device)
     scale = sch.alpha_bar(stab).sqrt()
 
     def at_stab(frames: torch.Tensor) -> torch.Tensor:
