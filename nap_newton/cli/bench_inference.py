@@ -358,6 +358,11 @@ def _torch_rows(preset: str, batch: int, args: argparse.Namespace, label: str, f
             print(f"[bench] {preset} batch {batch} {m.name}: out of memory, skipped", flush=True)
             torch.cuda.empty_cache()
             continue
+        except RuntimeError as e:  # a CUDA graph that cannot be recorded costs its rows, not the others'
+            if not m.name.endswith("CUDA graph"):
+                raise
+            print(f"[bench] {preset} batch {batch} {m.name}: the recording failed, skipped: {e}", flush=True)
+            continue
         row = {"device": label, "prior": f"{preset} ({params / 1e6:.1f} M)", "method": m.name, "batch": batch,
                "ms_per_decision": round(t, 3), "decision_frames_per_s": round(m.k * batch / t * 1000, 1),
                **({"loop_frames_per_s": round(loop, 1)} if loop is not None else {}),

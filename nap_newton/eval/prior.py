@@ -214,8 +214,12 @@ def speed_part(model: CausalDenoiser, make_env, batches: list[int], chunk: int, 
         for sched in ("full_sequence", "autoregressive"):
             row[f"chunk_ms_{sched}"] = chunk_latency_ms(model, batch, chunk, 4, ddim_steps, sched)
             if next(model.parameters()).is_cuda:  # at batch 1 a chunk is launch-bound: one graph launch instead
-                row[f"chunk_ms_{sched}_cuda_graph"] = chunk_latency_ms(model, batch, chunk, 4, ddim_steps, sched,
-                                                                       cuda_graph=True)  # fmt: skip
+                try:
+                    row[f"chunk_ms_{sched}_cuda_graph"] = chunk_latency_ms(model, batch, chunk, 4, ddim_steps, sched,
+                                                                           cuda_graph=True)  # fmt: skip
+                except RuntimeError as e:  # a recording that fails costs its row, not the evaluation: said in the JSON
+                    row[f"chunk_ms_{sched}_cuda_graph_error"] = str(e).splitlines()[0]
+                    print(f"(c) batch {batch}: the {sched} chunk as a CUDA graph failed: {e}", flush=True)
         env = make_env(batch)
         row["loop_frames_per_s"] = loop_frames_per_s(env, gaussian_noise_policy(env, seed))
         rows.append(row)
