@@ -241,6 +241,43 @@ def test_nap_layer_decodes_the_priors_latents_and_keeps_a_history(prior_setup):
     assert layer.count.tolist() == [4, 0, 4]
 
 
+@pytest.mark.parametrize("schedule", ["full_sequence", "autoregressive"])
+def test_worlds_with_different_histories_share_one_sampler_call(prior_setup, monkeypatch, schedule):
+    """A chunk samples every world in one call, whatever its number of real history frames (4, 0 just reset, 2):
+    each world's latents are those of the prior run on that world alone, with its own history (h - L mean
+    tokens, zero, then its L real frames canonical to the first of them). After a reset, splitting the worlds by
+    history length would cost one more call of the whole DDIM chain, most of a NaP rollout's time on a GPU."""
+    from nap_newton.actions import nap as nap_module
+    from nap_newton.prior.diffusion import sample_chunk
+    from nap_newton.prior.tokens import record_tokens
+
+    env = _nap_env(prior_setup, schedule=schedule)
+    layer, fe = env.layer, env.frame_env
+    env.step(torch.rand(3, TOKEN_DIM) * 2 - 1)  # 4 real frames each
+    fe.reset(torch.tensor([1]))
+    layer.reset(torch.tensor([1]), fe)
+    layer.count[2] = 2
+    calls = []
+    monkeypatch.setattr(nap_module, "sample_chunk", lambda *a: calls.append(len(a[1])) or sample_chunk(*a))
+    w = torch.rand(3, TOKEN_DIM) * 2 - 1
+    layer.begin_chunk(w, fe)
+    assert calls == [3]
+    for i, real in enumerate([4, 0, 2]):
+        history = torch.zeros(1, 4, TOKEN_DIM)
+        if real:
+            past = {key: v[i : i + 1, 4 - real :] for key, v in layer.hist.items()}
+            history[:, 4 - real :] = layer.stats.normalise(record_tokens(past))
+        x = sample_chunk(layer.prior, history, w[i : i + 1, None].expand(-1, 4, -1), 5, schedule)
+        z = layer.stats.denormalise(x)[..., :32]
+        torch.testing.assert_close(layer.latents[i : i + 1], z, rtol=1e-4, atol=1e-5)
+    # the anchors (guidance maps the forecast back to the world with them): the first real frame's root (slot 0 of
+    # 4 real, slot 2 of 2), and the live root for the reset world, which has none
+    pos, rot = layer.history_tokens(fe)[1]
+    want = torch.stack((layer.hist["root_pos"][0, 0], fe.scene.root_pos[1], layer.hist["root_pos"][2, 2]))
+    torch.testing.assert_close(pos, want, rtol=0, atol=0)
+    torch.testing.assert_close(rot[1], fe.scene.root_rot[1], rtol=0, atol=0)
+
+
 def test_nap_latent_only_noise_has_32_numbers(prior_setup):
     env = _nap_env(prior_setup, noise="latent_only", schedule="autoregressive")
     assert env.num_actions == 32
@@ -406,7 +443,7 @@ def test_guidance_layer_lowers_the_task_cost_of_its_forecast(prior_setup, task):
         env.step(torch.zeros(3, 0))  # fills the history
         layer = env.layer
         layer.begin_chunk(torch.zeros(3, 0), env.frame_env)
-        motion = layer.world_motion(layer.stats.normalise(layer.predicted), dict(layer.hist))
+        motion = layer.world_motion(layer.stats.normalise(layer.predicted), layer.history_tokens(env.frame_env)[1])
         assert isinstance(motion, PredictedMotion) and motion.body_pos.shape == (3, 4, 24, 3)
         costs.append(env.task.guidance_cost(torch.arange(3), motion))
     assert bool((costs[1] < costs[0]).all()), costs

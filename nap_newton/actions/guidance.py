@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
-from nap_newton.actions.nap import NapLayer, NapLayerCfg
+from nap_newton.actions.nap import Anchor, NapLayer, NapLayerCfg
 from nap_newton.config import one_of, ranged
 from nap_newton.envs.base import FrameEnv, PredictedMotion
 from nap_newton.geometry.kinematics import forward_kinematics_matrices
@@ -57,9 +57,10 @@ class GuidanceLayer(NapLayer):
         x = torch.randn(n, self.chunk, TOKEN_DIM, generator=self._gen, device=self.device)
         return x.clamp(-1.0, 1.0)
 
-    def world_motion(self, x: torch.Tensor, past: dict[str, torch.Tensor]) -> PredictedMotion:
-        """Normalised tokens (m, k, 254) -> the predicted pelvis positions and velocities in the world frame."""
-        origin, to_canon = canonical_frame(past["root_pos"][:, 0], past["root_rot"][:, 0])
+    def world_motion(self, x: torch.Tensor, anchor: Anchor) -> PredictedMotion:
+        """Normalised tokens (m, k, 254) -> the predicted motion in the world frame, from each world's ``anchor``
+        (its canonical frame's root position and rotation, ``NapLayer.history_tokens``)."""
+        origin, to_canon = canonical_frame(*anchor)
         raw = self.stats.denormalise(x)
         back = quat_conj(to_canon)[:, None].expand(-1, x.shape[1], 4)
         pos = origin[:, None] + quat_rotate(back, raw[..., ROOT_POS])
@@ -70,31 +71,21 @@ class GuidanceLayer(NapLayer):
         bodies = forward_kinematics_matrices(spec.PARENTS, offsets, pos, root_mat, local)
         return PredictedMotion(pos, vel, bodies)
 
-    def sample(
-        self,
-        ids: torch.Tensor,
-        history: torch.Tensor,
-        noise: torch.Tensor,
-        past: dict[str, torch.Tensor],
-        env: FrameEnv,
-    ) -> torch.Tensor:
+    def sample(self, history: torch.Tensor, noise: torch.Tensor, anchor: Anchor, env: FrameEnv) -> torch.Tensor:
         """The guided chunk: the task's cost on the forecast steers every DDIM step (best of the candidates)."""
         c, task = self.cfg, env.task
-        reps = c.candidates
-        if past["root_pos"].shape[1] == 0:  # an episode's first chunk: the forecast is anchored at the live root
-            sc = env.scene
-            past = {"root_pos": sc.root_pos[ids, None], "root_rot": sc.root_rot[ids, None]}
-        rows = ids.repeat_interleave(reps)  # one row per (world, candidate), world-major
-        frames = {k: v.repeat_interleave(reps, 0) for k, v in past.items()}
+        reps, n = c.candidates, len(history)
+        rows = torch.arange(n, device=self.device).repeat_interleave(reps)  # one row per (world, candidate)
+        pos, rot = (a.repeat_interleave(reps, 0) for a in anchor)
 
         def cost_of(block: slice):
             def cost(x: torch.Tensor) -> torch.Tensor:
-                return task.guidance_cost(rows[block], self.world_motion(x, {k: v[block] for k, v in frames.items()}))
+                return task.guidance_cost(rows[block], self.world_motion(x, (pos[block], rot[block])))
 
             return cost
 
         hist = history.repeat_interleave(reps, 0)
-        extra = self._noise(len(ids) * (reps - 1)).view(len(ids), reps - 1, *noise.shape[1:])
+        extra = self._noise(n * (reps - 1)).view(n, reps - 1, *noise.shape[1:])
         starts = torch.cat((noise[:, None], extra), 1).flatten(0, 1)
         step = max(1, c.max_rows // reps) * reps  # whole worlds per block
         blocks = [slice(i, i + step) for i in range(0, len(rows), step)]
@@ -102,5 +93,5 @@ class GuidanceLayer(NapLayer):
                        for b in blocks])  # fmt: skip
         if reps == 1:
             return x
-        final = cost_of(slice(None))(x).view(len(ids), reps)
-        return best_of(x.view(len(ids), reps, *x.shape[1:]), final)
+        final = cost_of(slice(None))(x).view(n, reps)
+        return best_of(x.view(n, reps, *x.shape[1:]), final)

@@ -27,6 +27,9 @@ from nap_newton.prior.latent import load_latent_model
 from nap_newton.prior.load import load_prior
 from nap_newton.prior.tokens import FRAME_FIELDS, LATENT_DIM, STATE, TOKEN_DIM, Z, record_tokens, state_record
 
+# each world's canonical frame in the world: root position (n, 3) and rotation (n, 4) (NapLayer.history_tokens)
+Anchor = tuple[torch.Tensor, torch.Tensor]
+
 
 @dataclass
 class NapLayerCfg(ActionCfg):
@@ -88,35 +91,32 @@ class NapLayer:
     @torch.no_grad()
     def begin_chunk(self, actions: torch.Tensor, env: FrameEnv) -> None:
         noise = self.noise_of(actions.to(self.device))
-        n, k = noise.shape[:2]
-        lat = torch.empty(n, k, LATENT_DIM, device=self.device)
-        pred = torch.empty(n, k, TOKEN_DIM, device=self.device)
-        h = self.cfg.history
+        history, anchor = self.history_tokens(env)
+        out = self.stats.denormalise(self.sample(history, noise, anchor, env))
+        self.latents, self.predicted, self._frame = out[..., Z], out, 0
+
+    def history_tokens(self, env: FrameEnv) -> tuple[torch.Tensor, Anchor]:
+        """Every world's normalised history (n, h, 254), for one sampler call over all worlds: the slots no real
+        frame has filled yet hold the dataset's mean token (zero once z-scored), the real frames are canonical to
+        the world's first real frame (the window's first token in training), so the tokens are made per number
+        of real frames present. And each world's anchor, the root (position, rotation) that canonical frame was
+        taken from: the first real frame's, or at an episode's first chunk, with none yet, the live root."""
+        n, h = len(self.count), self.cfg.history
+        history = torch.zeros(n, h, TOKEN_DIM, device=self.device)  # the dataset's mean token
+        pos, rot = env.scene.root_pos.clone(), env.scene.root_rot.clone()
         have = self.count.clamp(max=h)
-        for length in range(h + 1):  # one batched call per number of real frames present
+        for length in range(1, h + 1):
             ids = (have == length).nonzero(as_tuple=False).squeeze(-1)
             if ids.numel() == 0:
                 continue
             past = {key: v[ids, h - length :] for key, v in self.hist.items()}
-            mean = torch.zeros(len(ids), h - length, TOKEN_DIM, device=self.device)  # the dataset's mean token
-            real = mean[:, :0]
-            if length:  # canonical to the first real frame (the window's first token in training)
-                real = self.stats.normalise(record_tokens(past))
-            x = self.sample(ids, torch.cat((mean, real), 1), noise[ids], past, env)
-            out = self.stats.denormalise(x)
-            lat[ids], pred[ids] = out[..., Z], out
-        self.latents, self.predicted, self._frame = lat, pred, 0
+            history[ids, h - length :] = self.stats.normalise(record_tokens(past))
+            pos[ids], rot[ids] = past["root_pos"][:, 0], past["root_rot"][:, 0]
+        return history, (pos, rot)
 
-    def sample(
-        self,
-        ids: torch.Tensor,
-        history: torch.Tensor,
-        noise: torch.Tensor,
-        past: dict[str, torch.Tensor],
-        env: FrameEnv,
-    ) -> torch.Tensor:
-        """The clean normalised chunk (m, k, 254) of worlds ``ids`` from their normalised ``history`` tokens and
-        initial ``noise`` (``past``: their raw history frames, for layers that need the world frame)."""
+    def sample(self, history: torch.Tensor, noise: torch.Tensor, anchor: Anchor, env: FrameEnv) -> torch.Tensor:
+        """Every world's clean normalised chunk (n, k, 254) from its normalised ``history`` and initial ``noise``
+        (``anchor``: where each world's canonical frame lies, for layers that need the world frame)."""
         return sample_chunk(self.prior, history, noise, self.cfg.ddim_steps, self.cfg.schedule)
 
     @torch.no_grad()
