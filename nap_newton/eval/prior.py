@@ -5,6 +5,7 @@ with Gaussian noise (clamped to +-1, as in training) in place of a policy.
 
 from __future__ import annotations
 
+import functools
 import statistics
 import time
 
@@ -130,15 +131,9 @@ def chunk_latency_ms(
     hist = torch.randn(batch, history, TOKEN_DIM, device=dev)
     noise = torch.randn(batch, chunk, TOKEN_DIM, device=dev).clamp(-1, 1)
     if cuda_graph:
-        graphed = GraphedSampler(model, batch, history, chunk, ddim_steps, schedule)
-
-        def run() -> torch.Tensor:
-            return graphed(hist, noise)
+        run = functools.partial(GraphedSampler(model, batch, history, chunk, ddim_steps, schedule), hist, noise)
     else:
-
-        def run() -> torch.Tensor:
-            return sample_chunk(model, hist, noise, ddim_steps, schedule)
-
+        run = functools.partial(sample_chunk, model, hist, noise, ddim_steps, schedule)
     for _ in range(3):
         run()
     times = []
@@ -209,11 +204,12 @@ def speed_part(model: CausalDenoiser, make_env, batches: list[int], chunk: int, 
     from nap_newton.eval.episodes import loop_frames_per_s
 
     rows = []
+    on_cuda = next(model.parameters()).is_cuda
     for batch in batches:
         row: dict = {"batch": batch}
         for sched in ("full_sequence", "autoregressive"):
             row[f"chunk_ms_{sched}"] = chunk_latency_ms(model, batch, chunk, 4, ddim_steps, sched)
-            if next(model.parameters()).is_cuda:  # at batch 1 a chunk is launch-bound: one graph launch instead
+            if on_cuda:  # at batch 1 a chunk is launch-bound: one graph launch instead
                 try:
                     row[f"chunk_ms_{sched}_cuda_graph"] = chunk_latency_ms(model, batch, chunk, 4, ddim_steps, sched,
                                                                            cuda_graph=True)  # fmt: skip

@@ -14,7 +14,6 @@ import torch
 import torch.nn as nn
 from rsl_rl.models import MLPModel
 from rsl_rl.utils import resolve_nn_activation
-from torch import Tensor
 
 
 class LayerNormMLP(nn.Sequential):
@@ -57,7 +56,9 @@ class LayerNormMLPModel(MLPModel):
             self.distribution.init_mlp_weights(self.mlp)
 
 
-def _encode_task(x: torch.Tensor, main_index: torch.Tensor, task_index: torch.Tensor, task_mlp: nn.Module) -> Tensor:
+def _encode_task(
+    x: torch.Tensor, main_index: torch.Tensor, task_index: torch.Tensor, task_mlp: nn.Module
+) -> torch.Tensor:
     """The main MLP's input: the main columns of the normalised ``x`` as they are, then the task MLP's output of
     the task columns; one function for training and export, so the exported path is the trained one."""
     return torch.cat((x.index_select(-1, main_index), task_mlp(x.index_select(-1, task_index))), dim=-1)
