@@ -135,6 +135,22 @@ def test_a_partial_benchmark_run_replaces_its_rows_and_keeps_the_rest():
     assert merge_rows([], new) == new
 
 
+def test_benchmark_timings_are_medians_of_the_timed_calls_after_the_warm_ups(monkeypatch):
+    """The shared timer (nap_newton/timing.py) skips its warm-up calls and reports the median, not the mean: calls
+    lasting 100 (warm-up), 40, 1 and 30 ms give 30 ms (the mean would be 23.7, with the warm-up timed 40)."""
+    from nap_newton import timing
+
+    clock, durations = [0.0], iter([0.100, 0.040, 0.001, 0.030])
+
+    def call() -> None:
+        clock[0] += next(durations)
+
+    monkeypatch.setattr(timing.time, "perf_counter", lambda: clock[0])
+    assert timing.median_ms(call, "cpu", repeats=3, warmup=1) == pytest.approx(30.0)
+    with pytest.raises(ValueError, match="repeats must be >= 1"):
+        timing.median_ms(call, "cpu", repeats=0)
+
+
 @pytest.mark.parametrize("task", ["goal", "reach", "velocity", "sit"])
 def test_the_layout_describes_each_tasks_real_observation(task):
     """controller.json's words for the policy's input fit the task's real observation (358 + 3, 3, 4 and 8, the

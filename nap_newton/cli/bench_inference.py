@@ -20,7 +20,6 @@ import argparse
 import dataclasses
 import itertools
 import json
-import statistics
 import sys
 import time
 from collections.abc import Callable
@@ -30,6 +29,7 @@ from pathlib import Path
 from nap_newton.cli.args import counts, device_arg, positive_int, world_counts
 from nap_newton.cli.errors import command
 from nap_newton.paths import REPO_ROOT
+from nap_newton.timing import median_ms, sync
 
 POLICY_HIDDEN = [2048, 1024, 512]  # the paper's NaP / PPO actor (rsl_configs/nap_base.yaml)
 PROPRIO, TASK_OBS = 358, 3  # proprioception and the far-goal observation: the goal in the heading frame
@@ -45,13 +45,6 @@ def plain_mlp(dims: list[int], layer_norm: bool):
     return torch.nn.Sequential(*layers)
 
 
-def sync(device) -> None:
-    import torch
-
-    if torch.device(device).type == "cuda":
-        torch.cuda.synchronize(device)
-
-
 def device_label(device: str) -> str:
     """The GPU's name, or the CPU's architecture (this benchmark needs torch alone: no Warp, no simulator)."""
     import platform
@@ -61,19 +54,6 @@ def device_label(device: str) -> str:
     if str(device).startswith("cuda"):
         return torch.cuda.get_device_name(torch.device(device))
     return f"CPU ({platform.machine()})"
-
-
-def _median_ms(fn, device, repeats: int) -> float:
-    for _ in range(2):
-        fn()
-    times = []
-    for _ in range(repeats):
-        sync(device)
-        t0 = time.perf_counter()
-        fn()
-        sync(device)
-        times.append((time.perf_counter() - t0) * 1000.0)
-    return statistics.median(times)
 
 
 def random_modules(prior_preset: str, device):
@@ -118,7 +98,7 @@ def onnx_row(prior_preset: str, k: int, repeats: int, loop_s: float, threads: in
             for i in range(k):
                 ctrl.targets(i, proprio)
 
-        ms = _median_ms(decide, "cpu", repeats)
+        ms = median_ms(decide, "cpu", repeats)
         ctrl.reset(np.array([0]))
         loop = play(ctrl, loop_s, [(3.0, 0.0)])
     return {
@@ -352,7 +332,7 @@ def _torch_rows(preset: str, batch: int, args: argparse.Namespace, label: str, f
     rows = []
     for m in ms:
         try:
-            t = _median_ms(lambda m=m: m.decide(obs, obs[:, :PROPRIO]), dev, args.repeats)
+            t = median_ms(lambda m=m: m.decide(obs, obs[:, :PROPRIO]), dev, args.repeats)
             loop = play_frames_per_s(m, frame_env, args.loop_seconds) if frame_env is not None else None
         except torch.OutOfMemoryError:
             print(f"[bench] {preset} batch {batch} {m.name}: out of memory, skipped", flush=True)

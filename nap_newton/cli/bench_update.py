@@ -16,9 +16,10 @@ import time
 from pathlib import Path
 
 from nap_newton.cli.args import device_arg, positive_int
-from nap_newton.cli.bench_inference import device_label, plain_mlp, sync
+from nap_newton.cli.bench_inference import device_label, plain_mlp
 from nap_newton.cli.errors import command
 from nap_newton.paths import REPO_ROOT
+from nap_newton.timing import sync
 
 # (name, observation size, action size, hidden layers, LayerNorm, worlds, steps per env, mini-batches, epochs)
 SETUPS = [

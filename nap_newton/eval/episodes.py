@@ -17,6 +17,7 @@ import torch
 
 from nap_newton.envs.base import FrameEnv
 from nap_newton.envs.chunked import ChunkedEnv
+from nap_newton.timing import sync
 
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 
@@ -197,13 +198,6 @@ def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dic
             for t, levels in sorted(table.items())
         }
     return out
-
-
-def sync(device: torch.device | str) -> None:
-    """Wait for the device's queued work (CUDA), so wall-clock timings measure the work itself."""
-    device = torch.device(device)
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
 
 
 @torch.inference_mode()

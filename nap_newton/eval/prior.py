@@ -6,18 +6,16 @@ with Gaussian noise (clamped to +-1, as in training) in place of a policy.
 from __future__ import annotations
 
 import functools
-import statistics
-import time
 
 import torch
 
 from nap_newton.envs.base import FrameEnv
 from nap_newton.envs.chunked import ChunkedEnv
-from nap_newton.eval.episodes import sync
 from nap_newton.humanoid.features import canonical_frame, compact_state
 from nap_newton.prior.dataset import LatentDataset
 from nap_newton.prior.diffusion import CausalDenoiser, sample_chunk
 from nap_newton.prior.tokens import GROUPS, STATE, TOKEN_DIM, TokenStats, state_record
+from nap_newton.timing import median_ms
 
 
 @torch.no_grad()
@@ -134,16 +132,7 @@ def chunk_latency_ms(
         run = functools.partial(GraphedSampler(model, batch, history, chunk, ddim_steps, schedule), hist, noise)
     else:
         run = functools.partial(sample_chunk, model, hist, noise, ddim_steps, schedule)
-    for _ in range(3):
-        run()
-    times = []
-    for _ in range(repeats):
-        sync(dev)
-        t0 = time.perf_counter()
-        run()
-        sync(dev)
-        times.append((time.perf_counter() - t0) * 1000.0)
-    return statistics.median(times)
+    return median_ms(run, dev, repeats, warmup=3)
 
 
 def x0_part(model: CausalDenoiser, stats: TokenStats, data: LatentDataset, windows: int, seed: int) -> dict:
