@@ -128,6 +128,11 @@ class TrackTask(Task, PlaysClips):
         self.frame = torch.zeros(n, dtype=torch.long, device=dev)  # frames since reset_to: the task's own clock
         self.fail_rate = torch.full((self.lib.num_clips,), 0.5, device=dev)
         self.error = torch.zeros(n, device=dev)
+        # The reference one frame ahead, shared by the observation, the next frame's PD offset and that frame's
+        # reward (after ``pre_frame`` it is the current one): one library lookup per frame instead of four.
+        # ``_clock`` counts changes of the clock (a frame, a reset); a memo is valid only at the count it was made.
+        self._clock = 0
+        self._ahead: tuple[int, MotionState] | None = None
         self._ref: MotionState | None = None
 
     def _usable_clips(self) -> torch.Tensor:
@@ -155,9 +160,19 @@ class TrackTask(Task, PlaysClips):
         return self.t0 + (self.frame + offset_frames).float() * self.env.frame_dt
 
     def reference(self, offset_frames: int = 0) -> MotionState:
+        if offset_frames == 1:
+            return self._reference_ahead()
         return self.lib.state(self.clip, self.ref_time(offset_frames))
 
+    def _reference_ahead(self) -> MotionState:
+        """The reference at the next frame, looked up once per clock state."""
+        if self._ahead is None or self._ahead[0] != self._clock:
+            self._ahead = (self._clock, self.lib.state(self.clip, self.ref_time(1)))
+        return self._ahead[1]
+
     def reference_targets(self) -> torch.Tensor:
+        if self._ahead is not None and self._ahead[0] == self._clock:
+            return self._ahead[1].dof_pos
         return self.lib.dof_pos(self.clip, self.ref_time(1))
 
     @property
@@ -179,6 +194,8 @@ class TrackTask(Task, PlaysClips):
         self.clip[env_ids] = clips
         self.t0[env_ids] = times
         self.frame[env_ids] = 0
+        self._clock += 1
+        self._ref = None
         ref = self.lib.state(clips, times)
         dof, lin = ref.dof_pos, ref.root_lin_vel
         c = self.cfg
@@ -212,8 +229,11 @@ class TrackTask(Task, PlaysClips):
     def pre_frame(self) -> None:
         """The frame about to be simulated: advance the reference clock (the reward and termination of this frame
         compare the state after physics with the reference one frame on)."""
+        ahead = self._ahead
         self.frame += 1
-        self._ref = None
+        self._clock += 1
+        # yesterday's "one frame ahead" is this frame's reference, unless a reset moved the clock in between
+        self._ref = ahead[1] if ahead is not None and ahead[0] == self._clock - 1 else None
 
     def pd_offset(self) -> torch.Tensor | None:
         return self.reference_targets() if self.cfg.residual_actions else None
