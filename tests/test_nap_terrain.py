@@ -3,6 +3,8 @@ task MLP), goals on the terrain's surface, and a two-iteration terrain run with 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -151,7 +153,9 @@ def test_two_iterations_of_terrain_nap_then_evaluation(terrain_run):
     assert f"| far goal (terrain) | NaP | {stats['success_rate']:.3f} |" in text
     assert "| far goal (terrain) | raw PPO |" not in text  # no terrain baseline is listed before it exists
     assert "| far goal (terrain) | 1788 | 0.86 | — | PULSE 0.966 at jerk 2830 |" in text  # Table 4 of the paper
-    assert f"| type | level 4 |\n|---|---|\n| stairs_up | {rate:.2f} (4) |" in text
+    share = stats["success_by_terrain"]["stairs_up"]["4"]["on_start_tile"]
+    assert 0.0 < share <= 1.0 and stats["metrics"]["on_start_tile"] == pytest.approx(share)  # all on one tile type
+    assert f"| type | level 4 |\n|---|---|\n| stairs_up | {rate:.2f} (4, {share:.0%} on tile) |" in text
 
 
 def test_a_terrain_controller_exports_and_walks_the_terrain(terrain_run, capsys):
@@ -208,21 +212,48 @@ def test_a_terrain_controller_exports_and_walks_the_terrain(terrain_run, capsys)
     assert "expected 'TYPE:LEVEL'" in capsys.readouterr().err
 
 
+def test_the_share_of_an_episode_on_its_start_tile_counts_the_frames_it_lived():
+    """Held on stairs up level 3 (world 0: x 28-36 m, y 68-76 m; world 1: y 76-84 m). World 0 is on its tile for
+    frames 1 and 2 of 4, then on level 4's tile: 0.5. World 1 is off its tile for its two frames, then ends
+    (alive false) and is carried back onto its tile, which must not count: 0.0. A new episode starts at zero."""
+    from types import SimpleNamespace
+
+    from nap_newton.eval.episodes import TileMeter
+    from nap_newton.terrain.curriculum import TerrainCurriculum
+    from nap_newton.terrain.generator import generate
+    from nap_newton.terrain.spec import load_terrain_cfg
+
+    root = Path(__file__).resolve().parents[1]
+    cur = TerrainCurriculum(generate(load_terrain_cfg(root / "terrains/nap_uneven.yaml"), 0), 2, torch.device("cpu"))
+    cur.hold(3, "stairs_up")
+    fe = SimpleNamespace(num_envs=2, device=torch.device("cpu"), curriculum=cur, scene=SimpleNamespace())
+    meter = TileMeter(fe)
+    meter.start(torch.arange(2))
+    for (x0, y0), (x1, y1), alive in (((32, 72), (32, 72), [1, 1]), ((33, 70), (32, 73), [1, 1]),
+                                      ((37, 72), (32, 80), [1, 0]), ((37, 72), (32, 80), [1, 0])):  # fmt: skip
+        fe.scene.root_pos = torch.tensor([[x0, y0, 0.9], [x1, y1, 0.9]], dtype=torch.float32)
+        meter.observe(fe, torch.tensor(alive, dtype=torch.bool))
+    assert meter.take(torch.arange(2)).tolist() == [0.5, 0.0]
+    meter.start(torch.tensor([0]))
+    meter.observe(fe, torch.tensor([True, False]))
+    assert meter.take(torch.arange(2)).tolist() == [0.0, 0.0]  # world 0's new episode: one frame, off its tile
+
+
 def test_success_is_broken_down_by_terrain_type_and_level():
     from nap_newton.eval.episodes import summarise_episodes
 
-    def rec(i, ok, t, lv):
+    def rec(i, ok, t, lv, on_tile):
         return {"world": i, "index": 0, "success": ok, "failed": not ok, "diverged": False, "length_s": 1.0,
                 "return": 1.0, "jerk": 10.0, "fell_reference": not ok, "terrain_type": t,
-                "terrain_level": lv}  # fmt: skip
+                "terrain_level": lv, "on_start_tile": on_tile}  # fmt: skip
 
-    out = summarise_episodes([rec(0, True, "stairs_up", 0), rec(1, False, "stairs_up", 0),
-                              rec(2, True, "smooth_slope", 2)], 3, 1.0)  # fmt: skip
+    out = summarise_episodes([rec(0, True, "stairs_up", 0, 1.0), rec(1, False, "stairs_up", 0, 0.5),
+                              rec(2, True, "smooth_slope", 2, 0.25)], 3, 1.0)  # fmt: skip
     assert out["success_by_terrain"] == {
-        "smooth_slope": {"2": {"success_rate": 1.0, "episodes": 1}},
-        "stairs_up": {"0": {"success_rate": 0.5, "episodes": 2}},
+        "smooth_slope": {"2": {"success_rate": 1.0, "episodes": 1, "on_start_tile": 0.25}},
+        "stairs_up": {"0": {"success_rate": 0.5, "episodes": 2, "on_start_tile": 0.75}},
     }
-    assert out["metrics"] == {}  # the tile is not averaged as a metric
+    assert out["metrics"] == {"on_start_tile": pytest.approx(0.5833333)}  # the tile is not averaged as a metric
 
 
 @pytest.mark.parametrize("task", ["goal", "reach"])

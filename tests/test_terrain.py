@@ -165,6 +165,20 @@ def test_a_held_tile_type_spreads_worlds_over_its_columns_and_stays():
     assert cur.columns.tolist() == [8, 9, 10, 11, 12, 8, 9]
 
 
+def test_a_point_is_on_a_worlds_tile_by_the_grid_of_the_generator():
+    """nap_uneven: 4 m border, 8 m tiles, tile (level r, column c) spans x in 4 + 8 r, y in 4 + 8 c. Held on stairs
+    up level 3, world 0 takes column 8 (x 28-36 m, y 68-76 m), world 1 column 9 (y 76-84 m)."""
+    t = generate(load_terrain_cfg(ROOT / "terrains/nap_uneven.yaml"), 0)
+    cur = TerrainCurriculum(t, 2, torch.device("cpu"))
+    cur.hold(3, "stairs_up")
+    on = [cur.on_own_tile(torch.tensor(xy)).tolist() for xy in (
+        [[32.0, 72.0], [32.0, 75.9]],  # both in column 8: world 1 is not on its tile
+        [[36.1, 72.0], [32.0, 76.1]],  # world 0 on level 4's tile, world 1 on its own
+        [[28.1, 68.1], [27.9, 80.0]],  # just inside; world 1 just short of level 3
+    )]  # fmt: skip
+    assert on == [[True, False], [False, True], [True, False]]
+
+
 @pytest.mark.parametrize(
     ("patch", "needle"),
     [

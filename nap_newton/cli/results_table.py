@@ -63,17 +63,25 @@ def row(method: str, task: str, r: dict | None) -> str:
 
 
 def by_tile(title: str, r: dict) -> list[str]:
-    """A terrain evaluation's success by type (rows) and level (columns), "rate (episodes)" per tile played."""
+    """A terrain evaluation's success by type (rows) and level (columns), "rate (episodes, share of frames on
+    that tile)" per tile played: episodes are credited to their start tile, which a far goal leaves."""
     table = r["success_by_terrain"]
     levels = sorted({int(lv) for cells in table.values() for lv in cells})
     head = " | ".join(f"level {lv}" for lv in levels)
-    lines = [f"{title}: success by terrain type and level (episodes in brackets; {r['episodes']} in all)", "",
+    lines = [f"{title}: success by start tile's type and level (episodes and the share of their frames played "
+             f"on that tile in brackets; {r['episodes']} in all)", "",
              f"| type | {head} |", "|---|" + "---|" * len(levels)]  # fmt: skip
     for kind, cells in sorted(table.items()):
         shown = [cells.get(str(lv)) for lv in levels]
-        text = " | ".join("—" if c is None else f"{c['success_rate']:.2f} ({c['episodes']})" for c in shown)
+        text = " | ".join("—" if c is None else f"{c['success_rate']:.2f} ({c['episodes']}{_on_tile(c)})"
+                          for c in shown)  # fmt: skip
         lines.append(f"| {kind} | {text} |")
     return lines
+
+
+def _on_tile(cell: dict) -> str:
+    """ ", 64% on tile", or "" for evaluations written before the share was measured."""
+    return "" if "on_start_tile" not in cell else f", {cell['on_start_tile']:.0%} on tile"
 
 
 def _ppo_sizes(ledger: dict) -> str:

@@ -86,6 +86,29 @@ class FallMeter:
         return self.fell[env_ids].clone()
 
 
+class TileMeter:
+    """Per world, the share of the current episode's frames with the pelvis on the tile the episode is credited
+    to (its start tile: a far goal 5 m out leaves an 8 m tile); 1 on flat ground, where there are no tiles."""
+
+    def __init__(self, frame_env: FrameEnv) -> None:
+        n, dev = frame_env.num_envs, frame_env.device
+        self.frames = torch.zeros(n, dtype=torch.long, device=dev)
+        self.on_tile = torch.zeros(n, dtype=torch.long, device=dev)
+
+    def start(self, env_ids: torch.Tensor) -> None:
+        self.frames[env_ids] = 0
+        self.on_tile[env_ids] = 0
+
+    def observe(self, frame_env: FrameEnv, alive: torch.Tensor) -> None:
+        cur = frame_env.curriculum
+        on = alive if cur is None else alive & cur.on_own_tile(frame_env.scene.root_pos[:, :2])
+        self.frames += alive.long()
+        self.on_tile += on.long()
+
+    def take(self, env_ids: torch.Tensor) -> torch.Tensor:
+        return self.on_tile[env_ids].double() / self.frames[env_ids].clamp_min(1).double()
+
+
 @torch.inference_mode()
 def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool = True) -> dict:
     """Each world contributes its first ``ceil(episodes / num_envs)`` episodes, so short (failed) episodes are
@@ -104,7 +127,8 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
     # every world plays its quota one episode after another, none longer than the env's limit: a bound on the loop
     bound = math.ceil(quota * fe.max_episode_frames / env.chunk)
     kept = "" if n * quota == episodes else f" ({n} worlds play {quota} each; {episodes} are kept, in world order)"
-    env.frame_observers += [meter.observe, falls.observe]
+    tiles = TileMeter(fe)
+    env.frame_observers += [meter.observe, falls.observe, tiles.observe]
     try:
         while min(counts) < quota:
             out = env.step(policy(obs))
@@ -113,8 +137,10 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
             ends = out.episodes
             if ends is not None:
                 jerks, fell = meter.take(ends.env_ids).tolist(), falls.take(ends.env_ids).tolist()
+                on_tile = tiles.take(ends.env_ids).tolist()
                 meter.start(ends.env_ids, fe)
                 falls.start(ends.env_ids)
+                tiles.start(ends.env_ids)
                 rows = zip(
                     ends.env_ids.tolist(),
                     ends.success.tolist(),
@@ -127,10 +153,11 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
                     strict=True,
                 )
                 metrics = {k: v.tolist() for k, v in ends.metrics.items()}
-                if ends.terrain is not None:  # the tile each episode ended on, for the per-terrain breakdown
+                if ends.terrain is not None:  # the tile each episode started on, for the per-terrain breakdown
                     types = fe.terrain.column_types
                     metrics["terrain_level"] = ends.terrain[0].tolist()
                     metrics["terrain_type"] = [types[c] for c in ends.terrain[1].tolist()]
+                    metrics["on_start_tile"] = on_tile
                 for j, (i, ok, failed, diverged, frames, ret, jk, down) in enumerate(rows):
                     if counts[i] < quota:
                         records.append(
@@ -157,6 +184,7 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
     finally:
         env.frame_observers.remove(meter.observe)
         env.frame_observers.remove(falls.observe)
+        env.frame_observers.remove(tiles.observe)
     return summarise_episodes(records, episodes, time.monotonic() - t0)
 
 
@@ -187,16 +215,19 @@ def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dic
         "metrics": {k: mean([r[k] for r in kept if k in r]) for k in metric_keys},
         "wall_s": wall_s,
     }
-    if any("terrain_type" in r for r in kept):  # success by terrain type and level: {type: {level: [rate, n]}}
+    if any("terrain_type" in r for r in kept):  # success by start tile's type and level, and how much of the
+        # episodes was played on that tile: {type: {level: [successes, episodes, sum of on-tile shares]}}
         table: dict[str, dict[str, list]] = {}
         for r in kept:
-            cell = table.setdefault(r["terrain_type"], {}).setdefault(str(r["terrain_level"]), [0, 0])
+            cell = table.setdefault(r["terrain_type"], {}).setdefault(str(r["terrain_level"]), [0, 0, 0.0])
             cell[0] += int(r["success"])
             cell[1] += 1
+            cell[2] += r.get("on_start_tile", 1.0)
         out["success_by_terrain"] = {
-            t: {lv: {"success_rate": ok / n, "episodes": n} for lv, (ok, n) in sorted(levels.items())}
+            t: {lv: {"success_rate": ok / n, "episodes": n, "on_start_tile": share / n}
+                for lv, (ok, n, share) in sorted(levels.items())}
             for t, levels in sorted(table.items())
-        }
+        }  # fmt: skip
     return out
 
 

@@ -28,6 +28,7 @@ class TerrainCurriculum:
         self.device = device
         self.gen = torch.Generator(device="cpu").manual_seed(seed)
         self.origins_table = torch.as_tensor(terrain.origins, dtype=torch.float32, device=device)
+        self.border, self.tile_size = float(cfg.border), float(cfg.tile_size)
         self.max_level = 0 if self.enabled else self.num_levels - 1
         self.levels = torch.zeros(num_envs, dtype=torch.long, device=device)
         if not self.enabled:  # spread over every level and column
@@ -59,6 +60,13 @@ class TerrainCurriculum:
     def origins(self, env_ids: torch.Tensor) -> torch.Tensor:
         """Spawn points (n, 3) of the worlds' current tiles."""
         return self.origins_table[self.levels[env_ids], self.columns[env_ids]]
+
+    def on_own_tile(self, xy: torch.Tensor) -> torch.Tensor:
+        """(num_envs,) bool: each world's point ``xy`` (num_envs, 2) lies on its current tile (level r, column c
+        spans x in border + r * tile, y in border + c * tile; generator.py). A far goal may lie beyond the tile,
+        so an evaluation says how much of each episode was played on the tile it is credited to."""
+        cell = torch.floor((xy - self.border) / self.tile_size).long()
+        return (cell[:, 0] == self.levels) & (cell[:, 1] == self.columns)
 
     def update(self, env_ids: torch.Tensor, success: torch.Tensor) -> None:
         """After episodes end: move each world up a level if its episode succeeded and down one if it failed (the
