@@ -129,7 +129,8 @@ class TrackTask(Task, PlaysClips):
         self.fail_rate = torch.full((self.lib.num_clips,), 0.5, device=dev)
         self.error = torch.zeros(n, device=dev)
         # The reference one frame ahead, shared by the observation, the next frame's PD offset and that frame's
-        # reward (after ``pre_frame`` it is the current one): one library lookup per frame instead of four.
+        # reward (after ``pre_frame`` it is the current one): one library lookup a frame, where there were two and
+        # one or two of the joint angles alone.
         # ``_clock`` counts changes of the clock (a frame, a reset); a memo is valid only at the count it was made.
         self._clock = 0
         self._ahead: tuple[int, MotionState] | None = None
@@ -232,7 +233,7 @@ class TrackTask(Task, PlaysClips):
         ahead = self._ahead
         self.frame += 1
         self._clock += 1
-        # yesterday's "one frame ahead" is this frame's reference, unless a reset moved the clock in between
+        # the last frame's "one frame ahead" is this frame's reference, unless a reset moved the clock since
         self._ref = ahead[1] if ahead is not None and ahead[0] == self._clock - 1 else None
 
     def pd_offset(self) -> torch.Tensor | None:
