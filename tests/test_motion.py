@@ -415,7 +415,19 @@ def test_bvh_missing_bones_for_the_map_names_file_and_joint(tmp_path):
     with pytest.raises(MotionFormatError) as e:
         load_motion(tmp_path / "short.bvh", bone_map="cmu_bvh")
     msg = str(e.value)
-    assert "short.bvh" in msg and "is not in the skeleton" in msg and "Hips, Knee" in msg
+    assert "short.bvh" in msg and "Hips, Knee" in msg
+    # every missing joint at once (cmu_bvh maps 29 keypoints; this rig has only Hips), and the map by name
+    assert "bone map 'cmu_bvh': 28 of its joints are not in the skeleton: LeftUpLeg, LeftLeg," in msg
+
+
+def test_a_guessed_bone_map_says_it_was_guessed(tmp_path):
+    """A LaFAN1-like rig (LeftUpLeg, but no LowerBack, LeftToeBase, ...) is taken for CMU's BVH naming by its joint
+    names; the error names the guessed map and asks for one of the rig's own."""
+    (tmp_path / "rig.bvh").write_text(_BVH.replace("Knee", "LeftUpLeg"))
+    with pytest.raises(MotionFormatError) as e:
+        load_motion(tmp_path / "rig.bvh")
+    msg = str(e.value)
+    assert "bone map 'cmu_bvh, guessed from the joint names': 27 of its joints" in msg and "--bone-map" in msg
 
 
 def _velocity_gap(clip, scene) -> tuple[float, float]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -71,12 +72,15 @@ def load_motion(
         check_speed(path, motion.positions[:, 0], motion.fps, "root translation")
         clip = retarget_skeleton(motion, bm)
     elif suffix == ".bvh":
-        if bone_map is None:
+        guessed = bone_map is None
+        if guessed:
             from nap_newton.motion.bvh import _parse_hierarchy
 
             joints, _ = _parse_hierarchy(path.read_text(errors="replace").splitlines(), path)
             bone_map = guess_bone_map([j.name for j in joints])
         bm = BoneMap.load(bone_map)
+        if guessed:  # say so in any error: the user named no map, and may not know one was chosen
+            bm = dataclasses.replace(bm, name=f"{bm.name}, guessed from the joint names")
         auto = bm.up == "auto"
         motion = load_bvh(path, bm.unit_scale, "+z" if auto else bm.up, "+x" if auto else bm.forward, description)
         if auto:

@@ -389,6 +389,16 @@ def _leg_length(points: dict[str, np.ndarray]) -> float:
 
 def retarget_skeleton(motion: SkeletonMotion, bone_map: BoneMap) -> HumanoidClip:
     """Skeleton positions -> humanoid clip at the source frame rate (not yet resampled or grounded)."""
+    missing = [v for v in bone_map.joints.values() if v not in motion.joint_names]
+    if missing:  # every joint at once: a rig of another naming lacks many, and one a run would take many runs
+        names = motion.joint_names
+        raise MotionFormatError(
+            motion.source,
+            f"bone map '{bone_map.name}'",
+            f"{len(missing)} of its joints are not in the skeleton: {', '.join(missing)} (the skeleton's "
+            f"{len(names)} joints: {', '.join(names[:16])}{', ...' if len(names) > 16 else ''}); write a bone "
+            "map for this rig (docs/data.md) and pass it with --bone-map",
+        )
     src = {k: motion.positions[:, motion.index(v)] for k, v in bone_map.joints.items()}
     rest_kp = humanoid_keypoints()
     rest = {k: rest_kp[i] for i, k in enumerate(KEYPOINTS) if k in src or k in spec.BODY_NAMES}
