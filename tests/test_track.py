@@ -265,7 +265,8 @@ def test_a_reset_after_the_observation_moves_the_shared_reference_with_it(env):
     """The reference one frame ahead is looked up once per frame and shared by the observation, the next frame's
     PD offset and that frame's reward. A reset after the observation (a world that ended) must replace it: reset
     to t = 2 s, the offset and the reward's reference are the forearm's angle at 2 s + 1/30 (the clip raises it
-    linearly, 1 rad over 89 frames: 61/89 = 0.685 rad), not at 0.5 s + 1/30 (16/89)."""
+    linearly, 1 rad over 89 frames: 61/89 = 0.685 rad), not at 0.5 s + 1/30 (16/89); and every later frame
+    moves it on one frame (62/89, 63/89), no memo outliving its frame."""
     fe = env.unwrapped.frame_env
     task, ids = fe.task, torch.arange(fe.num_envs)
     old = task.cfg.residual_actions
@@ -275,10 +276,11 @@ def test_a_reset_after_the_observation_moves_the_shared_reference_with_it(env):
         fe.observations()  # looks the reference up at 0.5 s + one frame
         task.reset_to(ids, torch.zeros_like(ids), torch.full((fe.num_envs,), 2.0))
         fe.frame_count.zero_()
-        env.unwrapped.step(torch.zeros(fe.num_envs, 69))
-        angle = torch.full((fe.num_envs,), 61 / 89)
-        torch.testing.assert_close(fe.scene.pd_targets.abs().amax(-1), angle, atol=1e-4, rtol=0)
-        torch.testing.assert_close(task._current_ref().dof_pos.abs().amax(-1), angle, atol=1e-4, rtol=0)
+        for frames in (61, 62, 63):
+            env.unwrapped.step(torch.zeros(fe.num_envs, 69))
+            angle = torch.full((fe.num_envs,), frames / 89)
+            torch.testing.assert_close(fe.scene.pd_targets.abs().amax(-1), angle, atol=1e-4, rtol=0)
+            torch.testing.assert_close(task._current_ref().dof_pos.abs().amax(-1), angle, atol=1e-4, rtol=0)
     finally:
         task.cfg.residual_actions = old
 

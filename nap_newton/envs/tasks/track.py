@@ -129,11 +129,9 @@ class TrackTask(Task, PlaysClips):
         self.fail_rate = torch.full((self.lib.num_clips,), 0.5, device=dev)
         self.error = torch.zeros(n, device=dev)
         # The reference one frame ahead, shared by the observation, the next frame's PD offset and that frame's
-        # reward (after ``pre_frame`` it is the current one): one library lookup a frame, where there were two and
-        # one or two of the joint angles alone.
-        # ``_clock`` counts changes of the clock (a frame, a reset); a memo is valid only at the count it was made.
-        self._clock = 0
-        self._ahead: tuple[int, MotionState] | None = None
+        # reward (``pre_frame`` makes it the current one): one library lookup a frame, where there were two and
+        # one or two of the joint angles alone. Whatever moves the clock (a frame, a reset) drops the memos.
+        self._ahead: MotionState | None = None
         self._ref: MotionState | None = None
 
     def _usable_clips(self) -> torch.Tensor:
@@ -166,14 +164,14 @@ class TrackTask(Task, PlaysClips):
         return self.lib.state(self.clip, self.ref_time(offset_frames))
 
     def _reference_ahead(self) -> MotionState:
-        """The reference at the next frame, looked up once per clock state."""
-        if self._ahead is None or self._ahead[0] != self._clock:
-            self._ahead = (self._clock, self.lib.state(self.clip, self.ref_time(1)))
-        return self._ahead[1]
+        """The reference at the next frame, looked up once until the clock moves."""
+        if self._ahead is None:
+            self._ahead = self.lib.state(self.clip, self.ref_time(1))
+        return self._ahead
 
     def reference_targets(self) -> torch.Tensor:
-        if self._ahead is not None and self._ahead[0] == self._clock:
-            return self._ahead[1].dof_pos
+        if self._ahead is not None:
+            return self._ahead.dof_pos
         return self.lib.dof_pos(self.clip, self.ref_time(1))
 
     @property
@@ -195,8 +193,7 @@ class TrackTask(Task, PlaysClips):
         self.clip[env_ids] = clips
         self.t0[env_ids] = times
         self.frame[env_ids] = 0
-        self._clock += 1
-        self._ref = None
+        self._ahead = self._ref = None
         ref = self.lib.state(clips, times)
         dof, lin = ref.dof_pos, ref.root_lin_vel
         c = self.cfg
@@ -230,11 +227,9 @@ class TrackTask(Task, PlaysClips):
     def pre_frame(self) -> None:
         """The frame about to be simulated: advance the reference clock (the reward and termination of this frame
         compare the state after physics with the reference one frame on)."""
-        ahead = self._ahead
         self.frame += 1
-        self._clock += 1
-        # the last frame's "one frame ahead" is this frame's reference, unless a reset moved the clock since
-        self._ref = ahead[1] if ahead is not None and ahead[0] == self._clock - 1 else None
+        # the last frame's "one frame ahead" (None if a reset came since) is this frame's reference
+        self._ref, self._ahead = self._ahead, None
 
     def pd_offset(self) -> torch.Tensor | None:
         return self.reference_targets() if self.cfg.residual_actions else None
