@@ -88,7 +88,7 @@ class FallMeter:
 
 class TileMeter:
     """Per world, the share of the current episode's frames with the pelvis on the tile the episode is credited
-    to (its start tile: a far goal 5 m out leaves an 8 m tile); 1 on flat ground, where there are no tiles."""
+    to (its start tile: a far goal 5 m out leaves an 8 m tile). Terrain only: flat ground has no tiles."""
 
     def __init__(self, frame_env: FrameEnv) -> None:
         n, dev = frame_env.num_envs, frame_env.device
@@ -100,8 +100,7 @@ class TileMeter:
         self.on_tile[env_ids] = 0
 
     def observe(self, frame_env: FrameEnv, alive: torch.Tensor) -> None:
-        cur = frame_env.curriculum
-        on = alive if cur is None else alive & cur.on_own_tile(frame_env.scene.root_pos[:, :2])
+        on = alive & frame_env.curriculum.on_own_tile(frame_env.scene.root_pos[:, :2])
         self.frames += alive.long()
         self.on_tile += on.long()
 
@@ -127,8 +126,9 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
     # every world plays its quota one episode after another, none longer than the env's limit: a bound on the loop
     bound = math.ceil(quota * fe.max_episode_frames / env.chunk)
     kept = "" if n * quota == episodes else f" ({n} worlds play {quota} each; {episodes} are kept, in world order)"
-    tiles = TileMeter(fe)
-    env.frame_observers += [meter.observe, falls.observe, tiles.observe]
+    tiles = None if fe.curriculum is None else TileMeter(fe)
+    observers = [meter.observe, falls.observe, *([] if tiles is None else [tiles.observe])]
+    env.frame_observers += observers
     try:
         while min(counts) < quota:
             out = env.step(policy(obs))
@@ -137,10 +137,8 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
             ends = out.episodes
             if ends is not None:
                 jerks, fell = meter.take(ends.env_ids).tolist(), falls.take(ends.env_ids).tolist()
-                on_tile = tiles.take(ends.env_ids).tolist()
                 meter.start(ends.env_ids, fe)
                 falls.start(ends.env_ids)
-                tiles.start(ends.env_ids)
                 rows = zip(
                     ends.env_ids.tolist(),
                     ends.success.tolist(),
@@ -157,7 +155,8 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
                     types = fe.terrain.column_types
                     metrics["terrain_level"] = ends.terrain[0].tolist()
                     metrics["terrain_type"] = [types[c] for c in ends.terrain[1].tolist()]
-                    metrics["on_start_tile"] = on_tile
+                    metrics["on_start_tile"] = tiles.take(ends.env_ids).tolist()
+                    tiles.start(ends.env_ids)
                 for j, (i, ok, failed, diverged, frames, ret, jk, down) in enumerate(rows):
                     if counts[i] < quota:
                         records.append(
@@ -182,9 +181,8 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
                 print(f"[eval] {done}/{n * quota} episodes{kept}, {last - t0:.0f} s, {steps} of at most {bound} steps "
                       f"(at most ~{more:.0f} s more)", flush=True)  # fmt: skip
     finally:
-        env.frame_observers.remove(meter.observe)
-        env.frame_observers.remove(falls.observe)
-        env.frame_observers.remove(tiles.observe)
+        for observe in observers:
+            env.frame_observers.remove(observe)
     return summarise_episodes(records, episodes, time.monotonic() - t0)
 
 
@@ -222,7 +220,7 @@ def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dic
             cell = table.setdefault(r["terrain_type"], {}).setdefault(str(r["terrain_level"]), [0, 0, 0.0])
             cell[0] += int(r["success"])
             cell[1] += 1
-            cell[2] += r.get("on_start_tile", 1.0)
+            cell[2] += r["on_start_tile"]
         out["success_by_terrain"] = {
             t: {lv: {"success_rate": ok / n, "episodes": n, "on_start_tile": share / n}
                 for lv, (ok, n, share) in sorted(levels.items())}
