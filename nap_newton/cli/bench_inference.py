@@ -378,6 +378,11 @@ def _onnx(args: argparse.Namespace, label: str) -> list[dict]:
     return rows
 
 
+def _loop(row: dict) -> str:
+    """The loop column: blank where the row has no loop (timed without --loop), grouped like the other figures."""
+    return f"{row['loop_frames_per_s']:,.1f}" if "loop_frames_per_s" in row else ""
+
+
 def _table(md: Path, rows: list[dict]) -> None:
     from nap_newton.eval.results import write_table
 
@@ -385,7 +390,7 @@ def _table(md: Path, rows: list[dict]) -> None:
              "physics | weights | date |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     lines += [
         f"| {r['device']} | {r['prior']} | {r['method']} | {r['batch']} | {r['ms_per_decision']:,} | "
-        f"{r['decision_frames_per_s']:,.1f} | {r.get('loop_frames_per_s', '')} | {r['weights']} | {r['date']} |"
+        f"{r['decision_frames_per_s']:,.1f} | {_loop(r)} | {r['weights']} | {r['date']} |"
         for r in rows
     ]
     write_table(md, "inference", lines, "## Inference: the decision path (scripts/bench_inference.py)")
