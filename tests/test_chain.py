@@ -63,6 +63,44 @@ def test_next_completes_the_chain_before_improving_it(tmp_path):
     assert ch.next_stage() == "distill"
 
 
+def test_the_plans_focus_picks_what_next_improves(tmp_path, capsys):
+    """After the first window's chain (tracker, latent model, prior, far goal) `next` would start the missing
+    hand-reaching stage; a focus in the chain YAML keeps it on the stages named (here the latent model, which is
+    below its target, though the tracker before it is too); `--only` overrides the focus for one command."""
+    from nap_newton.cli.chain import main as chain_main
+
+    def stage(kind, config, needs, **kw):
+        return {"kind": kind, "config": config, "needs": needs, "eval_out": f"r/{config}", **kw}
+
+    stages = {"track": stage("track", "track.yaml", []), "distill": stage("distill", "distill.yaml", ["track"]),
+              "prior": stage("prior", "prior.yaml", ["distill"]),
+              "goal": stage("policy", "nap_goal.yaml", ["prior", "distill"], task="goal"),
+              "reach": stage("policy", "nap_reach.yaml", ["prior", "distill"], task="reach")}  # fmt: skip
+    cfg = {"checkpoints": str(tmp_path / "ck"), "stages": stages, "focus": ["distill", "prior", "goal"]}
+    (tmp_path / "chain.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    ch = Chain(load_chain(tmp_path / "chain.yaml"), tmp_path)
+    below = [{"target": "t", "value": 0.1, "met": False}]
+    _commit(ch, "track", b"tracker", {}, below)
+    _commit(ch, "distill", b"latent", {"track": file_id(ch.model("track"))}, below)
+    _commit(ch, "prior", b"prior", {"distill": file_id(ch.model("distill"))}, below)
+    _commit(ch, "goal", b"goal", {"prior": file_id(ch.model("prior")), "distill": file_id(ch.model("distill"))}, below)
+    assert ch.next_stage() == "distill"
+    assert ch.next_stage(only=list(stages)) == "reach"  # without the focus: the missing stage first
+    capsys.readouterr()
+    assert chain_main(["status", "--config", str(tmp_path / "chain.yaml")]) == 0
+    assert capsys.readouterr().out.splitlines()[-2] == (
+        "next: distill (among distill, prior, goal: the focus in the chain YAML)"
+    )
+    assert chain_main(["status", "--config", str(tmp_path / "chain.yaml"), "--only", "goal,reach"]) == 0
+    assert capsys.readouterr().out.splitlines()[-2] == "next: reach (among goal, reach: --only)"
+    cfg["focus"] = ["distill", "gaol"]
+    with pytest.raises(ConfigError, match=r"focus: unknown stage\(s\) gaol; stages: track, distill, prior"):
+        from_dict(ChainCfg, cfg)
+    cfg["focus"] = []
+    with pytest.raises(ConfigError, match="focus: name at least one stage"):
+        from_dict(ChainCfg, cfg)
+
+
 def test_eval_without_a_stage_evaluates_each_unevaluated_one_and_names_a_failure(tmp_path, monkeypatch, capsys):
     """After a window trained with --no-eval: the tracker and the prior await an evaluation (no record of one),
     the latent model has one of its own weights. `chain.py eval` evaluates the two in the chain's order; the

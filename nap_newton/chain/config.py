@@ -126,6 +126,9 @@ class ChainCfg:
     # dataset holds; their evaluations report this subset and the rest of the library apart. None: every clip
     subset: list[str] | None = one_of(None, CATEGORIES)
     stages: dict[str, StageCfg] = field(default_factory=dict)
+    # the stages `next` works on, in the order of `stages` (None: every stage): what the coming windows improve,
+    # chosen from the last window's evaluations (docs/chain.md); `chain.py next --only` overrides it for one command
+    focus: list[str] | None = None
 
     def __post_init__(self) -> None:
         names = list(self.stages)
@@ -141,6 +144,11 @@ class ChainCfg:
                 raise ConfigError(f"stages.{name}: 'config' is required")
             if not st.eval_out:
                 raise ConfigError(f"stages.{name}: 'eval_out' is required")
+        unknown = [n for n in self.focus or [] if n not in self.stages]
+        if unknown:
+            raise ConfigError(f"focus: unknown stage(s) {', '.join(unknown)}; stages: {', '.join(names)}")
+        if self.focus == []:
+            raise ConfigError("focus: name at least one stage, or leave it out for every stage")
 
 
 def load_chain(path: str | Path) -> ChainCfg:

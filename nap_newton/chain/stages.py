@@ -136,8 +136,10 @@ class Chain:
 
     def next_stage(self, only: list[str] | None = None) -> str | None:
         """The first stage that is missing or stale (a complete chain first), else the first that is not
-        evaluated or below its target; None when every stage meets its target. ``only``: among these."""
-        states = {n: self.status(n) for n in self.cfg.stages if only is None or n in only}
+        evaluated or below its target; None when every stage meets its target. ``only``: among these (default:
+        the plan's ``focus``, else every stage)."""
+        pool = only or self.cfg.focus
+        states = {n: self.status(n) for n in self.cfg.stages if pool is None or n in pool}
         for wanted in (("missing", "stale"), ("unevaluated", "below")):
             for n, s in states.items():
                 if s.state in wanted:

@@ -30,7 +30,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--minutes", type=positive_float, default=9.5, help="wall-clock this command may take")
     p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--out", default=None, help="folder for what a device command brings back")
-    p.add_argument("--only", default=None, help="next: consider only these stages (comma-separated)")
+    p.add_argument(
+        "--only", default=None,
+        help="next, status: consider only these stages (comma-separated; instead of the chain YAML's focus)",
+    )  # fmt: skip
     p.add_argument(
         "--scale", type=positive_float, default=1.0, help="a short window: every stage's training minutes times this"
     )
@@ -78,8 +81,9 @@ def main(argv: list[str] | None = None) -> int:
             for name in cfg.stages:
                 s = chain.status(name)
                 print(f"{name:{width}s} {s.state:12s} {s.detail}")
-            nxt = chain.next_stage()
-            print(f"next: {nxt or 'nothing (every stage meets its target)'}")
+            nxt, pool = chain.next_stage(only or None), only or cfg.focus
+            among = f" (among {', '.join(pool)}: {'--only' if only else 'the focus in the chain YAML'})" if pool else ""
+            print(f"next: {nxt or 'nothing (every stage meets its target)'}{among}")
             print(f"training subset (track, distill, the prior's data): {', '.join(cfg.subset or ['every clip'])}")
         elif args.command == "run":
             chain.run(args.stage, deadline)
