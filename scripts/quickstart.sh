@@ -8,19 +8,25 @@
 if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source scripts/ensure_osmesa.sh  # headless rendering's system library, for the GIF
 python3 -m pip install -q torch==2.13.0
 python3 -m pip install -q -e ".[render]"
 out="runs/quickstart"
 mkdir -p "$out"
 if [ -f checkpoints/goal/model.pt ] && [ -f checkpoints/prior/model.pt ] && [ -f checkpoints/distill/model.pt ]; then
   echo "== the committed far-goal NaP policy (checkpoints/goal; how it was trained: checkpoints/goal/stage.json)"
+  echo "   where it and the stages under it stand against their targets (docs/results.md has the figures):"
+  python3 scripts/chain.py status | grep -E '^(distill|prior|goal) ' | sed 's/^/   /'
   python3 scripts/play.py --task goal --config checkpoints/goal/config.yaml --checkpoint checkpoints/goal/model.pt \
     --overlay rsl_configs/eval_goal.yaml --episodes 20 --num-envs 20 --out "$out/goal_eval.json" \
     | grep -E '"(success_rate|episodes|mean_length_s|jerk)"'
   python3 scripts/play.py --task goal --config checkpoints/goal/config.yaml --checkpoint checkpoints/goal/model.pt \
     --waypoints "3,0 3,3 0,3" --episodes 1 --num-envs 1 --record "$out/goal_walk.npz" --record-seconds 12 >/dev/null
-  python3 scripts/render.py --trajectory "$out/goal_walk.npz" --out "$out/goal.gif"
-  echo "== wrote $out/goal.gif (the character walking through three waypoints)"
+  if python3 scripts/render.py --trajectory "$out/goal_walk.npz" --out "$out/goal.gif"; then
+    echo "== wrote $out/goal.gif (the character walking through three waypoints)"
+  else  # the walk is recorded; only the picture is missing, so training still gets shown
+    echo "== no GIF (the error above says why); the recorded walk is $out/goal_walk.npz (scripts/render.py)"
+  fi
 else
   echo "== no trained NaP checkpoint ships yet (checkpoints/goal is made by scripts/chain.py on a GPU: docs/chain.md)"
 fi

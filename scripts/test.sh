@@ -4,14 +4,7 @@
 if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# Headless rendering (MuJoCo's renderer through OSMesa) needs one system library.
-if ! ldconfig -p | grep -q libOSMesa; then
-  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-    apt-get update -qq && apt-get install -y -qq libosmesa6 >/dev/null
-  else
-    echo "warning: libOSMesa is missing (sudo apt-get install libosmesa6); the rendering tests will fail" >&2
-  fi
-fi
+source scripts/ensure_osmesa.sh  # headless rendering's system library; without it the rendering tests fail
 python3 -m pip install -q torch==2.13.0
 python3 -m pip install -q -e ".[dev]"
 python3 -m ruff check .
