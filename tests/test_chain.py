@@ -101,6 +101,25 @@ def test_the_plans_focus_picks_what_next_improves(tmp_path, capsys):
         from_dict(ChainCfg, cfg)
 
 
+def test_a_stage_keeps_where_its_time_went_and_shows_only_progress(tmp_path, capsys):
+    """The committed train.log keeps rsl-rl's collection and learning seconds of every iteration (how a window's
+    minutes split between the rollout and the update); a device command's output, of which only the tail comes
+    back, shows the progress and errors without the per-iteration lines."""
+    from nap_newton.chain.stages import _keep_log
+
+    ch = _chain(tmp_path)
+    block = ["[train] iteration 10/20", "             Collection time: 12.500s", "               Learning time: 1.800s",
+             "                 Mean reward: 0.93", "         Mean action std: 0.40", "   /track/mean_error_m: 0.1170",
+             "Traceback (most recent call last):"]  # fmt: skip
+    log = tmp_path / "full.log"
+    ch.call(["-c", f"print({chr(10).join(block)!r})"], log)
+    shown = [ln.strip() for ln in capsys.readouterr().out.splitlines()[1:]]
+    assert shown == ["[train] iteration 10/20", "Traceback (most recent call last):"]
+    _keep_log(log, tmp_path / "train.log", append=False)
+    kept = [ln.strip() for ln in (tmp_path / "train.log").read_text().splitlines()[1:]]
+    assert kept == [b.strip() for b in block if "std" not in b]
+
+
 def test_eval_without_a_stage_evaluates_each_unevaluated_one_and_names_a_failure(tmp_path, monkeypatch, capsys):
     """After a window trained with --no-eval: the tracker and the prior await an evaluation (no record of one),
     the latent model has one of its own weights. `chain.py eval` evaluates the two in the chain's order; the

@@ -31,8 +31,12 @@ from nap_newton.config import load_yaml, merge
 from nap_newton.paths import atomic_write, file_id, latest_checkpoint
 
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
-# what the committed train.log keeps of a stage's output (rsl-rl prints ~40 lines per iteration)
-_LOG_KEEP = re.compile(r"^\[|rror|Mean reward|Mean episode length|/track/|Traceback|wrote ")
+# what the committed train.log keeps of a stage's output (rsl-rl prints ~40 lines per iteration): progress, errors,
+# the learning curve, and each iteration's collection and learning seconds (where a window's time goes)
+_LOG_KEEP = re.compile(r"^\[|rror|Mean reward|Mean episode length|/track/|(Collection|Learning) time|Traceback|wrote ")
+# of those, what a device command's output leaves out: the per-iteration lines, which would push the progress and
+# the errors out of the little of it that comes back
+_LOG_QUIET = re.compile(r"Mean|/track/|(Collection|Learning) time")
 TRAIN_TASK = {"track": "track", "distill": "distill"}
 
 
@@ -351,7 +355,7 @@ class Chain:
             assert proc.stdout is not None
             for line in proc.stdout:
                 f.write(line)
-                if _LOG_KEEP.search(line) and "Mean" not in line:
+                if _LOG_KEEP.search(line) and not _LOG_QUIET.search(line):
                     print(line, end="", flush=True)
             rc = proc.wait()
         if rc != 0:
