@@ -101,6 +101,18 @@ def test_the_plans_focus_picks_what_next_improves(tmp_path, capsys):
         from_dict(ChainCfg, cfg)
 
 
+def test_the_stage_table_follows_the_chains_order(tmp_path):
+    """docs/results.md lists the stages as the chain runs them (tracker, latent model, prior, far goal), not by
+    name (distill, goal, prior, track); a stage the chain YAML does not name comes last."""
+    from nap_newton.cli.results_table import stage_rows
+
+    ch = _chain(tmp_path)
+    for name in ("goal", "prior", "distill", "track", "extra"):
+        _commit(ch, name, name.encode(), {}, [{"target": "t", "value": 1, "met": True}])
+    rows = stage_rows(tmp_path / "ck", ["track", "distill", "prior", "goal"])
+    assert [r.split(" | ")[0] for r in rows] == ["| track", "| distill", "| prior", "| goal", "| extra"]
+
+
 def test_a_stage_keeps_where_its_time_went_and_shows_only_progress(tmp_path, capsys):
     """The committed train.log keeps rsl-rl's collection and learning seconds of every iteration (how a window's
     minutes split between the rollout and the update); a device command's output, of which only the tail comes

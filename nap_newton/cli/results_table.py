@@ -10,10 +10,12 @@ import json
 import sys
 from pathlib import Path
 
+from nap_newton.chain.config import load_chain
 from nap_newton.chain.stages import spread_text
 from nap_newton.cli.args import writable_file
 from nap_newton.cli.errors import command, error_exit
 from nap_newton.eval import EVAL_FAIL_ERROR_M
+from nap_newton.paths import CONFIG_DIR
 
 METHODS = {"nap": "NaP", "latent": "latent PPO (PULSE-style)", "guidance": "guidance (UniPhys-style)",
            "raw": "raw PPO"}  # fmt: skip
@@ -47,7 +49,7 @@ def row(method: str, task: str, r: dict | None) -> str:
     train = r.get("training") or {}
     samples = train.get("env_frames")
     wall = train.get("wall_s")
-    ckpt = Path(r["checkpoint"]).name if r.get("checkpoint") else "none (no training)"
+    ckpt = _checkpoint(r["checkpoint"]) if r.get("checkpoint") else "none (no training)"
     verr = (r.get("metrics") or {}).get("velocity_error")
     label = METHODS[method]
     if r.get("sweep"):  # the guidance baseline at its best setting of a sweep (scripts/sweep_guidance.py)
@@ -92,10 +94,23 @@ def _ppo_sizes(ledger: dict) -> str:
     return f", {'; '.join(shown)}" if shown else ""
 
 
-def stage_rows(checkpoints: Path) -> list[str]:
-    """One row per stage of the chain (scripts/chain.py) with a committed checkpoint: its targets and values."""
+def _checkpoint(path: str) -> str:
+    """A repository path as recorded (checkpoints/goal/model.pt says which stage); of an absolute one, a run folder
+    on whatever machine evaluated it, only the file's name."""
+    return Path(path).name if Path(path).is_absolute() else path
+
+
+def stage_rows(checkpoints: Path, order: list[str] | None = None) -> list[str]:
+    """One row per stage of the chain (scripts/chain.py) with a committed checkpoint: its targets and values, in
+    the chain's ``order`` (the stages of chain.yaml; others after them, by name)."""
+    order = order or []
+
+    def rank(rec_path: Path) -> tuple[int, str]:
+        name = rec_path.parent.name
+        return (order.index(name) if name in order else len(order), name)
+
     lines = []
-    for rec_path in sorted(checkpoints.glob("*/stage.json")):
+    for rec_path in sorted(checkpoints.glob("*/stage.json"), key=rank):
         rec = json.loads(rec_path.read_text())
         ledger_path = rec_path.parent / "training.json"
         ledger = json.loads(ledger_path.read_text()) if ledger_path.is_file() else {}
@@ -112,7 +127,7 @@ def stage_rows(checkpoints: Path) -> list[str]:
     return lines
 
 
-def table(results: Path, checkpoints: Path | None = None) -> str:
+def table(results: Path, checkpoints: Path | None = None, order: list[str] | None = None) -> str:
     lines = [
         "# Results",
         "",
@@ -148,7 +163,7 @@ def table(results: Path, checkpoints: Path | None = None) -> str:
         lines.append(f"| {TASKS[task]} | {jerk} | {ok} | {_fmt(err, '.3f')} | {other} |")
     for (method, task), r in found.items():
         lines += ["", *by_tile(f"{METHODS[method]}, {TASKS[task]}", r)]
-    stages = stage_rows(checkpoints) if checkpoints is not None else []
+    stages = stage_rows(checkpoints, order) if checkpoints is not None else []
     if stages:
         lines += [
             "",
@@ -175,11 +190,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--results", default="docs/results", help="folder of <method>_<task>.json files")
     p.add_argument("--out", type=writable_file, default="docs/results.md")
     p.add_argument("--checkpoints", default="checkpoints", help="the chain's committed stages (scripts/chain.py)")
+    p.add_argument("--chain", default=None, help="the chain YAML whose stage order the stage table follows "
+                   "(default rsl_configs/chain.yaml)")  # fmt: skip
     args = p.parse_args(argv)
     results = Path(args.results)
     if not results.is_dir():
         return error_exit(f"no results folder {results}")
-    text = table(results, Path(args.checkpoints))
+    order = list(load_chain(args.chain or CONFIG_DIR / "chain.yaml").stages)
+    text = table(results, Path(args.checkpoints), order)
     Path(args.out).write_text(text)
     print(text)
     return 0
