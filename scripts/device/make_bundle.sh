@@ -10,12 +10,41 @@
 #   MOTIONS=<motion folder> WHEELS_SCRIPT=<wheel fetcher> bash scripts/device/make_bundle.sh   (paths: docs/data.md)
 # Then, back to back on one held machine, one part per call (carry [".dev/b1"] with command `true`, ...), the
 # last call starting with `bash scripts/device/gpu_session.sh unpack && ...` (see gpu_session.sh).
+# The parts are as large as the tree leaves room for: the committed checkpoints travel with every call (39 MiB of
+# tree on 2026-12-21 left 24 MiB a call, 7 parts). With checkpoints/ moved aside while it packs and during the
+# transfer calls, the parts are few and large, and the call that trains goes with the checkpoints back in place
+# and no part (docs/chain.md, "The tree and the transfers").
+#   bash scripts/device/make_bundle.sh --resplit   # the same stream in parts for the tree as it is now (seconds)
 if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 set -euo pipefail
 cd "$(dirname "$0")/../.."
+tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
+split_for_tree() {
+  # room per call: 64 MiB less the tree that travels with it (tracked and untracked, not ignored; a tracked file
+  # moved aside does not count) and 1 MiB spare
+  local tree room size parts i p
+  tree=$(python3 -c "import os, subprocess as sp
+names = sp.run(['git', 'ls-files', '-z', '--cached', '--others', '--exclude-standard'], capture_output=True, check=True)
+print(sum(os.path.getsize(n) for n in names.stdout.decode().split('\0') if n and os.path.isfile(n)))")
+  room=$(( 64 * 1048576 - tree - 1048576 ))
+  size=$(stat -c %s "$tmp/bundle.tar.xz")
+  parts=$(( (size + room - 1) / room ))
+  rm -rf .dev/b[0-9]* .dev/s[0-9]* .dev/l[0-9]*
+  split -n "$parts" -d "$tmp/bundle.tar.xz" "$tmp/bpart_"
+  i=1; for p in "$tmp"/bpart_*; do mkdir -p ".dev/b$i"; mv "$p" ".dev/b$i/"; i=$((i + 1)); done
+  echo "bundle $((size / 1048576)) MiB in $parts parts (tree $((tree / 1048576)) MiB, room $((room / 1048576)) MiB a call):"
+  du -sh .dev/b[0-9]*
+}
+if [ "${1:-}" = "--resplit" ]; then
+  parts=$( (ls .dev/b[0-9]*/bpart_* 2>/dev/null || true) | awk -F/ '{print $NF, $0}' | sort | cut -d' ' -f2)
+  [ -n "$parts" ] || { echo "no bundle in .dev/b*: make one first (without --resplit)" >&2; exit 2; }
+  # shellcheck disable=SC2086
+  cat $parts > "$tmp/bundle.tar.xz"
+  split_for_tree
+  exit 0
+fi
 if [ ! -f .dev/wp1/NAME ] && [ -n "${WHEELS_SCRIPT:-}" ]; then bash "$WHEELS_SCRIPT"; fi
 [ -f .dev/wp1/NAME ] || { echo "no device wheels in .dev/: set WHEELS_SCRIPT to the wheel fetcher (docs/data.md)" >&2; exit 2; }
-tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
 whl="$tmp/$(cat .dev/wp1/NAME)"
 cat .dev/wp1/part_00 .dev/wp2/part_01 .dev/wp3/part_02 > "$whl"
 mkdir -p "$tmp/pack/site"
@@ -33,13 +62,4 @@ fi
 if [ -f .dev/wcache.tgz ]; then cp .dev/wcache.tgz "$tmp/pack/"; fi
 echo "compressing $(du -sh "$tmp/pack" | cut -f1) (packages$([ -n "${MOTIONS:-}" ] && echo ", motion files"); a few minutes)"
 tar cf - -C "$tmp/pack" . | xz -T0 -6 > "$tmp/bundle.tar.xz"
-# room per call: 64 MiB less the tree that travels with it (tracked and untracked, not ignored) and 1 MiB spare
-tree=$( (git ls-files; git ls-files --others --exclude-standard) | tr '\n' '\0' | xargs -0 du -cb 2>/dev/null | tail -1 | cut -f1)
-room=$(( 64 * 1048576 - tree - 1048576 ))
-size=$(stat -c %s "$tmp/bundle.tar.xz")
-parts=$(( (size + room - 1) / room ))
-rm -rf .dev/b[0-9]* .dev/s[0-9]* .dev/l[0-9]*
-split -n "$parts" -d "$tmp/bundle.tar.xz" "$tmp/bpart_"
-i=1; for p in "$tmp"/bpart_*; do mkdir -p ".dev/b$i"; mv "$p" ".dev/b$i/"; i=$((i + 1)); done
-echo "bundle $((size / 1048576)) MiB in $parts parts (tree $((tree / 1048576)) MiB, room $((room / 1048576)) MiB a call):"
-du -sh .dev/b[0-9]*
+split_for_tree
