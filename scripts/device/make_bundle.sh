@@ -10,7 +10,7 @@
 #   MOTIONS=<motion folder> WHEELS_SCRIPT=<wheel fetcher> bash scripts/device/make_bundle.sh   (paths: docs/data.md)
 # Then, back to back on one held machine, one part per call (carry [".dev/b1"] with command `true`, ...), the
 # last call starting with `bash scripts/device/gpu_session.sh unpack && ...` (see gpu_session.sh).
-# The parts are as large as the tree leaves room for: the committed checkpoints travel with every call (39 MiB of
+# The parts are as large as the tree leaves room for: the committed checkpoints travel with every call (38 MiB of
 # tree on 2026-12-21 left 24 MiB a call, 7 parts). With checkpoints/ moved aside while it packs and during the
 # transfer calls, the parts are few and large, and the call that trains goes with the checkpoints back in place
 # and no part (docs/chain.md, "The tree and the transfers").
@@ -27,6 +27,10 @@ split_for_tree() {
 names = sp.run(['git', 'ls-files', '-z', '--cached', '--others', '--exclude-standard'], capture_output=True, check=True)
 print(sum(os.path.getsize(n) for n in names.stdout.decode().split('\0') if n and os.path.isfile(n)))")
   room=$(( 64 * 1048576 - tree - 1048576 ))
+  if [ "$room" -lt 1048576 ]; then
+    echo "the tree is $((tree / 1048576)) MiB: no room beside it in a 64 MiB call (docs/chain.md, \"The tree and the transfers\")" >&2
+    exit 2
+  fi
   size=$(stat -c %s "$tmp/bundle.tar.xz")
   parts=$(( (size + room - 1) / room ))
   rm -rf .dev/b[0-9]* .dev/s[0-9]* .dev/l[0-9]*
