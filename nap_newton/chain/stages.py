@@ -33,10 +33,11 @@ from nap_newton.paths import atomic_write, file_id, latest_checkpoint
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 # what the committed train.log keeps of a stage's output (rsl-rl prints ~40 lines per iteration): progress, errors,
 # the learning curve, and each iteration's collection and learning seconds (where a window's time goes)
-_LOG_KEEP = re.compile(r"^\[|rror|Mean reward|Mean episode length|/track/|(Collection|Learning) time|Traceback|wrote ")
+_PER_ITERATION = r"/track/|(Collection|Learning) time"
+_LOG_KEEP = re.compile(rf"^\[|rror|Mean reward|Mean episode length|{_PER_ITERATION}|Traceback|wrote ")
 # of those, what a device command's output leaves out: the per-iteration lines, which would push the progress and
 # the errors out of the little of it that comes back
-_LOG_QUIET = re.compile(r"Mean|/track/|(Collection|Learning) time")
+_LOG_QUIET = re.compile(rf"Mean|{_PER_ITERATION}")
 TRAIN_TASK = {"track": "track", "distill": "distill"}
 
 
@@ -138,11 +139,15 @@ class Chain:
         below = [t["target"] + f" (is {t['value']})" for t in ev["targets"] if not t["met"]]
         return Status("below", "; ".join(below)) if below else Status("met")
 
+    def pool(self, only: list[str] | None = None) -> list[str] | None:
+        """The stages ``next`` chooses among: ``only`` when given, else the plan's ``focus``; None: every stage."""
+        return only or self.cfg.focus
+
     def next_stage(self, only: list[str] | None = None) -> str | None:
         """The first stage that is missing or stale (a complete chain first), else the first that is not
         evaluated or below its target; None when every stage meets its target. ``only``: among these (default:
         the plan's ``focus``, else every stage)."""
-        pool = only or self.cfg.focus
+        pool = self.pool(only)
         states = {n: self.status(n) for n in self.cfg.stages if pool is None or n in pool}
         for wanted in (("missing", "stale"), ("unevaluated", "below")):
             for n, s in states.items():

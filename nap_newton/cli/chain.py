@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
             for name in cfg.stages:
                 s = chain.status(name)
                 print(f"{name:{width}s} {s.state:12s} {s.detail}")
-            nxt, pool = chain.next_stage(only or None), only or cfg.focus
+            nxt, pool = chain.next_stage(only or None), chain.pool(only or None)
             among = f" (among {', '.join(pool)}: {'--only' if only else 'the focus in the chain YAML'})" if pool else ""
             print(f"next: {nxt or 'nothing (every stage meets its target)'}{among}")
             print(f"training subset (track, distill, the prior's data): {', '.join(cfg.subset or ['every clip'])}")

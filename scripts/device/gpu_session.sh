@@ -19,6 +19,7 @@
 if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 set -euo pipefail
 cd "$(dirname "$0")/../.."
+source scripts/device/bundle_parts.sh
 stage=${1:?stage: unpack | warm | next | run:STAGE | bench | stand}
 minutes=${2:-}
 out=${OUT:-/tmp/out}
@@ -29,7 +30,7 @@ unpack() {
   # whatever has arrived of the bundle (make_bundle.sh: .dev/b1 .. .dev/bN, one xz stream in parts): the packages
   # into .dev/site, the motion files into .dev/motions
   local parts
-  parts=$( (ls .dev/b[0-9]*/bpart_* 2>/dev/null || true) | awk -F/ '{print $NF, $0}' | sort | cut -d' ' -f2)
+  parts=$(bundle_parts)
   if [ -n "$parts" ]; then
     # shellcheck disable=SC2086
     cat $parts | python3 -c "import sys, tarfile; tarfile.open(fileobj=sys.stdin.buffer, mode='r|xz').extractall('.dev')"

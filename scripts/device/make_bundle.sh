@@ -18,6 +18,7 @@
 if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 set -euo pipefail
 cd "$(dirname "$0")/../.."
+source scripts/device/bundle_parts.sh
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
 split_for_tree() {
   # room per call: 64 MiB less the tree that travels with it (tracked and untracked, not ignored; a tracked file
@@ -40,7 +41,7 @@ print(sum(os.path.getsize(n) for n in names.stdout.decode().split('\0') if n and
   du -sh .dev/b[0-9]*
 }
 if [ "${1:-}" = "--resplit" ]; then
-  parts=$( (ls .dev/b[0-9]*/bpart_* 2>/dev/null || true) | awk -F/ '{print $NF, $0}' | sort | cut -d' ' -f2)
+  parts=$(bundle_parts)
   [ -n "$parts" ] || { echo "no bundle in .dev/b*: make one first (without --resplit)" >&2; exit 2; }
   # shellcheck disable=SC2086
   cat $parts > "$tmp/bundle.tar.xz"
