@@ -389,6 +389,42 @@ def test_land_puts_files_in_place_and_refuses_others(tmp_path):
             land(back, root)
 
 
+def test_a_device_lands_again_what_it_sent_back_and_the_tree_lacks(tmp_path):
+    """Each call brings a fresh copy of the tree: a stage the last call trained, not landed in between, is landed
+    again on the machine (and sent back again), so it is not retrained from the older checkpoint."""
+
+    def command(n: int) -> Chain:
+        chain = _chain(tmp_path)
+        chain.out = tmp_path / f"out{n}"
+        return chain
+
+    _commit(command(0), "distill", b"old", {"track": "t"}, None)
+    first = command(1)
+    first.state_at_start("distill")  # what the command found, as run() reads it
+    _commit(first, "distill", b"new", {"track": "t"}, None)  # what it trained
+    first.pack("distill")
+    assert (tmp_path / "out1/distill.tgz").is_file()
+
+    _commit(command(0), "distill", b"old", {"track": "t"}, None)  # the next call's copy of the unlanded tree
+    second = command(2)
+    (line,) = second.reland()
+    assert "distill" in line and "was not landed" in line
+    assert second.model("distill").read_bytes() == b"new"
+    assert land(tmp_path / "out2", tmp_path / "local", "ck") == ["ck/distill/model.pt", "ck/distill/stage.json"]
+    assert (tmp_path / "local/ck/distill/model.pt").read_bytes() == b"new"  # landing this call's folder brings it
+    assert command(3).reland() == []  # landed: the machine's copy is dropped
+    assert not (tmp_path / "work/sent/distill.tgz").exists()
+
+    fourth = command(4)
+    fourth.state_at_start("distill")
+    _commit(fourth, "distill", b"newer", {"track": "t"}, None)
+    fourth.pack("distill")
+    _commit(command(0), "distill", b"other", {"track": "t"}, None)  # the tree changed otherwise: it is kept
+    (line,) = command(5).reland()
+    assert "kept the tree's" in line
+    assert command(0).model("distill").read_bytes() == b"other"
+
+
 def test_compact_prior_loads_as_the_original_and_resumes(tmp_path):
     from nap_newton.prior.diffusion import DENOISER_PRESETS, CausalDenoiser
     from nap_newton.prior.load import export_compact_prior, is_prior_checkpoint, load_prior

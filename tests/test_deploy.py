@@ -95,6 +95,32 @@ def test_the_standalone_player_needs_no_rsl_rl(exported):
     assert "[play] goal: 15 frames in" in r.stdout
 
 
+def test_a_trained_controller_is_benchmarked_as_exported(exported, tmp_path):
+    """``bench_inference --controller`` times what export_controller.py wrote: its chunk and schedule, named by the
+    policy and prior it was exported from (the tests' prior is the tiny preset); another task is refused."""
+    import shutil
+
+    from nap_newton.cli.bench_inference import controller_row
+    from nap_newton.cli.bench_inference import main as bench_main
+    from nap_newton.paths import file_id
+
+    out, md = tmp_path / "inference.json", tmp_path / "benchmarks.md"
+    argv = ["--controller", str(exported["out"]), "--repeats", "1", "--loop-seconds", "1"]
+    assert bench_main([*argv, "--json", str(out), "--markdown", str(md)]) == 0
+    (row,) = json.loads(out.read_text())
+    layout = json.loads((exported["out"] / "controller.json").read_text())
+    policy, prior = Path(layout["policy"]["file"]), Path(layout["prior"]["file"])
+    assert row["method"] == f"NaP k=4 full_sequence, onnxruntime (exported {policy})"
+    assert row["weights"] == f"trained (policy {file_id(policy)}, prior {file_id(prior)})"
+    assert row["prior"].startswith("tiny (") and row["batch"] == 1
+    assert f"| {row['method']} | 1 |" in md.read_text()
+    other = tmp_path / "velocity"
+    shutil.copytree(exported["out"], other)
+    (other / "controller.json").write_text(json.dumps({**layout, "task": "velocity"}))
+    with pytest.raises(ValueError, match="a 'velocity' controller"):
+        controller_row(other, 1, 1.0, 1)
+
+
 def test_a_velocity_controller_plays_timed_commands_from_its_layout(prior_setup, tmp_path, capsys):
     """controller.json carries the training environment and task settings; the player rebuilds the velocity task
     from them and steers it by timed commands. A flag that steers another task is refused by name."""

@@ -81,6 +81,7 @@ class Chain:
         self.scale = scale  # a short window: every stage's training minutes times this
         self.evaluate_here = evaluate  # False: leave the evaluation to another machine (chain.py eval)
         self.python = sys.executable
+        self._at_start: dict[str, dict[str, Any]] = {}  # each stage's state as this command found it
 
     def missing_files(self) -> list[str]:
         """Every stage's config and evaluation overlays that are not in the repository, named by stage: found
@@ -119,6 +120,22 @@ class Chain:
     def record(self, name: str) -> dict[str, Any] | None:
         path = self.ckpt_dir(name) / "stage.json"
         return json.loads(path.read_text()) if path.is_file() else None
+
+    def state(self, name: str, model: Path | None = None) -> dict[str, Any]:
+        """The stage's record and the identity of its model (``model``: another file in its place)."""
+        model = model or self.model(name)
+        return {"record": self.record(name), "model": file_id(model) if model.is_file() else None}
+
+    def state_at_start(self, name: str) -> dict[str, Any]:
+        """The stage's state as this command found it, before it trained or landed anything."""
+        if name not in self._at_start:
+            self._at_start[name] = self.state(name)
+        return self._at_start[name]
+
+    def sent(self) -> Path:
+        """Where a device machine keeps a copy of every ``<stage>.tgz`` it sent back, with the stage's state (record
+        and model) in the tree it was made from: the next command on the machine checks that it was landed."""
+        return self.root / self.cfg.work / "sent"
 
     def inputs(self, name: str) -> dict[str, str | None]:
         """The identity of each needed stage's committed model (None: not there)."""
@@ -166,6 +183,7 @@ class Chain:
             where = f"{self.cfg.checkpoints}/{absent[0]}/model.pt"
             raise StageError(f"stage {name} needs the committed checkpoint of {', '.join(absent)} ({where}): "
                              "run that stage first")  # fmt: skip
+        self.state_at_start(name)
         status = self.status(name)
         resume = status.state in ("unevaluated", "below", "met")  # fresh: trained on (missing, stale: afresh)
         work, ck = self.work(name), self.ckpt_dir(name)
@@ -391,7 +409,59 @@ class Chain:
                 for arc, path in files.items():
                     tar.add(path, arcname=arc)
 
-        return atomic_write(self.out / f"{name}.tgz", write)
+        packed = atomic_write(self.out / f"{name}.tgz", write)
+        sent = self.sent()
+        sent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(packed, sent / packed.name)
+        states = {"base": self.state_at_start(name), "sent": self.state(name, model)}
+        (sent / f"{name}.json").write_text(json.dumps(states) + "\n")
+        return packed
+
+    def reland(self) -> list[str]:
+        """Land here what an earlier command on this machine sent back and the tree it was given still lacks.
+
+        Each device call brings a fresh copy of the tree, so a stage trained by the call before, not landed and
+        committed in between, would otherwise be trained again from the older checkpoint (the 2026-12-21 window
+        lost 3 minutes so). A sent stage is landed again when the tree still holds the checkpoint it was made from;
+        its archive goes into this command's output too, so landing this command's folder brings it. A tree that
+        holds the sent checkpoint has landed it; one that holds a third was changed on purpose and is kept.
+        Returns one line per sent stage."""
+        lines: list[str] = []
+        if not self.sent().is_dir():
+            return lines
+        checkpoints = self.rel(self.root / self.cfg.checkpoints)
+        for tgz in sorted(self.sent().glob("*.tgz")):
+            name = tgz.name.removesuffix(".tgz")
+            meta = self.sent() / f"{name}.json"
+            states = json.loads(meta.read_text()) if meta.is_file() else None
+            tree = self.state_at_start(name)
+            if states is None or tree == states["sent"] or tree != states["base"]:
+                if states is not None and tree != states["sent"]:
+                    lines.append(
+                        f"[chain] {name}: the tree's checkpoint is neither what this machine sent back "
+                        f"before nor what that was made from; kept the tree's, dropped {self.rel(tgz)}"
+                    )
+                tgz.unlink()
+                meta.unlink(missing_ok=True)
+                continue
+            _land_tgz(tgz, self.root, checkpoints)
+            if self.out is not None:
+                self.out.mkdir(parents=True, exist_ok=True)
+                shutil.copy(tgz, self.out / tgz.name)
+            lines.append(
+                f"[chain] {name}: what the last command on this machine sent back "
+                f"({self.describe(states['sent']['record'] or {})}) was not landed in this tree; landed it "
+                "here, and it comes back in this command's output again: land this command's folder"
+            )
+        return lines
+
+    @staticmethod
+    def describe(rec: dict[str, Any]) -> str:
+        """``2 sessions, the last 2026-12-21 20:58, partial`` for a stage record."""
+        sessions = rec.get("sessions") or []
+        last = f", the last {sessions[-1].get('date')}" if sessions else ""
+        partial = ", partial" if rec.get("partial") else ""
+        return f"{len(sessions)} session{'s' * (len(sessions) != 1)}{last}{partial}"
 
 
 class _Watcher:
@@ -489,19 +559,25 @@ def land(folder: Path, root: Path, checkpoints: str = "checkpoints") -> list[str
     under ``checkpoints/`` and ``docs/results/`` are accepted. Returns the files written."""
     written: list[str] = []
     for tgz in sorted(Path(folder).glob("*.tgz")):
-        if tgz.name == "wcache.tgz":
-            continue
-        with tarfile.open(tgz) as tar:
-            for m in tar.getmembers():
-                p = Path(m.name)
-                if not m.isfile() or p.is_absolute() or ".." in p.parts or p.parts[0] not in (checkpoints, "docs"):
-                    raise ValueError(f"{tgz}: refusing member '{m.name}' (outside {checkpoints}/ and docs/results/)")
-                if p.parts[0] == "docs" and p.parts[:2] != ("docs", "results"):
-                    raise ValueError(f"{tgz}: refusing member '{m.name}' (outside docs/results/)")
-                dst = Path(root) / p
-                dst.parent.mkdir(parents=True, exist_ok=True)
-                src = tar.extractfile(m)
-                assert src is not None
-                dst.write_bytes(src.read())
-                written.append(str(p))
+        if tgz.name != "wcache.tgz":
+            written += _land_tgz(tgz, root, checkpoints)
+    return written
+
+
+def _land_tgz(tgz: Path, root: Path, checkpoints: str) -> list[str]:
+    """One archive of ``land``: only members under ``checkpoints/`` and ``docs/results/``."""
+    written: list[str] = []
+    with tarfile.open(tgz) as tar:
+        for m in tar.getmembers():
+            p = Path(m.name)
+            if not m.isfile() or p.is_absolute() or ".." in p.parts or p.parts[0] not in (checkpoints, "docs"):
+                raise ValueError(f"{tgz}: refusing member '{m.name}' (outside {checkpoints}/ and docs/results/)")
+            if p.parts[0] == "docs" and p.parts[:2] != ("docs", "results"):
+                raise ValueError(f"{tgz}: refusing member '{m.name}' (outside docs/results/)")
+            dst = Path(root) / p
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            src = tar.extractfile(m)
+            assert src is not None
+            dst.write_bytes(src.read())
+            written.append(str(p))
     return written

@@ -3,7 +3,7 @@ frames per second the decision path alone can produce, at batch 1 and a large ba
 sampling schedules; on a GPU also with the sampler replayed as one CUDA graph), test-time guidance (its
 candidates and DDIM steps, cost gradients through the denoiser), latent PPO and raw PPO, with the paper-size
 prior (12 x 768, 67 M parameters) and the small one. Weights are random, of the right shapes (timing does not
-depend on them; trained checkpoints replace them when they exist).
+depend on them); --controller times a trained controller exported from the committed chain as well.
 With --loop, each method also plays Newton humanoids (one by default; --loop-batches) deciding from the live
 observations, physics every frame (frames/s summed over the worlds); with --onnx, NaP exported to ONNX runs under
 onnxruntime (decision path and standalone player). --methods re-measures a few rows, keeping the others.
@@ -12,6 +12,7 @@ and thread count.
 
   python scripts/bench_inference.py --batches 1 --loop --onnx   # CPU: batch 1, whole loops, onnxruntime
   python scripts/bench_inference.py --device cuda:0 --loop --loop-batches 1,4096   # GPU: batches 1 and 4096
+  python scripts/bench_inference.py --controller exported/goal   # a trained controller (export_controller.py)
 """
 
 from __future__ import annotations
@@ -78,10 +79,7 @@ def onnx_row(prior_preset: str, k: int, repeats: int, loop_s: float, threads: in
     player (deploy/player.py) walking one Newton humanoid for ``loop_s`` seconds."""
     import tempfile
 
-    import numpy as np
-
     from nap_newton.deploy.export import ChunkDecision, DecoderStep, export_controller
-    from nap_newton.deploy.player import ExportedController, play
     from nap_newton.prior.tokens import TokenStats
 
     prior, decoder, policy = random_modules(prior_preset, "cpu")
@@ -89,25 +87,73 @@ def onnx_row(prior_preset: str, k: int, repeats: int, loop_s: float, threads: in
     with tempfile.TemporaryDirectory() as tmp:
         export_controller(chunk, DecoderStep(decoder), Path(tmp), {"task": "goal", "obs_dim": PROPRIO + TASK_OBS,
                                                                      "obs_layout": "far goal"})  # fmt: skip
-        ctrl = ExportedController(tmp, 1, threads)
-        obs = np.random.default_rng(0).standard_normal((1, PROPRIO + TASK_OBS), dtype=np.float32)
-        proprio = obs[:, :PROPRIO]
-
-        def decide() -> None:
-            ctrl.begin_chunk(obs)
-            for i in range(k):
-                ctrl.targets(i, proprio)
-
-        ms = median_ms(decide, "cpu", repeats)
-        ctrl.reset(np.array([0]))
-        loop = play(ctrl, loop_s, [(3.0, 0.0)])
+        ms, loop = exported_timing(Path(tmp), repeats, loop_s, threads)
     return {
         "prior": f"{prior_preset} ({prior.num_parameters() / 1e6:.1f} M)",
         "method": f"NaP k={k} full_sequence, onnxruntime",
         "ms_per_decision": round(ms, 3),
         "decision_frames_per_s": round(k / ms * 1000, 1),
-        "loop_frames_per_s": round(loop.frames / loop.wall_s, 1),
+        "loop_frames_per_s": round(loop, 1),
     }
+
+
+def exported_timing(folder: Path, repeats: int, loop_s: float, threads: int) -> tuple[float, float]:
+    """An exported far-goal controller (``folder``: chunk.onnx, decoder.onnx, controller.json) under onnxruntime
+    on the CPU: the median milliseconds of one decision at batch 1 (the chunk graph and its k decoder calls, on
+    fixed random inputs), and the frames per second of the standalone player walking one humanoid with it."""
+    import numpy as np
+
+    from nap_newton.deploy.player import ExportedController, play
+
+    layout = json.loads((folder / "controller.json").read_text())
+    k = int(layout["chunk"])
+    ctrl = ExportedController(folder, 1, threads)
+    obs = np.random.default_rng(0).standard_normal((1, int(layout["obs_dim"])), dtype=np.float32)
+    proprio = obs[:, :PROPRIO]
+
+    def decide() -> None:
+        ctrl.begin_chunk(obs)
+        for i in range(k):
+            ctrl.targets(i, proprio)
+
+    ms = median_ms(decide, "cpu", repeats)
+    ctrl.reset(np.array([0]))
+    loop = play(ctrl, loop_s, [(3.0, 0.0)])
+    return ms, loop.frames / loop.wall_s
+
+
+def controller_row(folder: Path, repeats: int, loop_s: float, threads: int) -> dict:
+    """The row of a trained controller exported by scripts/export_controller.py (the chain's far goal): what a
+    user of the shipped checkpoints runs, timed as the random-weight rows are. Its prior is named by the preset of
+    the same size when the prior file it names is here."""
+    layout_file = folder / "controller.json"
+    if not layout_file.is_file():
+        raise ValueError(f"--controller {folder}: no controller.json (export one with scripts/export_controller.py)")
+    layout = json.loads(layout_file.read_text())
+    if layout.get("task") != "goal":
+        raise ValueError(f"--controller {folder}: a {layout.get('task')!r} controller; the loop walks far goals only")
+    ms, loop = exported_timing(folder, repeats, loop_s, threads)
+    k, ids = int(layout["chunk"]), {part: (layout.get(part) or {}).get("id", "?") for part in ("policy", "prior")}
+    return {
+        "prior": _prior_label(REPO_ROOT / layout["prior"]["file"]) if "prior" in layout else "trained",
+        "method": f"NaP k={k} {layout['schedule']}, onnxruntime (exported {layout['policy']['file']})",
+        "ms_per_decision": round(ms, 3),
+        "decision_frames_per_s": round(k / ms * 1000, 1),
+        "loop_frames_per_s": round(loop, 1),
+        "weights": f"trained (policy {ids['policy']}, prior {ids['prior']})",
+    }
+
+
+def _prior_label(file: Path) -> str:
+    """``small (3.4 M)`` for a prior checkpoint of a preset's size, ``trained (N M)`` otherwise."""
+    if not file.is_file():
+        return "trained"
+    from nap_newton.prior.diffusion import DENOISER_PRESETS, CausalDenoiser
+    from nap_newton.prior.load import load_prior
+
+    params = load_prior(file, "cpu")[0].num_parameters()
+    same = [n for n, c in DENOISER_PRESETS.items() if CausalDenoiser(c).num_parameters() == params]
+    return f"{same[0] if same else 'trained'} ({params / 1e6:.1f} M)"
 
 
 @dataclass
@@ -239,7 +285,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--batches", type=world_counts, default=None, help="default: 1,64 on cpu, 1,4096 on cuda")
-    p.add_argument("--priors", default="small,paper", help="prior presets, comma-separated")
+    p.add_argument("--priors", default=None,
+                   help="prior presets, comma-separated (default: small,paper; none with --controller)")  # fmt: skip
     p.add_argument("--repeats", type=positive_int, default=5)
     p.add_argument("--onnx", action="store_true",
                    help="also NaP exported to ONNX under onnxruntime (CPU, batch 1): the decision path and the whole "
@@ -267,18 +314,36 @@ def main(argv: list[str] | None = None) -> int:
         default="",
         help="comma-separated parts of method names to keep (e.g. 'k=8 full,guidance'); default: all",
     )
+    p.add_argument("--controller", action="append", default=[], type=Path,
+                   help="also a trained far-goal controller exported by scripts/export_controller.py (a folder; "
+                        "repeatable): onnxruntime, batch 1, decision path and whole loop, on the CPU")  # fmt: skip
     p.add_argument("--json", default=str(REPO_ROOT / "docs/results/inference.json"))
     p.add_argument("--markdown", default=str(REPO_ROOT / "docs/benchmarks.md"))
     args = p.parse_args(argv)
+    if args.priors is None:
+        args.priors = "" if args.controller else "small,paper"
     batches = args.batches or ([1, 4096] if args.device.startswith("cuda") else [1, 64])
     label = f"{device_label(args.device)}, {torch.get_num_threads()} torch threads"
     if args.loop and not set(args.loop_batches) <= set(batches):
         raise ValueError(f"--loop-batches {args.loop_batches} must be among the timed --batches {batches}")
     worlds = {b: _worlds(args.device, b) for b in (args.loop_batches if args.loop else [])}
-    rows = [row for preset in args.priors.split(",") for batch in batches
+    presets = [preset for preset in args.priors.split(",") if preset]
+    from nap_newton.prior.diffusion import DENOISER_PRESETS
+
+    if unknown := [preset for preset in presets if preset not in DENOISER_PRESETS]:
+        raise ValueError(f"--priors: unknown preset(s) {', '.join(unknown)}; presets: {', '.join(DENOISER_PRESETS)}")
+    rows = [row for preset in presets for batch in batches
             for row in _torch_rows(preset, batch, args, label, worlds.get(batch))]  # fmt: skip
     if args.onnx:
         rows += _onnx(args, label)
+    threads = torch.get_num_threads()
+    for folder in args.controller:
+        r = controller_row(folder, args.repeats, args.loop_seconds, threads)
+        rows.append({"device": f"{label}, {threads} onnxruntime threads", "batch": 1,
+                     "date": time.strftime("%Y-%m-%d"), **r})  # fmt: skip
+        print(f"[bench] {r['prior']:16s} batch 1 {r['method']} {r['ms_per_decision']:9.2f} ms per decision, "
+              f"{r['decision_frames_per_s']:,.1f} frames/s; whole loop with physics {r['loop_frames_per_s']:,.1f} "
+              "frames/s", flush=True)  # fmt: skip
     if not rows:  # --methods kept none (the eager methods and, with --onnx, the exported ones), or none fitted
         raise ValueError(f"--methods {args.methods!r} matches no method measured by this run" if args.methods
                          else "no method was measured (each ran out of memory)")  # fmt: skip
@@ -365,7 +430,7 @@ def _onnx(args: argparse.Namespace, label: str) -> list[dict]:
 
     rows = []
     threads = torch.get_num_threads()
-    for preset in args.priors.split(","):
+    for preset in [preset for preset in args.priors.split(",") if preset]:
         for k in (8, 4):
             if not _kept(f"NaP k={k} full_sequence, onnxruntime", args):
                 continue

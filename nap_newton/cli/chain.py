@@ -75,6 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [s for s in only if s not in cfg.stages]
     if unknown:
         return error_exit(f"--only: unknown stage(s) {', '.join(unknown)}; stages: {', '.join(cfg.stages)}")
+    if chain.out is not None and args.command != "status":
+        for line in chain.reland():  # a device machine: what it sent back last time and the tree still lacks
+            print(line, flush=True)
     try:
         if args.command == "status":
             width = max(map(len, cfg.stages)) + 1
