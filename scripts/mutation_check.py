@@ -439,6 +439,9 @@ MUTATIONS: tuple[Mutation, ...] = (
     M("a trained controller's prior not named by its preset", "reliability", "nap_newton/cli/bench_inference.py",
       "CausalDenoiser(c).num_parameters() == params]", "CausalDenoiser(c).num_parameters() == params + 1]",
       ("tests/test_deploy.py", "-k", "trained_controller")),
+    M("a scene of one world gets the config's contact capacity, which a fallen humanoid overflows", "reliability",
+      "nap_newton/sim/scene.py", "FALLEN_CONTACTS = 160", "FALLEN_CONTACTS = 96",
+      ("tests/test_sim.py", "-k", "fallen")),
     # faithful to the paper (issue 27)
     M("terrain curriculum by survival, not by the task's verdict", "faithful", "nap_newton/envs/base.py",
       "self.curriculum.update(env_ids, self.task.success(env_ids, failed))",

@@ -99,3 +99,23 @@ def test_views_alias_warp_memory(scene4):
     assert scene4.body_q.shape == (4, 24, 7) and scene4.body_qd.shape == (4, 24, 6)
     assert scene4.dof_pos.shape == (4, 69) and scene4.dof_vel.shape == (4, 69)
     assert math.isclose(scene4.control_dt, 1 / 30) and math.isclose(scene4.sim_dt, 1 / 120)
+
+
+def test_a_fallen_humanoid_alone_in_its_scene_keeps_every_contact():
+    """A humanoid shoved over and thrashing on the ground makes more contacts than a config's 96 per world (105
+    measured); alone in its scene (the standalone player, batch-1 benchmarks) nothing averages them, so the pooled
+    buffer must hold them all: the contact count stays below the capacity (mujoco-warp counts past it when it
+    overflows, and drops the contacts beyond it)."""
+    from nap_newton.sim.scene import Scene, SceneCfg
+
+    scene = Scene(SceneCfg(num_envs=1, nconmax=96))
+    data = scene.solver.mjw_data
+    peak = 0
+    for i in range(240):
+        if i < 5:
+            scene.joint_qd[:, 0:3] = torch.tensor([2.5, 0.0, 0.0])  # a shove
+        scene.pd_targets[:] = torch.sin(torch.arange(69) * 1.0 + i * 0.2) if i > 20 else 0.0
+        scene.step()
+        peak = max(peak, int(data.nacon.numpy()[0]))
+    assert float(scene.root_pos[0, 2]) < 0.5  # down
+    assert 96 < peak < data.naconmax

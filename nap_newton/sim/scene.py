@@ -22,6 +22,12 @@ from nap_newton.humanoid.builder import HumanoidBuildCfg, add_humanoid
 
 ROOT_Q = 7  # free joint coordinates: position (3) + quaternion xyzw (4)
 ROOT_QD = 6  # free joint velocities: linear (COM, world) + angular (world)
+# mujoco-warp pools the contact buffer (nconmax per world x worlds). A humanoid lying on the ground and thrashing
+# made up to 105 contacts with the 10 cm contact gap (a standing one 49; CPU, 2026-12-21), more than a config's 96
+# per world: a large batch averages the fallen over the standing, a few worlds cannot (one world overflowed in the
+# standalone player and dropped contacts). Scenes of at most FEW_WORLDS worlds get room for every world to lie down.
+FEW_WORLDS = 64
+FALLEN_CONTACTS = 160
 
 
 @dataclass
@@ -48,6 +54,11 @@ class SceneCfg:
     use_graph: bool = True
     spawn_height: float = ranged(spec.PELVIS_HEIGHT + 0.01, gt=0.0)
     ground_plane: bool = True  # off when a terrain provides the ground
+
+
+def contact_capacity(cfg: SceneCfg) -> int:
+    """The per-world contact capacity the solver gets: the config's, raised for a scene of few worlds."""
+    return cfg.nconmax if cfg.num_envs > FEW_WORLDS else max(cfg.nconmax, FALLEN_CONTACTS)
 
 
 class Scene:
@@ -79,7 +90,7 @@ class Scene:
         self.model = builder.finalize(device=self.device)
         self.solver = newton.solvers.SolverMuJoCo(
             self.model,
-            nconmax=cfg.nconmax,
+            nconmax=contact_capacity(cfg),
             njmax=cfg.njmax,
             iterations=cfg.iterations,
             ls_iterations=cfg.ls_iterations,
