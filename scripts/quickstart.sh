@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Install and run the main job on its embedded default, on the CPU:
 #  1. when the repository ships a trained far-goal NaP policy (checkpoints/goal, with the prior and latent model it
-#     was trained with), play it: 20 evaluation episodes of the paper's protocol and a GIF of the character
-#     walking through waypoints (runs/quickstart/goal.gif); until then, say plainly that none ships yet;
+#     was trained with), play it: 20 evaluation episodes of the paper's protocol and a GIF of it steering the
+#     character through three waypoints (runs/quickstart/goal.gif); until then, say plainly that none ships yet;
 #  2. show training working: a short run of the `stand` task (16 worlds, 50 PPO iterations, a few minutes) and
 #     20 evaluation episodes of it.
 if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
@@ -23,7 +23,8 @@ if [ -f checkpoints/goal/model.pt ] && [ -f checkpoints/prior/model.pt ] && [ -f
   python3 scripts/play.py --task goal --config checkpoints/goal/config.yaml --checkpoint checkpoints/goal/model.pt \
     --waypoints "3,0 3,3 0,3" --episodes 1 --num-envs 1 --record "$out/goal_walk.npz" --record-seconds 12 >/dev/null
   if python3 scripts/render.py --trajectory "$out/goal_walk.npz" --out "$out/goal.gif"; then
-    echo "== wrote $out/goal.gif (the character walking through three waypoints)"
+    echo "== wrote $out/goal.gif (the committed policy steering the character through three waypoints, 12 s;" \
+      "how far it gets: the success rate above and docs/results.md)"
   else  # the walk is recorded; only the picture is missing, so training still gets shown
     echo "== no GIF (the error above says why); the recorded walk is $out/goal_walk.npz (scripts/render.py)"
   fi
