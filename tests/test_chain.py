@@ -93,6 +93,8 @@ def test_the_plans_focus_picks_what_next_improves(tmp_path, capsys):
     )
     assert chain_main(["status", "--config", str(tmp_path / "chain.yaml"), "--only", "goal,reach"]) == 0
     assert capsys.readouterr().out.splitlines()[-2] == "next: reach (among goal, reach: --only)"
+    assert chain_main(["status", "--config", str(tmp_path / "chain.yaml"), "--only", "goal", "reach"]) == 0
+    assert capsys.readouterr().out.splitlines()[-2] == "next: reach (among goal, reach: --only)"  # as typed on 12-21
     cfg["focus"] = ["distill", "gaol"]
     with pytest.raises(ConfigError, match=r"focus: unknown stage\(s\) gaol; stages: track, distill, prior"):
         from_dict(ChainCfg, cfg)

@@ -31,8 +31,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--out", default=None, help="folder for what a device command brings back")
     p.add_argument(
-        "--only", default=None,
-        help="next, status: consider only these stages (comma-separated; instead of the chain YAML's focus)",
+        "--only", nargs="+", default=None,
+        help="next, status: consider only these stages (comma- or space-separated; instead of the chain YAML's "
+             "focus)",
     )  # fmt: skip
     p.add_argument(
         "--scale", type=positive_float, default=1.0, help="a short window: every stage's training minutes times this"
@@ -71,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     missing = chain.missing_files()
     if missing:
         return error_exit("; ".join(missing))
-    only = [s for s in (args.only or "").split(",") if s]
+    only = [s for part in args.only or [] for s in part.split(",") if s]
     unknown = [s for s in only if s not in cfg.stages]
     if unknown:
         return error_exit(f"--only: unknown stage(s) {', '.join(unknown)}; stages: {', '.join(cfg.stages)}")
