@@ -12,13 +12,14 @@ export_every_s: 90.0
 # what the far-goal, velocity and sofa tasks ask of the prior. The 2026-12-17 tracker, trained on every clip,
 # tracks them at 0.70 (walk 0.92, turn 0.72, run 0.37, sit 0 of 5) against 0.31 on the other 51 (jump 0 of 14).
 subset: [walk, turn, run, start/stop, sit]
-# What `next` improves while the far goal is the chain's weak end (docs/chain.md, "After the first chain" and "The
-# second window"): after two 2026-12-21 H100 windows the latent model tracks at 0.94x its teacher but its
-# learned-prior rollouts stay up 0.30 of 10 s (320 of PULSE's thousands of iterations), the prior's 0.300, the far
-# goal 0.0 after 34 iterations: the stages that NaP's noise steers come first. The tracker (0.82 on the subset) is
-# left out: training it further would make all three stale. Leave `focus` out for every stage; narrow it to
-# [goal] once a window moves the prior's stay-up by less than about 0.05.
-focus: [distill, prior, goal]
+# What `next` improves (docs/chain.md, "After the first chain" and "The second window"): after the first 2026-12-21
+# H100 window [distill, prior, goal], the stages NaP's noise steers; the second resumed the student (learned-prior
+# rollouts 0.15 -> 0.30 of 10 s, 320 iterations) and remade the prior from it, which moved the prior's stay-up only
+# 0.290 -> 0.300 and left the far goal at 0.002 after 34 iterations, retrained from scratch in every window. So the
+# far goal now resumes window after window on the committed prior (docs/chain.md's table: --scale 1.6); widen the
+# focus again once its learning curve flattens. The tracker (0.82 on the subset) stays out: training it would
+# make every later stage stale. Leave `focus` out for every stage.
+focus: [goal]
 stages:
   track:
     kind: track
