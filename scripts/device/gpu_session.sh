@@ -15,6 +15,8 @@
 #        stand   -> train `stand` for MINUTES (default 8), resuming runs/stand/gpu if it exists, then evaluate
 #                   1000 episodes (EVAL_OUT, default $OUT/stand_eval.json) and record a rollout
 # On this machine afterwards: `python scripts/chain.py land <files_at>` puts the stages' files in place; commit.
+# (A stage that was sent back but not landed before the next call is landed again on the device by that call's
+# chain.py, from runs/chain/sent/, and comes back in its output once more.)
 # wcache.tgz (the kernel cache) comes back too: carry it as .dev/wcache.tgz next time.
 if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 set -euo pipefail
