@@ -183,7 +183,7 @@ class Chain:
             where = f"{self.cfg.checkpoints}/{absent[0]}/model.pt"
             raise StageError(f"stage {name} needs the committed checkpoint of {', '.join(absent)} ({where}): "
                              "run that stage first")  # fmt: skip
-        self.state_at_start(name)
+        self.state_at_start(name)  # before anything is written: what this stage's sent archive is made from
         status = self.status(name)
         resume = status.state in ("unevaluated", "below", "met")  # fresh: trained on (missing, stale: afresh)
         work, ck = self.work(name), self.ckpt_dir(name)

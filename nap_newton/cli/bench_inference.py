@@ -335,15 +335,10 @@ def main(argv: list[str] | None = None) -> int:
     rows = [row for preset in presets for batch in batches
             for row in _torch_rows(preset, batch, args, label, worlds.get(batch))]  # fmt: skip
     if args.onnx:
-        rows += _onnx(args, label)
+        rows += _onnx(args, label, presets)
     threads = torch.get_num_threads()
-    for folder in args.controller:
-        r = controller_row(folder, args.repeats, args.loop_seconds, threads)
-        rows.append({"device": f"{label}, {threads} onnxruntime threads", "batch": 1,
-                     "date": time.strftime("%Y-%m-%d"), **r})  # fmt: skip
-        print(f"[bench] {r['prior']:16s} batch 1 {r['method']} {r['ms_per_decision']:9.2f} ms per decision, "
-              f"{r['decision_frames_per_s']:,.1f} frames/s; whole loop with physics {r['loop_frames_per_s']:,.1f} "
-              "frames/s", flush=True)  # fmt: skip
+    rows += [_exported(controller_row(folder, args.repeats, args.loop_seconds, threads), label, threads)
+             for folder in args.controller]  # fmt: skip
     if not rows:  # --methods kept none (the eager methods and, with --onnx, the exported ones), or none fitted
         raise ValueError(f"--methods {args.methods!r} matches no method measured by this run" if args.methods
                          else "no method was measured (each ran out of memory)")  # fmt: skip
@@ -425,22 +420,25 @@ def _kept(name: str, args: argparse.Namespace) -> bool:
     return not parts or any(part in name for part in parts)
 
 
-def _onnx(args: argparse.Namespace, label: str) -> list[dict]:
+def _onnx(args: argparse.Namespace, label: str, presets: list[str]) -> list[dict]:
+    """NaP exported with random weights for each prior of ``presets``, k = 8 and 4 (those ``--methods`` keeps)."""
     import torch
 
-    rows = []
     threads = torch.get_num_threads()
-    for preset in [preset for preset in args.priors.split(",") if preset]:
-        for k in (8, 4):
-            if not _kept(f"NaP k={k} full_sequence, onnxruntime", args):
-                continue
-            r = onnx_row(preset, k, args.repeats, args.loop_seconds, threads)
-            rows.append({"device": f"{label}, {threads} onnxruntime threads", "batch": 1, "weights": "random",
-                         "date": time.strftime("%Y-%m-%d"), **r})  # fmt: skip
-            print(f"[bench] {r['prior']:16s} batch 1 {r['method']:38s} {r['ms_per_decision']:9.2f} ms per "
-                  f"decision, {r['decision_frames_per_s']:,.1f} frames/s; whole loop with physics "
-                  f"{r['loop_frames_per_s']:,.1f} frames/s", flush=True)  # fmt: skip
-    return rows
+    return [_exported(onnx_row(preset, k, args.repeats, args.loop_seconds, threads), label, threads)
+            for preset in presets for k in (8, 4)
+            if _kept(f"NaP k={k} full_sequence, onnxruntime", args)]  # fmt: skip
+
+
+def _exported(r: dict, label: str, threads: int) -> dict:
+    """The table row of an exported controller's timing ``r`` (onnxruntime, batch 1; random weights unless ``r``
+    names its own), printed as it is measured."""
+    row = {"device": f"{label}, {threads} onnxruntime threads", "batch": 1, "weights": "random",
+           "date": time.strftime("%Y-%m-%d"), **r}  # fmt: skip
+    print(f"[bench] {r['prior']:16s} batch 1 {r['method']:38s} {r['ms_per_decision']:9.2f} ms per decision, "
+          f"{r['decision_frames_per_s']:,.1f} frames/s; whole loop with physics {r['loop_frames_per_s']:,.1f} "
+          "frames/s", flush=True)  # fmt: skip
+    return row
 
 
 def _loop(row: dict) -> str:
