@@ -3,3 +3,7 @@
 task:
   goal_distance: [5.0, 5.0]
   goal_angle_deg: 45.0
+env:
+  scene:
+    # room for every world lying down (rsl_configs/nap_base.yaml says why), also for checkpoints trained with less
+    nconmax: 160

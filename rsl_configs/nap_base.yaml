@@ -23,7 +23,10 @@ env:
   scene:
     control_hz: 30.0
     substeps: 4
-    nconmax: 96
+    # Episodes go on after a fall here (pelvis rule), so most worlds may lie on the ground at once: 100 worlds of a
+    # far-goal policy, 95% down, needed 97 broadphase pairs a world, and the pooled buffer's overflow ends every
+    # world's episode (docs/chain.md, "The third window"). 160 holds them (nap_newton/sim/scene.py).
+    nconmax: 160
     njmax: 480
     iterations: 20
     ls_iterations: 10

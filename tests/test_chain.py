@@ -103,6 +103,34 @@ def test_the_plans_focus_picks_what_next_improves(tmp_path, capsys):
         from_dict(ChainCfg, cfg)
 
 
+def test_a_commands_minutes_count_from_when_the_device_command_began(tmp_path, monkeypatch, capsys):
+    """On 2026-12-21 a first command on a fresh machine unpacked the bundle and built the motion library for about
+    2 minutes before chain.py started; its 9.5 minutes then counted from chain.py's start and the command ran past
+    the call's 10-minute limit. gpu_session.sh passes its own start (--started): the deadline is that plus the
+    minutes (here 100 s before now + 9.5 x 60 s), and minutes spent before the chain began are a named error."""
+    import time
+
+    from nap_newton.cli.chain import main as chain_main
+
+    ch = _chain(tmp_path)
+    cfg = {"checkpoints": str(tmp_path / "ck"), "work": str(tmp_path / "work"),
+           "stages": {n: {"kind": s.kind, "config": s.config, "needs": s.needs, "eval_out": s.eval_out}
+                      for n, s in ch.cfg.stages.items()}}  # fmt: skip
+    (tmp_path / "chain.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    deadlines = []
+    monkeypatch.setattr(Chain, "run", lambda self, name, deadline, train=True: deadlines.append((name, deadline)))
+    monkeypatch.setattr(Chain, "next_stage", lambda self, only=None: None if deadlines else "track")
+    began = time.time() - 100.0
+    args = ["next", "--config", str(tmp_path / "chain.yaml"), "--minutes", "9.5"]
+    assert chain_main([*args, "--started", str(began)]) == 0
+    assert deadlines == [("track", began + 570.0)]
+    assert "[chain] 1.7 of 9.5 min used before the chain began" in capsys.readouterr().out
+    assert chain_main([*args, "--started", str(time.time() - 600.0)]) == 2
+    assert "the 9.5 minutes were spent before the chain began (10.0 min ago)" in capsys.readouterr().err
+    assert chain_main([*args, "--started", str(time.time() + 60.0)]) == 2
+    assert "is in the future" in capsys.readouterr().err
+
+
 def test_the_stage_table_follows_the_chains_order(tmp_path):
     """docs/results.md lists the stages as the chain runs them (tracker, latent model, prior, far goal), not by
     name (distill, goal, prior, track); a stage the chain YAML does not name comes last."""
@@ -453,6 +481,35 @@ def test_compact_prior_loads_as_the_original_and_resumes(tmp_path):
     for (k, pa), pb in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
         assert pb.dtype == torch.float32, k
         assert torch.allclose(pa, pb, atol=2e-3, rtol=1e-3), k  # fp16 rounding of the weights only
+
+
+def test_a_safety_export_brings_back_the_log_so_far_and_the_stage_end_keeps_it_once(tmp_path):
+    """A command killed at its limit returns the watcher's last export; on 12-21 that came back with the train.log
+    as committed before the command, so 30 iterations of learning curve were lost. The partial record now holds the
+    committed log plus the kept lines logged so far (a resumed stage; afresh, those alone); when training ends
+    normally the committed log is put back, so that the stage's own append adds the lines once."""
+    from nap_newton.chain.stages import _keep_log, _Watcher
+
+    ch = _chain(tmp_path)
+    ck = ch.ckpt_dir("track")
+    ck.mkdir(parents=True)
+    (ck / "train.log").write_text("$ first session\n                            Mean reward: 1.00\n")
+    run_dir = tmp_path / "work/track/run"
+    run_dir.mkdir(parents=True)
+    log = tmp_path / "work/track/stage.log"
+    reward = "                            Mean reward: 2.00\n"
+    log.write_text(f"$ scripts/train.py --resume\n[train] resumed at iteration 34\nunkept noise\n{reward}")
+    kept = f"$ scripts/train.py --resume\n[train] resumed at iteration 34\n{reward}"
+    model = tmp_path / "m.pt"
+    model.write_bytes(b"weights")
+    for resume, before in ((True, "$ first session\n                            Mean reward: 1.00\n"), (False, "")):
+        w = _Watcher(ch, "track", run_dir, {}, [], log, resume)
+        w.write_partial_record(model)
+        assert (ck / "train.log").read_text() == before + kept
+        w.stop()
+        assert (ck / "train.log").read_text() == "$ first session\n                            Mean reward: 1.00\n"
+    _keep_log(log, ck / "train.log", append=True)  # what run() does after training
+    assert (ck / "train.log").read_text().count("Mean reward: 2.00") == 1
 
 
 def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path, monkeypatch):

@@ -195,6 +195,32 @@ def test_diverged_world_fails_is_reset_and_never_reaches_the_policy(vec, plant):
     assert not done.any() and torch.isfinite(rew).all()  # the reset world steps normally again
 
 
+def test_a_contact_overflow_ends_every_episode_and_the_training_log_says_so(vec, monkeypatch):
+    """A pooled contact buffer that overflows flags every world (test_sim): each episode ends that frame as
+    diverged, and train()'s progress line names the frames lost and the fix (on 12-21 the far goal trained for 70
+    iterations with most of its frames in overflow, the log silent). Here the overflow is planted for one step."""
+    from types import SimpleNamespace
+
+    from nap_newton.rl.runner import _overflow_note
+
+    fe = vec.unwrapped.frame_env
+    fe.reset(torch.arange(4))
+    vec.step(torch.zeros(4, 69))
+    fe.take_overflow_count()  # start counting here
+    runner = SimpleNamespace(env=vec)
+    assert _overflow_note(runner) == ""  # nothing overflowed: the progress line is as before
+    vec.step(torch.zeros(4, 69))
+    monkeypatch.setattr(fe.scene, "overflowed", lambda: torch.ones(4, dtype=torch.bool))
+    _, rew, done, extras = vec.step(torch.zeros(4, 69))
+    assert done.tolist() == [1, 1, 1, 1] and (rew == 0).all()
+    assert float(extras["log"]["/episode/diverged"]) == 1.0
+    assert _overflow_note(runner) == (
+        "; contacts overflowed in 1 of 2 frames (160 a world): every world's episode ended there as diverged, "
+        "raise env.scene.nconmax"
+    )
+    assert fe.take_overflow_count() == (0, 0)  # the note took the count
+
+
 def test_episode_length_buf_is_in_chunks_and_the_frame_counter_in_frames():
     """rsl-rl reads and writes episode lengths in MDP steps; with k = 4 a length of 3 steps is 12 frames."""
     cfg, tcfg = stand_cfg(num_envs=2)

@@ -119,3 +119,46 @@ def test_a_fallen_humanoid_alone_in_its_scene_keeps_every_contact():
         peak = max(peak, int(data.nacon.numpy()[0]))
     assert float(scene.root_pos[0, 2]) < 0.5  # down
     assert 96 < peak < data.naconmax
+
+
+def test_an_overflowed_contact_pool_flags_every_world_on_the_cpu_too():
+    """mujoco-warp pools the contact buffer over the worlds, and an overflow of the pool marks every world (which
+    ones lost contacts is not known). 65 humanoids lying in tangled poses (random hinges of up to 2 rad) make about
+    90 broadphase pairs each: 75 a world (mujoco-warp's minimum for this model) overflows, 160 does not. The scene
+    reports it on the Warp CPU device as on CUDA, so evaluations there count it as diverged."""
+    from nap_newton.sim.scene import FEW_WORLDS, Scene, SceneCfg
+
+    n = FEW_WORLDS + 1  # above the few-worlds floor: the config's capacity applies
+    gen = torch.Generator().manual_seed(0)
+    dof = 2.0 * (2 * torch.rand(n, spec.NUM_DOFS, generator=gen) - 1)
+    rot = torch.tensor([[0.7071068, 0.0, 0.0, 0.7071068]]).repeat(n, 1)  # on its side
+    pos = torch.zeros(n, 3)
+    pos[:, 2] = 0.02 - lowest_points(*humanoid_fk(pos, rot, dof)).min(1).values
+    for cap, flagged in ((75, n), (160, 0)):
+        scene = Scene(SceneCfg(num_envs=n, nconmax=cap))
+        assert scene.contact_capacity == cap
+        scene.reset(torch.arange(n), pos, rot, dof)
+        scene.step()
+        assert scene.overflow_worlds() == flagged
+        assert scene.overflowed().tolist() == [flagged > 0] * n
+
+
+def test_configs_whose_episodes_go_on_after_a_fall_hold_every_world_lying_down():
+    """The NaP tasks and their baselines end an episode on the pelvis height only, so most worlds may lie on the
+    ground at once: 100 worlds of the 12-21 far-goal policy, 95% down, needed 97 broadphase pairs a world (one
+    humanoid up to 117 contacts), over the 96 the tracker's configs give, and an overflow ended every episode.
+    Each such config asks for at least 117 a world. The tracker and the distillation end an episode once the body
+    leaves the reference, and `stand` on any non-foot contact, so a fallen world is reset before it piles up."""
+    from nap_newton.config import load_yaml
+    from nap_newton.paths import CONFIG_DIR
+
+    checked = []
+    for path in sorted(CONFIG_DIR.glob("*.yaml")):
+        env = load_yaml(path).get("env") or {}
+        if (env.get("termination") or {}).get("contact", True) or path.name in ("track.yaml", "distill.yaml"):
+            continue
+        checked.append(path.name)
+        assert env["scene"]["nconmax"] >= 117, path.name
+    assert {"nap_goal.yaml", "raw_goal.yaml", "latent_goal.yaml", "guidance_goal.yaml", "nap_sit.yaml",
+            "nap_terrain_velocity.yaml"} <= set(checked)  # fmt: skip
+    assert load_yaml(CONFIG_DIR / "eval_goal.yaml")["env"]["scene"]["nconmax"] >= 117  # older checkpoints' too

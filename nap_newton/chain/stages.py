@@ -32,8 +32,9 @@ from nap_newton.paths import atomic_write, file_id, latest_checkpoint
 
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 # what the committed train.log keeps of a stage's output (rsl-rl prints ~40 lines per iteration): progress, errors,
-# the learning curve, and each iteration's collection and learning seconds (where a window's time goes)
-_PER_ITERATION = r"/track/|(Collection|Learning) time"
+# the learning curve, each iteration's collection and learning seconds (where a window's time goes), and how its
+# episodes ended (success, falls, the divergence guard: a contact overflow shows there)
+_PER_ITERATION = r"/track/|(Collection|Learning) time|/episode/(success|fell|diverged):"
 _LOG_KEEP = re.compile(rf"^\[|rror|Mean reward|Mean episode length|{_PER_ITERATION}|Traceback|wrote ")
 # of those, what a device command's output leaves out: the per-iteration lines, which would push the progress and
 # the errors out of the little of it that comes back
@@ -203,7 +204,7 @@ class Chain:
         sessions = list(rec.get("sessions", [])) if rec else []
         log = work / "stage.log"
         t0 = t_train = time.time()
-        watcher = _Watcher(self, name, run_dir, inputs, sessions) if self.out is not None else None
+        watcher = _Watcher(self, name, run_dir, inputs, sessions, log, resume) if self.out is not None else None
         try:
             if train:
                 if watcher is not None:
@@ -467,10 +468,15 @@ class Chain:
 class _Watcher:
     """Every ``export_every_s`` seconds, the newest checkpoint of a stage still training is exported (compact) and
     packed into the output folder with a record that says so, so that a command stopped at its time limit still
-    brings back what it trained."""
+    brings back what it trained, and its train.log with what this command logged so far (on 12-21 a killed
+    command's 30 iterations came back without theirs)."""
 
-    def __init__(self, chain: Chain, name: str, run_dir: Path, inputs: dict, sessions: list) -> None:
+    def __init__(self, chain: Chain, name: str, run_dir: Path, inputs: dict, sessions: list, log: Path,
+                 resume: bool) -> None:  # fmt: skip
         self.chain, self.name, self.run_dir, self.inputs, self.sessions = chain, name, run_dir, inputs, sessions
+        self.log, self.resume = log, resume
+        committed = chain.ckpt_dir(name) / "train.log"
+        self.log_at_start = committed.read_text() if committed.is_file() else None
         self.done = threading.Event()
         self.thread = threading.Thread(target=self.loop, daemon=True)
 
@@ -478,8 +484,15 @@ class _Watcher:
         self.thread.start()
 
     def stop(self) -> None:
+        """Stop exporting, and put the committed train.log back as it was (the stage appends its log itself)."""
         self.done.set()
-        self.thread.join(timeout=60)
+        if self.thread.is_alive():
+            self.thread.join(timeout=60)
+        committed = self.chain.ckpt_dir(self.name) / "train.log"
+        if self.log_at_start is not None:
+            committed.write_text(self.log_at_start)
+        else:
+            committed.unlink(missing_ok=True)
 
     def loop(self) -> None:
         last = None
@@ -508,6 +521,9 @@ class _Watcher:
         ledger = self.run_dir / "training.json"
         if ledger.is_file():
             shutil.copy(ledger, ck / "training.json")
+        so_far = _kept(self.log.read_text()) if self.log.is_file() else ""
+        before = (self.log_at_start or "") if self.resume else ""
+        (ck / "train.log").write_text(before + so_far)
 
 
 def _export(src: Path, dst: Path) -> None:
@@ -520,10 +536,14 @@ def _export(src: Path, dst: Path) -> None:
         C.export_compact(src, dst)
 
 
+def _kept(text: str) -> str:
+    """The lines of a stage's full log that its committed train.log keeps (``_LOG_KEEP``, and the commands)."""
+    return "".join(ln for ln in text.splitlines(keepends=True) if _LOG_KEEP.search(ln) or ln.startswith("$"))
+
+
 def _keep_log(full: Path, dst: Path, append: bool) -> None:
-    lines = [ln for ln in full.read_text().splitlines(keepends=True) if _LOG_KEEP.search(ln) or ln.startswith("$")]
     with open(dst, "a" if append else "w") as f:
-        f.write("".join(lines))
+        f.write(_kept(full.read_text()))
 
 
 def _flags(options: dict[str, Any]) -> list[str]:

@@ -28,6 +28,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("stage", nargs="?", default=None, help="run/eval: the stage; land: the folder")
     p.add_argument("--config", default=None, help="the chain YAML (default rsl_configs/chain.yaml)")
     p.add_argument("--minutes", type=positive_float, default=9.5, help="wall-clock this command may take")
+    p.add_argument(
+        "--started", type=float, default=None,
+        help="Unix time at which the --minutes began (gpu_session.sh passes its own start, so that unpacking and "
+             "building the motion library count against them); default: now",
+    )  # fmt: skip
     p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--out", default=None, help="folder for what a device command brings back")
     p.add_argument(
@@ -52,8 +57,19 @@ def main(argv: list[str] | None = None) -> int:
     from nap_newton.chain.stages import Chain, StageError, land
     from nap_newton.paths import CONFIG_DIR, REPO_ROOT
 
-    start = time.time()
+    now = time.time()
+    start = now if args.started is None else args.started
+    if start > now + 5:
+        return error_exit(f"--started {args.started:.0f} is in the future (now {now:.0f})")
     deadline = start + args.minutes * 60
+    if args.command in ("next", "run", "eval") and start < now - 1:
+        used = (now - start) / 60
+        if deadline <= now:
+            return error_exit(f"the {args.minutes:g} minutes were spent before the chain began ({used:.1f} min ago)")
+        print(
+            f"[chain] {used:.1f} of {args.minutes:g} min used before the chain began (unpacking, the motion library)",
+            flush=True,
+        )
     cfg = load_chain(Path(args.config) if args.config else CONFIG_DIR / "chain.yaml")
     if args.command == "land":
         if not args.stage or not Path(args.stage).is_dir():

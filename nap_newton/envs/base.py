@@ -249,6 +249,9 @@ class FrameEnv:
         self.frame_count = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self._non_foot = torch.tensor(NON_FOOT_IDS, device=self.device)
         self.frame_hooks: list[Callable[[FrameEnv], None]] = []  # called after every frame (recording, ...)
+        # frames simulated and frames in which a contact buffer overflowed, counted on the device (no sync a frame)
+        # for the training log: an overflow of the pooled buffer ends every world's episode (``diverged``)
+        self._overflow_count = torch.zeros(2, dtype=torch.long, device=self.device)
         self.task = task_cls(task_cfg, self)
         self.reset(torch.arange(self.num_envs, device=self.device))
 
@@ -326,16 +329,23 @@ class FrameEnv:
             low = low - self.ground_height(s.body_pos[:, self._non_foot, :2])
         return (low < self.cfg.termination.contact_margin).any(dim=1)
 
-    def diverged(self) -> torch.Tensor:
-        """(num_envs,) bool: worlds the solver lost (non-finite or absurd state, or overflowed contacts). The fall
-        test is false for NaN, so without this a lost world would run to its time-out and poison PPO's batch."""
+    def diverged(self, overflowed: torch.Tensor | None = None) -> torch.Tensor:
+        """(num_envs,) bool: worlds the solver lost (non-finite or absurd state, or overflowed contacts, given or
+        read from the scene). The fall test is false for NaN, so without this a lost world would run to its
+        time-out and poison PPO's batch."""
         t, s = self.cfg.termination, self.scene
         finite = torch.isfinite(s.body_q).flatten(1).all(1) & torch.isfinite(s.body_qd).flatten(1).all(1)
         fast = (s.body_lin_vel.norm(dim=-1).amax(1) > t.max_lin_speed) | (
             s.body_ang_vel.norm(dim=-1).amax(1) > t.max_ang_speed
         )
         far = s.root_pos.abs().amax(1) > t.max_extent
-        return ~finite | fast | far | s.overflowed()
+        return ~finite | fast | far | (s.overflowed() if overflowed is None else overflowed)
+
+    def take_overflow_count(self) -> tuple[int, int]:
+        """(frames simulated, frames with a contact-buffer overflow) since the last call; one device sync."""
+        frames, over = self._overflow_count.tolist()
+        self._overflow_count.zero_()
+        return frames, over
 
     def step_frame(self, pd_targets: torch.Tensor) -> FrameOutput:
         """Apply one frame of PD targets (num_envs, 69) on top of the task's offset (``Task.pd_offset``, taken
@@ -345,7 +355,10 @@ class FrameEnv:
         self.task.pre_frame()
         self.scene.step()
         self.frame_count += 1
-        diverged = self.diverged()
+        overflowed = self.scene.overflowed()
+        self._overflow_count[0] += 1
+        self._overflow_count[1] += overflowed.any()
+        diverged = self.diverged(overflowed)
         terms = {k: torch.where(diverged, 0.0, v) for k, v in self.task.reward().items()}
         reward = torch.stack(list(terms.values())).sum(0) if terms else torch.zeros(self.num_envs, device=self.device)
         terminated = self.fallen() | self.task.terminated() | diverged

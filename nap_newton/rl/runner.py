@@ -258,6 +258,20 @@ def _stopped(
     return done
 
 
+def _overflow_note(runner: Runner) -> str:
+    """What the chunk's frames lost to contact-buffer overflows, for the progress line ("" when none): a pooled
+    buffer that overflows ends every world's episode as diverged, which PPO would otherwise learn from silently."""
+    frame_env = getattr(getattr(runner.env, "unwrapped", None), "frame_env", None)
+    if frame_env is None:
+        return ""
+    frames, over = frame_env.take_overflow_count()
+    if not over:
+        return ""
+    cap = frame_env.scene.contact_capacity
+    return (f"; contacts overflowed in {over} of {frames} frames ({cap} a world): every world's episode ended "
+            "there as diverged, raise env.scene.nconmax")  # fmt: skip
+
+
 def train(
     runner: Runner,
     iterations: int,
@@ -313,7 +327,7 @@ def train(
             cap = f" (capped at {max_minutes:g} min)" if max_minutes is not None else ""
             print(
                 f"[train] iteration {start_iteration + done}/{start_iteration + iterations}: {elapsed:.1f} min "
-                f"elapsed, ETA {left:.1f} min for the whole run{cap}",
+                f"elapsed, ETA {left:.1f} min for the whole run{cap}{_overflow_note(runner)}",
                 flush=True,
             )
             # one process stops by the iteration (the deadline above); under torchrun every rank stops here, together

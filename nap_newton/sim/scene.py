@@ -22,10 +22,13 @@ from nap_newton.humanoid.builder import HumanoidBuildCfg, add_humanoid
 
 ROOT_Q = 7  # free joint coordinates: position (3) + quaternion xyzw (4)
 ROOT_QD = 6  # free joint velocities: linear (COM, world) + angular (world)
-# mujoco-warp pools the contact buffer (nconmax per world x worlds). A humanoid lying on the ground and thrashing
-# made up to 105 contacts with the 10 cm contact gap (a standing one 49; CPU, 2026-12-21), more than a config's 96
-# per world: a large batch averages the fallen over the standing, a few worlds cannot (one world overflowed in the
-# standalone player and dropped contacts). Scenes of at most FEW_WORLDS worlds get room for every world to lie down.
+# mujoco-warp pools the contact buffer (nconmax per world x worlds), and its broadphase pairs share the pool: when
+# the pool overflows, every world is flagged (and the divergence guard ends every episode). A humanoid lying on the
+# ground and thrashing made up to 117 contacts with the 10 cm contact gap (a standing one 49; CPU, 2026-12-21), and
+# 100 worlds of a far-goal policy, 95% of them down, averaged 85 contacts and 97 broadphase pairs a world, over the
+# 96 a world the tracker's configs give (their episodes end soon after a fall). FALLEN_CONTACTS holds every world
+# lying down: the NaP configs, whose episodes go on after a fall (pelvis rule), ask for it, and scenes of at most
+# FEW_WORLDS worlds (the standalone player, batch-1 benchmarks: nothing averages there) always get it.
 FEW_WORLDS = 64
 FALLEN_CONTACTS = 160
 
@@ -98,12 +101,12 @@ class Scene:
             tolerance=cfg.tolerance,
             jacobian=cfg.jacobian,
         )
+        # per world, as the solver has it (mujoco-warp raises a capacity below its model's minimum, 75 here), pooled
+        self.contact_capacity = self.solver.mjw_data.naconmax // cfg.num_envs
         self.state = self.model.state()
         self._scratch = self.model.state()
         self.control = self.model.control()
-        self._observables = None
-        if not self.device.is_cpu:
-            self._observables = self.solver.observables(kinds={self.solver.ObservableKind.OVERFLOW})
+        self._observables = self.solver.observables(kinds={self.solver.ObservableKind.OVERFLOW})
 
         n = cfg.num_envs
         # Zero-copy torch views (world-major).
@@ -217,18 +220,15 @@ class Scene:
 
     def overflowed(self) -> torch.Tensor:
         """(num_envs,) bool: worlds whose last substep overflowed a contact or constraint buffer, so that their
-        dynamics dropped contacts (CUDA only: mujoco-warp's observable; on the CPU no world is reported)."""
-        if self._observables is None:
-            return torch.zeros(self.num_envs, dtype=torch.bool, device=self.torch_device)
+        dynamics dropped contacts (mujoco-warp's observable, on either device). A pooled contact buffer that
+        overflows flags every world: which worlds lost contacts is not known."""
         flags = wp.to_torch(self._observables.overflow).reshape(-1)
         if flags.numel() != self.num_envs:  # one flag for the whole batch: every world is suspect
             return (flags != 0).any().expand(self.num_envs)
         return flags != 0
 
     def overflow_worlds(self) -> int:
-        """Number of worlds whose last substep overflowed a contact/constraint buffer (CUDA only, else 0)."""
-        if self._observables is None:
-            return 0
+        """Number of worlds whose last substep overflowed a contact/constraint buffer."""
         return int(np.count_nonzero(self._observables.overflow.numpy()))
 
     # ----- resets -----

@@ -7,7 +7,8 @@
 #                   at 4096 and 8192 worlds, default and cheapest solver settings (compiles the kernels the
 #                   stages use; docs/benchmarks.md); about 4 minutes
 #        next    -> scripts/chain.py next: whatever stage of rsl_configs/chain.yaml is next, then the ones after it
-#                   while they fit, within MINUTES (default 9.5); <stage>.tgz of each comes back in $OUT
+#                   while they fit, within MINUTES (default 9.5, counted from this command's start: unpacking
+#                   and the motion library included); <stage>.tgz of each comes back in $OUT
 #        run:S   -> scripts/chain.py run S within MINUTES (e.g. run:goal)
 #                   (CHAIN=other.yaml for another plan, DEVICE=cpu for a smoke test on the CPU)
 #        bench   -> sim throughput 1024/4096/8192, the height-map cost at 4096, solver-setting variants at 4096
@@ -20,6 +21,7 @@
 # wcache.tgz (the kernel cache) comes back too: carry it as .dev/wcache.tgz next time.
 if [ "${1:-}" = "--help" ] || [ "${1:-}" = "-h" ]; then sed -n '2,/^[^#]/{/^#/p}' "$0"; exit 0; fi
 set -euo pipefail
+began_at=$(date +%s)  # MINUTES count from here: unpacking and the motion library are part of the command's limit
 cd "$(dirname "$0")/../.."
 source scripts/device/bundle_parts.sh
 stage=${1:?stage: unpack | warm | next | run:STAGE | bench | stand}
@@ -87,7 +89,7 @@ case "$stage" in
     # CHAIN_ARGS: e.g. "--scale 0.6 --no-eval" for a short window (docs/chain.md)
     # shellcheck disable=SC2086
     python3 scripts/chain.py "${what[@]}" --config "${CHAIN:-rsl_configs/chain.yaml}" --minutes "${minutes:-9.5}" \
-      --device "$dev" --out "$out" ${CHAIN_ARGS:-} 2>&1 \
+      --started "$began_at" --device "$dev" --out "$out" ${CHAIN_ARGS:-} 2>&1 \
       | tee "$out/chain.log" || rc=$?  # a failed stage still gets the lines below and the kernel cache packed
     # whether the kernels precompiled on the CPU (precompile_kernels.py) were found: Warp says per module, in the
     # stages' full logs (runs/chain/<stage>/stage.log; chain.log keeps only the progress lines)
