@@ -201,6 +201,7 @@ def test_a_contact_overflow_ends_every_episode_and_the_training_log_says_so(vec,
     iterations with most of its frames in overflow, the log silent). Here the overflow is planted for one step."""
     from types import SimpleNamespace
 
+    from nap_newton.eval.episodes import run_episodes
     from nap_newton.rl.runner import _overflow_note
 
     fe = vec.unwrapped.frame_env
@@ -219,6 +220,8 @@ def test_a_contact_overflow_ends_every_episode_and_the_training_log_says_so(vec,
         "raise env.scene.nconmax"
     )
     assert fe.take_overflow_count() == (0, 0)  # the note took the count
+    stats = run_episodes(vec.unwrapped, lambda obs: torch.zeros(4, 69), 4, progress=False)  # an evaluation too
+    assert (stats["diverged"], stats["contact_overflow_frames"]) == (4, 1)  # every episode ended on its 1st frame
 
 
 def test_episode_length_buf_is_in_chunks_and_the_frame_counter_in_frames():

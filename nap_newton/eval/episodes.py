@@ -129,6 +129,7 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
     tiles = None if fe.curriculum is None else TileMeter(fe)
     observers = [meter.observe, falls.observe, *([] if tiles is None else [tiles.observe])]
     env.frame_observers += observers
+    fe.take_overflow_count()  # count this evaluation's frames only
     try:
         while min(counts) < quota:
             out = env.step(policy(obs))
@@ -183,7 +184,13 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
     finally:
         for observe in observers:
             env.frame_observers.remove(observe)
-    return summarise_episodes(records, episodes, time.monotonic() - t0)
+    stats = summarise_episodes(records, episodes, time.monotonic() - t0)
+    frames, over = fe.take_overflow_count()
+    stats["contact_overflow_frames"] = over  # each one ended every world's episode as diverged
+    if over and progress:
+        print(f"[eval] contacts overflowed in {over} of {frames} frames ({fe.scene.contact_capacity} a world): every "
+              "world's episode ended there as diverged; raise env.scene.nconmax", flush=True)  # fmt: skip
+    return stats
 
 
 def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dict:
