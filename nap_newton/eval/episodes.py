@@ -184,13 +184,17 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
     finally:
         for observe in observers:
             env.frame_observers.remove(observe)
-    stats = summarise_episodes(records, episodes, time.monotonic() - t0)
+    return {**summarise_episodes(records, episodes, time.monotonic() - t0), **_overflows(fe, progress)}
+
+
+def _overflows(fe: FrameEnv, say: bool) -> dict:
+    """The evaluation's frames with a contact-buffer overflow (each ended every world's episode as diverged),
+    said when there were any."""
     frames, over = fe.take_overflow_count()
-    stats["contact_overflow_frames"] = over  # each one ended every world's episode as diverged
-    if over and progress:
+    if over and say:
         print(f"[eval] contacts overflowed in {over} of {frames} frames ({fe.scene.contact_capacity} a world): every "
               "world's episode ended there as diverged; raise env.scene.nconmax", flush=True)  # fmt: skip
-    return stats
+    return {"contact_overflow_frames": over}
 
 
 def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dict:
