@@ -23,8 +23,8 @@ if [ -f checkpoints/goal/model.pt ] && [ -f checkpoints/prior/model.pt ] && [ -f
   python3 scripts/play.py --task goal --config checkpoints/goal/config.yaml --checkpoint checkpoints/goal/model.pt \
     --waypoints "3,0 3,3 0,3" --episodes 1 --num-envs 1 --record "$out/goal_walk.npz" --record-seconds 12 >/dev/null
   if python3 scripts/render.py --trajectory "$out/goal_walk.npz" --out "$out/goal.gif"; then
-    echo "== wrote $out/goal.gif (the committed policy steering the character through three waypoints, 12 s;" \
-      "how far it gets: the success rate above and docs/results.md)"
+    echo "== wrote $out/goal.gif (the committed policy steering the character through three waypoints, up to" \
+      "12 s: the recording ends with the episode, at a fall; how far it gets: the success rate above, docs/results.md)"
   else  # the walk is recorded; only the picture is missing, so training still gets shown
     echo "== no GIF (the error above says why); the recorded walk is $out/goal_walk.npz (scripts/render.py)"
   fi
