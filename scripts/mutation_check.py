@@ -72,7 +72,7 @@ MUTATIONS: tuple[Mutation, ...] = (
       "self.scene.pd_targets.copy_(pd_targets)",
       ("tests/test_track.py", "-k", "action_zero_means")),
     M("divergence guard needs every symptom at once", "sim", "nap_newton/envs/base.py",
-      "return ~finite | fast | far | (s.overflowed()", "return ~finite & fast & far & (s.overflowed()",
+      "return ~finite | fast | far | overflowed", "return ~finite & fast & far & overflowed",
       ("tests/test_env.py", "-k", "diverged")),
     M("the contact-overflow flags never read", "sim", "nap_newton/sim/scene.py",
       "flags = wp.to_torch(self._observables.overflow).reshape(-1)",

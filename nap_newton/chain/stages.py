@@ -475,8 +475,8 @@ class _Watcher:
                  resume: bool) -> None:  # fmt: skip
         self.chain, self.name, self.run_dir, self.inputs, self.sessions = chain, name, run_dir, inputs, sessions
         self.log, self.resume = log, resume
-        committed = chain.ckpt_dir(name) / "train.log"
-        self.log_at_start = committed.read_text() if committed.is_file() else None
+        self.train_log = chain.ckpt_dir(name) / "train.log"  # the committed one, which a partial record replaces
+        self.log_at_start = self.train_log.read_text() if self.train_log.is_file() else None
         self.done = threading.Event()
         self.thread = threading.Thread(target=self.loop, daemon=True)
 
@@ -488,11 +488,10 @@ class _Watcher:
         self.done.set()
         if self.thread.is_alive():
             self.thread.join(timeout=60)
-        committed = self.chain.ckpt_dir(self.name) / "train.log"
         if self.log_at_start is not None:
-            committed.write_text(self.log_at_start)
+            self.train_log.write_text(self.log_at_start)
         else:
-            committed.unlink(missing_ok=True)
+            self.train_log.unlink(missing_ok=True)
 
     def loop(self) -> None:
         last = None
@@ -523,7 +522,7 @@ class _Watcher:
             shutil.copy(ledger, ck / "training.json")
         so_far = _kept(self.log.read_text()) if self.log.is_file() else ""
         before = (self.log_at_start or "") if self.resume else ""
-        (ck / "train.log").write_text(before + so_far)
+        self.train_log.write_text(before + so_far)
 
 
 def _export(src: Path, dst: Path) -> None:

@@ -329,23 +329,28 @@ class FrameEnv:
             low = low - self.ground_height(s.body_pos[:, self._non_foot, :2])
         return (low < self.cfg.termination.contact_margin).any(dim=1)
 
-    def diverged(self, overflowed: torch.Tensor | None = None) -> torch.Tensor:
-        """(num_envs,) bool: worlds the solver lost (non-finite or absurd state, or overflowed contacts, given or
-        read from the scene). The fall test is false for NaN, so without this a lost world would run to its
-        time-out and poison PPO's batch."""
+    def diverged(self, overflowed: torch.Tensor) -> torch.Tensor:
+        """(num_envs,) bool: worlds the solver lost (non-finite or absurd state, or ``overflowed``: the scene's
+        contact-overflow flags of the frame). The fall test is false for NaN, so without this a lost world would run
+        to its time-out and poison PPO's batch."""
         t, s = self.cfg.termination, self.scene
         finite = torch.isfinite(s.body_q).flatten(1).all(1) & torch.isfinite(s.body_qd).flatten(1).all(1)
         fast = (s.body_lin_vel.norm(dim=-1).amax(1) > t.max_lin_speed) | (
             s.body_ang_vel.norm(dim=-1).amax(1) > t.max_ang_speed
         )
         far = s.root_pos.abs().amax(1) > t.max_extent
-        return ~finite | fast | far | (s.overflowed() if overflowed is None else overflowed)
+        return ~finite | fast | far | overflowed
 
     def take_overflow_count(self) -> tuple[int, int]:
         """(frames simulated, frames with a contact-buffer overflow) since the last call; one device sync."""
         frames, over = self._overflow_count.tolist()
         self._overflow_count.zero_()
         return frames, over
+
+    def overflow_message(self, frames: int, over: int) -> str:
+        """The log line's words for ``over`` of ``frames`` frames lost to contact-buffer overflows."""
+        return (f"contacts overflowed in {over} of {frames} frames ({self.scene.contact_capacity} a world): every "
+                "world's episode ended there as diverged, raise env.scene.nconmax")  # fmt: skip
 
     def step_frame(self, pd_targets: torch.Tensor) -> FrameOutput:
         """Apply one frame of PD targets (num_envs, 69) on top of the task's offset (``Task.pd_offset``, taken

@@ -192,8 +192,7 @@ def _overflows(fe: FrameEnv, say: bool) -> dict:
     said when there were any."""
     frames, over = fe.take_overflow_count()
     if over and say:
-        print(f"[eval] contacts overflowed in {over} of {frames} frames ({fe.scene.contact_capacity} a world): every "
-              "world's episode ended there as diverged; raise env.scene.nconmax", flush=True)  # fmt: skip
+        print(f"[eval] {fe.overflow_message(frames, over)}", flush=True)
     return {"contact_overflow_frames": over}
 
 

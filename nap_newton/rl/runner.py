@@ -265,11 +265,7 @@ def _overflow_note(runner: Runner) -> str:
     if frame_env is None:
         return ""
     frames, over = frame_env.take_overflow_count()
-    if not over:
-        return ""
-    cap = frame_env.scene.contact_capacity
-    return (f"; contacts overflowed in {over} of {frames} frames ({cap} a world): every world's episode ended "
-            "there as diverged, raise env.scene.nconmax")  # fmt: skip
+    return f"; {frame_env.overflow_message(frames, over)}" if over else ""
 
 
 def train(
