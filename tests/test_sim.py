@@ -141,6 +141,23 @@ def test_an_overflowed_contact_pool_flags_every_world_on_the_cpu_too():
         scene.step()
         assert scene.overflow_worlds() == flagged
         assert scene.overflowed().tolist() == [flagged > 0] * n
+    # milder tangles (hinges up to 1.6 rad) thrown up at 10 m/s (75 a world): stepped one physics step at a time,
+    # they overflow on the ground (about 59 contacts a world) and not once in the air (about 42); a control step of
+    # those 4 physics steps must count as overflowed, though the observable keeps only its last one
+    milder = 0.8 * dof
+    pos = torch.zeros(n, 3)
+    pos[:, 2] = 0.02 - lowest_points(*humanoid_fk(pos, rot, milder)).min(1).values
+    seen = {}
+    for substeps, steps in ((1, 4), (4, 1)):  # the same 1/120-s physics steps, read after each or after all four
+        thrown = Scene(SceneCfg(num_envs=n, nconmax=75, substeps=substeps, control_hz=120.0 / substeps))
+        thrown.reset(torch.arange(n), pos, rot, milder)
+        thrown.joint_qd[:, 2] = 10.0
+        seen[substeps] = []
+        for _ in range(steps):
+            thrown.step()
+            seen[substeps].append(thrown.overflow_worlds())
+    assert seen[1][0] == n and seen[1][-1] == 0
+    assert seen[4] == [n]
 
 
 def test_configs_whose_episodes_go_on_after_a_fall_hold_every_world_lying_down():

@@ -33,6 +33,12 @@ FEW_WORLDS = 64
 FALLEN_CONTACTS = 160
 
 
+@wp.kernel
+def _or_into(flags: wp.array(dtype=wp.int32), acc: wp.array(dtype=wp.int32)):
+    i = wp.tid()
+    acc[i] = acc[i] | flags[i]
+
+
 @dataclass
 class SceneCfg:
     """Physics settings. Contact capacities are per world (mujoco-warp)."""
@@ -107,6 +113,9 @@ class Scene:
         self._scratch = self.model.state()
         self.control = self.model.control()
         self._observables = self.solver.observables(kinds={self.solver.ObservableKind.OVERFLOW})
+        # the observable holds the latest physics step only: every substep ORs it in here, so an overflow on an
+        # early substep of a control step (a fall's impact) is not lost behind a clean last one
+        self._overflow = wp.zeros_like(self._observables.overflow)
 
         n = cfg.num_envs
         # Zero-copy torch views (world-major).
@@ -136,9 +145,11 @@ class Scene:
     # ----- stepping -----
     def _simulate(self) -> None:
         a, b = self.state, self._scratch
-        for k in range(self.cfg.substeps):
-            last = k == self.cfg.substeps - 1
-            self.solver.step(a, b, self.control, None, self.sim_dt, observables=self._observables if last else None)
+        self._overflow.zero_()
+        flags = self._observables.overflow
+        for _ in range(self.cfg.substeps):
+            self.solver.step(a, b, self.control, None, self.sim_dt, observables=self._observables)
+            wp.launch(_or_into, dim=flags.shape, inputs=[flags, self._overflow], device=self.device)
             a, b = b, a
         if a is not self.state:
             self.state.assign(a)
@@ -219,17 +230,17 @@ class Scene:
         return self.joint_target[:, self._rq :]
 
     def overflowed(self) -> torch.Tensor:
-        """(num_envs,) bool: worlds whose last substep overflowed a contact or constraint buffer, so that their
-        dynamics dropped contacts (mujoco-warp's observable, on either device). A pooled contact buffer that
+        """(num_envs,) bool: worlds where a substep of the last control step overflowed a contact or constraint
+        buffer, so that their dynamics dropped contacts (mujoco-warp's observable, on either device). A pooled contact buffer that
         overflows flags every world: which worlds lost contacts is not known."""
-        flags = wp.to_torch(self._observables.overflow).reshape(-1)
+        flags = wp.to_torch(self._overflow).reshape(-1)
         if flags.numel() != self.num_envs:  # one flag for the whole batch: every world is suspect
             return (flags != 0).any().expand(self.num_envs)
         return flags != 0
 
     def overflow_worlds(self) -> int:
-        """Number of worlds whose last substep overflowed a contact/constraint buffer."""
-        return int(np.count_nonzero(self._observables.overflow.numpy()))
+        """Number of worlds where a substep of the last control step overflowed a contact/constraint buffer."""
+        return int(np.count_nonzero(self._overflow.numpy()))
 
     # ----- resets -----
     def set_default_pose(self) -> None:
