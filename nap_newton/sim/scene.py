@@ -231,8 +231,8 @@ class Scene:
 
     def overflowed(self) -> torch.Tensor:
         """(num_envs,) bool: worlds where a substep of the last control step overflowed a contact or constraint
-        buffer, so that their dynamics dropped contacts (mujoco-warp's observable, on either device). A pooled contact buffer that
-        overflows flags every world: which worlds lost contacts is not known."""
+        buffer, so that their dynamics dropped contacts (mujoco-warp's observable, on either device). A pooled
+        contact buffer that overflows flags every world: which worlds lost contacts is not known."""
         flags = wp.to_torch(self._overflow).reshape(-1)
         if flags.numel() != self.num_envs:  # one flag for the whole batch: every world is suspect
             return (flags != 0).any().expand(self.num_envs)
