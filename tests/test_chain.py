@@ -224,6 +224,11 @@ def test_chain_config_errors_are_named(tmp_path):
         from_dict(ChainCfg, {"stages": {"goal": {"minuets": 3}}})
     with pytest.raises(ConfigError, match=r"stages.goal.minutes: 0.0 is out of range \(must be > 0\)"):
         from_dict(ChainCfg, {"stages": {"goal": {"minutes": 0}}})
+    goal = {"kind": "policy", "task": "goal", "config": "nap_goal.yaml", "eval_out": "x.json", "dataset_repeats": 4}
+    with pytest.raises(ConfigError, match=r"stages\.goal\.dataset_repeats: only a prior stage collects a dataset"):
+        from_dict(ChainCfg, {"stages": {"goal": goal}})
+    with pytest.raises(ConfigError, match=r"stages.prior.dataset_repeats: 0 is out of range"):
+        from_dict(ChainCfg, {"stages": {"prior": {"kind": "prior", "dataset_repeats": 0}}})
 
 
 def test_the_shipped_plan_loads_and_orders_its_needs():
@@ -537,7 +542,7 @@ def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path, monkeypatch):
                     "eval": {"episodes": 2, "skip_teacher": True},
                     "targets": [{"key": "prior_rollouts.stay_up_fraction", "max": 0.5}]},
         "prior": {"kind": "prior", "config": "prior.yaml", "needs": ["distill"], "iterations": 4, "minutes": 1.0,
-                  "reserve_minutes": 0.1, "eval_out": str(tmp_path / "r/prior.json"),
+                  "reserve_minutes": 0.1, "eval_out": str(tmp_path / "r/prior.json"), "dataset_repeats": 2,
                   "overrides": {"preset": "tiny", "window": 16, "stride": 8, "batch_size": 8, "warmup_steps": 2,
                                 "save_every": 2, "log_every": 1},
                   "eval": {"episodes": 2, "seconds": 1.0, "batches": "1", "windows": 4}},
@@ -575,6 +580,9 @@ def test_the_chain_trains_every_window_stage_on_the_cpu(tmp_path, monkeypatch):
     assert (track["iterations"], track["env_frames"]) == (2, 16)
     prior = json.loads((ck / "prior/training.json").read_text())
     assert (prior["steps"], prior["windows"]) == (4, 32)
+    # the dataset's noisy and perturbed passes played each of the 2 clips on 2 worlds, the clean pass's copy once
+    passes = json.loads((tmp_path / "work/dataset/summary.json").read_text())["passes"]
+    assert {k: p["played"] for k, p in passes.items()} == {"clean": 2, "noisy": 4, "perturbed": 4}
     # the far goal's evaluation ran on its committed model and was judged (a target an untrained policy meets)
     rec = json.loads((ck / "goal/stage.json").read_text())["eval"]
     assert rec["model"] == file_id(ck / "goal/model.pt") and json.loads((tmp_path / "r/goal.json").read_text())[

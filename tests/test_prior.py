@@ -153,6 +153,34 @@ def test_collect_holds_the_latent_models_training_subset(prior_setup, tmp_path, 
     assert summary["categories"] == ["other"] and summary["passes"]["clean"]["kept"] == 2
 
 
+def test_collect_repeats_play_each_clip_on_several_worlds_with_their_own_noise(prior_setup, tmp_path):
+    """``--repeats 3``: 2 clips on 6 worlds. The clean pass's three copies of a clip are one run (kept once: 2
+    sequences of 88 frames, as without repeats); the perturbed pass keeps all 6 (termination relaxed), each copy
+    of a clip from its own perturbed start, under its clip's name (they share its validation split)."""
+    import json
+
+    import numpy as np
+
+    from nap_newton.cli.collect_latent_dataset import main as collect_main
+
+    out = tmp_path / "d"
+    relaxed = str(prior_setup["data"].parent / "collect.yaml")
+    args = ["--latent", str(prior_setup["latent"]), "--out", str(out), "--config", relaxed,
+            "--passes", "clean,perturbed", "--repeats", "3"]  # fmt: skip
+    assert collect_main(args) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["repeats"] == 3
+    clean, pert = summary["passes"]["clean"], summary["passes"]["perturbed"]
+    assert (clean["played"], clean["kept"], clean["frames"]) == (2, 2, 2 * 88)
+    assert (pert["played"], pert["kept"], pert["frames"]) == (6, 6, 6 * 88)
+    shard = np.load(out / "perturbed.npz")
+    names, val = [str(n) for n in shard["seq_clip"]], shard["seq_val"]
+    assert len(set(names)) == 2 and sorted(names) == sorted(list(set(names)) * 3)
+    assert all(val[i] == val[names.index(n)] for i, n in enumerate(names))
+    firsts = shard["dof_pos"][shard["seq_start"]]
+    assert len({np.round(f, 4).tobytes() for f in firsts}) == 6  # six different starts
+
+
 def test_collect_then_train_and_resume(prior_setup, tmp_path):
     """The whole CPU path (conftest's prior_setup): a distilled latent model tracked both clips of the synthetic
     library (termination relaxed so that its clumsy tracking keeps whole sequences), the dataset was written

@@ -110,6 +110,9 @@ class StageCfg:
     minutes: float = ranged(6.0, gt=0.0)
     iterations: int | None = ranged(None, ge=1)  # at most this many per command (PPO iterations, prior steps)
     reserve_minutes: float = ranged(1.5, ge=0.0)
+    # prior stages: worlds per clip in the dataset's noisy and perturbed passes (collect_latent_dataset.py
+    # --repeats; the dataset is collected on the machine that trains the prior)
+    dataset_repeats: int = ranged(1, ge=1)
     overrides: dict[str, Any] = field(default_factory=dict)
     eval: dict[str, Any] = field(default_factory=dict)  # the evaluation's options (episodes, overlay, ...)
     eval_out: str = ""  # docs/results/ file the evaluation writes
@@ -144,6 +147,8 @@ class ChainCfg:
                 raise ConfigError(f"stages.{name}: 'config' is required")
             if not st.eval_out:
                 raise ConfigError(f"stages.{name}: 'eval_out' is required")
+            if st.dataset_repeats != 1 and st.kind != "prior":
+                raise ConfigError(f"stages.{name}.dataset_repeats: only a prior stage collects a dataset")
         unknown = [n for n in self.focus or [] if n not in self.stages]
         if unknown:
             raise ConfigError(f"focus: unknown stage(s) {', '.join(unknown)}; stages: {', '.join(names)}")

@@ -211,7 +211,7 @@ class Chain:
                     watcher.start()
                 train_by = deadline - self.reserve(st) * 60
                 if st.kind == "prior":
-                    self.ensure_dataset(log)
+                    self.ensure_dataset(st, log)
                     t_train = time.time()
                     self.train_prior(st, config, run_dir, resume, train_by, log)
                     t_train = time.time() - t_train
@@ -277,18 +277,22 @@ class Chain:
             cmd += ["--resume", self.rel(self.model(name))]
         self.call(cmd, log)
 
-    def ensure_dataset(self, log: Path) -> None:
+    def ensure_dataset(self, st: StageCfg, log: Path) -> None:
         """Collect the prior's dataset with the committed latent model, unless this machine already holds one
-        collected by that very model (the dataset is not committed: it is remade in two minutes)."""
+        collected by that very model with the stage's repeats (the dataset is not committed: it is remade in two
+        minutes)."""
         data, latent = self.dataset(), self.model("distill")
         summary = data / "summary.json"
-        if summary.is_file() and json.loads(summary.read_text()).get("latent_id") == file_id(latent):
-            print(f"[chain] dataset {self.rel(data)} was collected by this latent model: kept", flush=True)
-            return
+        if summary.is_file():
+            held = json.loads(summary.read_text())
+            if held.get("latent_id") == file_id(latent) and held.get("repeats", 1) == st.dataset_repeats:
+                print(f"[chain] dataset {self.rel(data)} was collected by this latent model: kept", flush=True)
+                return
         shutil.rmtree(data, ignore_errors=True)
         config = self.rel(self.ckpt_dir("distill") / "config.yaml")
         self.call(["scripts/collect_latent_dataset.py", "--latent", self.rel(latent), "--config", config,
-                   "--library", self.cfg.library, "--out", self.rel(data), "--device", self.device], log)  # fmt: skip
+                   "--library", self.cfg.library, "--out", self.rel(data), "--device", self.device,
+                   "--repeats", str(st.dataset_repeats)], log)  # fmt: skip
         s = json.loads(summary.read_text())
         s["latent_id"] = file_id(latent)
         summary.write_text(json.dumps(s, indent=2) + "\n")

@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from nap_newton.cli.args import device_arg, nonneg_float
+from nap_newton.cli.args import device_arg, nonneg_float, positive_int
 from nap_newton.cli.errors import command, error_exit
 from nap_newton.paths import latest_checkpoint
 
@@ -24,6 +24,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--passes", default="clean,noisy,perturbed", help="comma-separated: clean, noisy, perturbed")
     p.add_argument("--action-noise", type=nonneg_float, default=0.03, help="noise std of the noisy pass")
     p.add_argument("--val-fraction", type=nonneg_float, default=0.1, help="clips held out for validation")
+    p.add_argument(
+        "--repeats",
+        type=positive_int,
+        default=1,
+        help="worlds per clip: the noisy and perturbed passes play each clip this many times at once, "
+        "each with its own noise (on a GPU nearly free; on the CPU it costs as many times the time)",
+    )
     return p.parse_args(argv)
 
 
@@ -44,7 +51,7 @@ def _collect(args: argparse.Namespace, collect_cfg) -> dict:
     lib = MotionLibrary(library)
     clips, flagged = usable_clips(lib, task_cfg.exclude_flags, task_cfg.categories)
     model = load_latent_model(ckpt, args.device)
-    cfg, tcfg = worlds_for_clips(cfg, task_cfg, str(library), clips, residual_actions=False)
+    cfg, tcfg = worlds_for_clips(cfg, task_cfg, str(library), clips * collect_cfg.repeats, residual_actions=False)
     env = make_env("distill", cfg, tcfg, args.device)
     header = {"latent": str(ckpt), "library": str(library), "categories": task_cfg.categories,
               "left_out": {Path(lib.sources[c]).stem: why for c, why in flagged.items()}}  # fmt: skip
@@ -67,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     passes = [known[n] for n in args.passes.split(",") if n]
     if not passes or args.val_fraction >= 1:
         return error_exit("give at least one pass and a --val-fraction below 1")
-    summary = _collect(args, CollectCfg(passes=passes, val_fraction=args.val_fraction))
+    summary = _collect(args, CollectCfg(passes=passes, val_fraction=args.val_fraction, repeats=args.repeats))
     total = sum(p["frames"] for p in summary["passes"].values())
     print(f"wrote {args.out}: {total} frames ({total / 1800:.1f} min) in {len(passes)} passes, {summary['wall_s']} s")
     return 0

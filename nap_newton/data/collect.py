@@ -1,8 +1,11 @@
 """Collect the state-latent dataset (stage 4): the distilled latent model tracks every usable clip of a motion
 library in the simulator, one world per clip from its first frame, and every frame's latent z_t (the encoder
 mean) and the state after it s_{t+1} are recorded. Extra passes add small action noise or start perturbed, so the
-prior also sees how motion gets back on track. Sequences that fail (fall, lose the reference) are dropped,
-counted and listed; the rest are written as one shard per pass (prior/dataset.py)."""
+prior also sees how motion gets back on track; with ``repeats`` each clip is played by that many worlds at once,
+each with its own noise (a clean pass's copies are the same run: one is kept), which multiplies the recoveries
+the prior sees at no cost in device time while the device has worlds to spare. Sequences that fail (fall, lose
+the reference) are dropped, counted and listed; the rest are written as one shard per pass
+(prior/dataset.py)."""
 
 from __future__ import annotations
 
@@ -40,6 +43,7 @@ class CollectCfg:
         ]
     )
     val_fraction: float = ranged(0.1, ge=0.0, lt=1.0)  # clips held out for validation (by name, stable)
+    repeats: int = ranged(1, ge=1)  # worlds per clip: the env holds clips x repeats worlds (worlds_for_clips)
 
 
 def is_validation_clip(name: str, fraction: float) -> bool:
@@ -63,6 +67,7 @@ def collect(
     names = [Path(task.lib.sources[c]).stem + ("_mirror" if task.lib.mirrored[c] else "") for c in clips]
     summary = {**summary, "passes": {}}
     t0 = time.monotonic()
+    summary["repeats"] = collect_cfg.repeats
     for p in collect_cfg.passes:
         seqs, seq_clips, seq_val, dropped = _one_pass(env, model, clips, names, p, collect_cfg, progress)
         save_shard(out / f"{p.name}.npz", seqs, seq_clips, seq_val)
@@ -70,6 +75,7 @@ def collect(
         summary["passes"][p.name] = {
             "action_noise": p.action_noise,
             "perturbed": p.perturb,
+            "played": len(clips) * (collect_cfg.repeats if _random(p) else 1),
             "frames": frames,
             "minutes": round(frames / 30 / 60, 2),
             "kept": len(seqs),
@@ -84,14 +90,23 @@ def collect(
     return summary
 
 
+def _random(p: PassCfg) -> bool:
+    """Whether a pass's copies of one clip differ (noise or a perturbed start): a clean pass plays the same run."""
+    return p.action_noise > 0 or p.perturb
+
+
 @torch.no_grad()
 def _one_pass(env: ChunkedEnv, model: LatentActionModel, clips: list[int], names: list[str], p: PassCfg,
               collect_cfg: CollectCfg, progress: bool):  # fmt: skip
-    """One pass: every clip's frame records (the latent executed, the state after it) while it tracks; a clip
-    whose episode failed, or that tracked under 2 frames, is dropped."""
+    """One pass: every clip's frame records (the latent executed, the state after it) while it tracks, from each
+    of its ``repeats`` worlds (world ``k * len(clips) + i`` plays clip i); a run whose episode failed, or that
+    tracked under 2 frames, is dropped. Every copy of a clip keeps the clip's name, so that they share its
+    train/validation split."""
     fe = env.frame_env
-    if fe.num_envs != len(clips):  # the records below are per world: each world must play one clip
-        raise ValueError(f"collecting records one world per clip: {fe.num_envs} worlds for {len(clips)} clips")
+    copies = collect_cfg.repeats
+    if fe.num_envs != len(clips) * copies:  # the records below are per world: each world must play one clip
+        raise ValueError(f"collecting records from {copies} world(s) per clip: {fe.num_envs} worlds for "
+                         f"{len(clips)} clips")  # fmt: skip
     s = fe.scene
     gen = torch.Generator(device=fe.device).manual_seed(p.seed)
 
@@ -103,7 +118,7 @@ def _one_pass(env: ChunkedEnv, model: LatentActionModel, clips: list[int], names
                 root_ang_vel=s.root_ang_vel.clone(), dof_vel=s.dof_vel.clone())  # fmt: skip
 
     rec: dict[str, list[torch.Tensor]] = {k: [] for k in FRAME_FIELDS}
-    alive_frames = torch.zeros(len(clips), dtype=torch.long, device=fe.device)
+    alive_frames = torch.zeros(fe.num_envs, dtype=torch.long, device=fe.device)
     latest: dict[str, torch.Tensor] = {}
 
     def act(obs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -122,11 +137,11 @@ def _one_pass(env: ChunkedEnv, model: LatentActionModel, clips: list[int], names
             rec[k].append(v.clone())
         alive_frames.add_(live.long())
 
-    run = run_clips(env, clips, act, record, start=perturb if p.perturb else None,
+    run = run_clips(env, clips * copies, act, record, start=perturb if p.perturb else None,
                     label=f"collect {p.name}" if progress else None)  # fmt: skip
     stacked = {k: torch.stack(v, 1).cpu().numpy() for k, v in rec.items()}  # (worlds, frames, ...)
     seqs, seq_clips, seq_val, dropped = [], [], [], []
-    for i, name in enumerate(names):
+    for i, name in enumerate(names * (copies if _random(p) else 1)):
         n = int(alive_frames[i])
         if bool(run.failed[i]) or n < 2:
             dropped.append(name)
