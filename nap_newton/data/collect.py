@@ -3,8 +3,8 @@ library in the simulator, one world per clip from its first frame, and every fra
 mean) and the state after it s_{t+1} are recorded. Extra passes add small action noise or start perturbed, so the
 prior also sees how motion gets back on track; with ``repeats`` each clip is played by that many worlds at once,
 each with its own noise (a clean pass's copies are the same run: one is kept), which multiplies the recoveries
-the prior sees at no cost in device time while the device has worlds to spare. Sequences that fail (fall, lose
-the reference) are dropped, counted and listed; the rest are written as one shard per pass
+the prior sees for little more device time (a GPU steps thousands of worlds nearly as fast as 152). Sequences
+that fail (fall, lose the reference) are dropped, counted and listed; the rest are written as one shard per pass
 (prior/dataset.py)."""
 
 from __future__ import annotations
