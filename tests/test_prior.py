@@ -181,6 +181,28 @@ def test_collect_repeats_play_each_clip_on_several_worlds_with_their_own_noise(p
     assert len({np.round(f, 4).tobytes() for f in firsts}) == 6  # six different starts
 
 
+def test_collect_judges_failure_as_the_evaluation_does(prior_setup, latent_setup, tmp_path, monkeypatch):
+    """The distillation config ends episodes past 0.25 m (track.yaml) to label recoveries early; the dataset keeps
+    what the tracking evaluation calls a success, so the collection's env fails a run past PHC's 0.5 m unless
+    told otherwise (a config more forgiving than 0.5 m, as the tests' relaxed one, keeps its own)."""
+    import nap_newton.data.collect as collect_mod
+    from nap_newton.cli.collect_latent_dataset import main as collect_main
+
+    seen = []
+
+    def judged(env, model, clips, out, cfg, summary, progress=True):
+        seen.append((env.frame_env.task.cfg.max_error, summary["fail_error_m"]))
+        return {"passes": {}, "wall_s": 0.0}
+
+    monkeypatch.setattr(collect_mod, "collect", judged)
+    base = ["--latent", str(prior_setup["latent"]), "--out", str(tmp_path / "d"), "--passes", "clean"]
+    relaxed = str(prior_setup["data"].parent / "collect.yaml")
+    assert collect_main([*base, "--config", str(latent_setup["distill"])]) == 0
+    assert collect_main([*base, "--config", str(latent_setup["distill"]), "--fail-error", "0.3"]) == 0
+    assert collect_main([*base, "--config", relaxed]) == 0
+    assert seen == [(0.5, 0.5), (0.3, 0.3), (10.0, 10.0)]
+
+
 def test_collect_then_train_and_resume(prior_setup, tmp_path):
     """The whole CPU path (conftest's prior_setup): a distilled latent model tracked both clips of the synthetic
     library (termination relaxed so that its clumsy tracking keeps whole sequences), the dataset was written

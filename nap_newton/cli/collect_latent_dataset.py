@@ -1,7 +1,10 @@
 """Collect the diffusion prior's state-latent dataset: a distilled latent model (scripts/train.py --task distill)
 tracks every usable clip of a motion library; per frame the latent (encoder mean) and the compact-state inputs
 after it are written, one shard per pass (clean; noisy: small action noise; perturbed: perturbed starts), only
-sequences tracked without failure (the rest counted and listed in summary.json), split train/validation by clip."""
+sequences tracked without failure (the rest counted and listed in summary.json), split train/validation by clip.
+Failure is the tracking evaluation's (a mean body error past 0.5 m, PHC's, or a fall), not the distillation's
+tighter 0.25 m, which ends training episodes early to label recoveries: a run that eval_track.py would call a
+success is kept."""
 
 from __future__ import annotations
 
@@ -9,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from nap_newton.cli.args import device_arg, nonneg_float, positive_int
+from nap_newton.cli.args import device_arg, nonneg_float, positive_float, positive_int
 from nap_newton.cli.errors import command, error_exit
 from nap_newton.paths import latest_checkpoint
 
@@ -24,6 +27,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--passes", default="clean,noisy,perturbed", help="comma-separated: clean, noisy, perturbed")
     p.add_argument("--action-noise", type=nonneg_float, default=0.03, help="noise std of the noisy pass")
     p.add_argument("--val-fraction", type=nonneg_float, default=0.1, help="clips held out for validation")
+    p.add_argument(
+        "--fail-error",
+        type=positive_float,
+        default=None,
+        metavar="M",
+        help="a run fails once the mean body error passes M metres (default: the evaluation's 0.5)",
+    )
     p.add_argument(
         "--repeats",
         type=positive_int,
@@ -41,6 +51,7 @@ def _collect(args: argparse.Namespace, collect_cfg) -> dict:
     from nap_newton.compose import load_train_cfg, make_env
     from nap_newton.data.collect import collect
     from nap_newton.envs.clips import worlds_for_clips
+    from nap_newton.eval import EVAL_FAIL_ERROR_M
     from nap_newton.motion.library import MotionLibrary
     from nap_newton.motion.quality import usable_clips
     from nap_newton.prior.latent import load_latent_model
@@ -51,9 +62,12 @@ def _collect(args: argparse.Namespace, collect_cfg) -> dict:
     lib = MotionLibrary(library)
     clips, flagged = usable_clips(lib, task_cfg.exclude_flags, task_cfg.categories)
     model = load_latent_model(ckpt, args.device)
-    cfg, tcfg = worlds_for_clips(cfg, task_cfg, str(library), clips * collect_cfg.repeats, residual_actions=False)
+    # never stricter than the evaluation: the config's 0.25 m ends training episodes early to label recoveries
+    fail = args.fail_error if args.fail_error is not None else max(task_cfg.max_error, EVAL_FAIL_ERROR_M)
+    cfg, tcfg = worlds_for_clips(cfg, task_cfg, str(library), clips * collect_cfg.repeats, residual_actions=False,
+                                 max_error=fail)  # fmt: skip
     env = make_env("distill", cfg, tcfg, args.device)
-    header = {"latent": str(ckpt), "library": str(library), "categories": task_cfg.categories,
+    header = {"latent": str(ckpt), "library": str(library), "categories": task_cfg.categories, "fail_error_m": fail,
               "left_out": {Path(lib.sources[c]).stem: why for c, why in flagged.items()}}  # fmt: skip
     return collect(env, model, clips, Path(args.out), collect_cfg, header)
 
