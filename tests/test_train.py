@@ -97,3 +97,16 @@ def test_actor_output_init_scale_starts_near_zero_action():
         with torch.inference_mode():
             out[scale] = runner.get_inference_policy("cpu")(obs).abs().mean()
     assert out[0.01] < 0.05 * out[None]
+
+
+def test_a_time_capped_runs_progress_line_counts_down_the_cap():
+    """A window's command gives train.py a bound of a million iterations and a time cap: the line says what is left
+    of the cap (9 - 5 = 4 min, 20 iterations at 0.2 min) instead of an ETA of 200 000 minutes; an uncapped run, or
+    one the cap does not cut, gets its ETA (10 iterations left at 0.2 min)."""
+    from nap_newton.rl.runner import _progress
+
+    assert _progress(34, 25, 1_000_064, 5.0, 0.2, 9.0) == (
+        "iteration 59: 5.0 min elapsed, 4.0 min left of the 9-min cap (about 20 iterations more)"
+    )
+    eta = "iteration 10/20: 2.0 min elapsed, ETA 2.0 min for the whole run"
+    assert _progress(0, 10, 20, 2.0, 0.2, None) == eta and _progress(0, 10, 20, 2.0, 0.2, 10.0) == eta

@@ -268,6 +268,18 @@ def _overflow_note(runner: Runner) -> str:
     return f"; {frame_env.overflow_message(frames, over)}" if over else ""
 
 
+def _progress(first: int, done: int, iterations: int, elapsed: float, per_it: float, cap: float | None) -> str:
+    """The progress line's text. When the time cap ends the run first (a window's command, whose iteration count
+    is only a bound), it says how much is left of the cap rather than an ETA for iterations that will not run."""
+    left = (iterations - done) * per_it
+    if cap is not None and elapsed + left > cap:
+        rest = max(cap - elapsed, 0.0)
+        return (f"iteration {first + done}: {elapsed:.1f} min elapsed, {rest:.1f} min left of the {cap:g}-min cap "
+                f"(about {int(rest / per_it) if per_it > 0 else 0} iterations more)")  # fmt: skip
+    head = f"iteration {first + done}/{first + iterations}"
+    return f"{head}: {elapsed:.1f} min elapsed, ETA {left:.1f} min for the whole run"
+
+
 def train(
     runner: Runner,
     iterations: int,
@@ -319,13 +331,8 @@ def train(
                 ledger.record(start_iteration, done, time.monotonic() - start)
             elapsed = (time.monotonic() - start) / 60.0
             per_chunk = elapsed / max(done / n, 1)
-            left = (iterations - done) / n * per_chunk
-            cap = f" (capped at {max_minutes:g} min)" if max_minutes is not None else ""
-            print(
-                f"[train] iteration {start_iteration + done}/{start_iteration + iterations}: {elapsed:.1f} min "
-                f"elapsed, ETA {left:.1f} min for the whole run{cap}{_overflow_note(runner)}",
-                flush=True,
-            )
+            print(f"[train] {_progress(start_iteration, done, iterations, elapsed, elapsed / done, max_minutes)}"
+                  f"{_overflow_note(runner)}", flush=True)  # fmt: skip
             # one process stops by the iteration (the deadline above); under torchrun every rank stops here, together
             if (
                 max_minutes is not None
