@@ -63,7 +63,7 @@ stages:
     minutes: 3.0
     reserve_minutes: 2.5  # collecting the dataset (three passes over the clips, ~1 min) and evaluating
     # the noisy and perturbed passes on 16 worlds a clip (2432 worlds): 11 035 frames (6.1 min) from one world a
-    # clip fed the committed prior, whose loss was still falling at 10 343 steps (docs/chain.md, "The fourth window")
+    # clip fed the committed prior, whose loss was still falling at 10 343 steps (docs/chain.md, "The next window")
     dataset_repeats: 16
     overrides:
       warmup_steps: 1000  # prior.yaml's 10 000 would never finish warming up in one window
