@@ -32,7 +32,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         type=positive_float,
         default=None,
         metavar="M",
-        help="a run fails once the mean body error passes M metres (default: the evaluation's 0.5)",
+        help="a run fails once the mean body error passes M metres (default: the config's task.max_error or the "
+        "evaluation's 0.5, whichever is larger)",
     )
     p.add_argument(
         "--repeats",
