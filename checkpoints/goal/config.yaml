@@ -17,7 +17,7 @@ env:
   scene:
     control_hz: 30.0
     substeps: 4
-    nconmax: 96
+    nconmax: 160
     njmax: 480
     iterations: 20
     ls_iterations: 10
