@@ -18,7 +18,9 @@ subset: [walk, turn, run, start/stop, sit]
 # 0.290 -> 0.300 and left the far goal at 0.002 after 34 iterations, retrained from scratch in every window. So the
 # far goal now resumes window after window on the committed prior (docs/chain.md's table: --scale 1.6); widen the
 # focus again once its learning curve flattens. The tracker (0.82 on the subset) stays out: training it would
-# make every later stage stale. Leave `focus` out for every stage.
+# make every later stage stale. The fourth window (2026-12-22) fed the prior 20 times the data for 0.300 -> 0.324
+# and retrained the far goal on it; nothing upstream trains until the far goal has had its samples (about three
+# windows: the paper's 327 M). Leave `focus` out for every stage.
 focus: [goal]
 stages:
   track:
@@ -63,7 +65,8 @@ stages:
     minutes: 3.0
     reserve_minutes: 2.5  # collecting the dataset (three passes over the clips, ~1 min) and evaluating
     # the noisy and perturbed passes on 16 worlds a clip (2432 worlds): 11 035 frames (6.1 min) from one world a
-    # clip fed the committed prior, whose loss was still falling at 10 343 steps (docs/chain.md, "The next window")
+    # clip fed the prior to 10 343 steps; 16 gave 219 824 frames in 15.4 s on an H100 and moved the prior's stay-up
+    # only 0.300 -> 0.324 over 42 409 more steps (docs/chain.md, "The fourth window")
     dataset_repeats: 16
     overrides:
       warmup_steps: 1000  # prior.yaml's 10 000 would never finish warming up in one window
