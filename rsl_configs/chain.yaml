@@ -19,8 +19,8 @@ subset: [walk, turn, run, start/stop, sit]
 # far goal now resumes window after window on the committed prior (docs/chain.md's table: --scale 1.6); widen the
 # focus again once its learning curve flattens. The tracker (0.82 on the subset) stays out: training it would
 # make every later stage stale. The fourth window (2026-12-22) fed the prior 20 times the data for 0.300 -> 0.324
-# and retrained the far goal on it; nothing upstream trains until the far goal has had its samples (about three
-# windows: the paper's 327 M). Leave `focus` out for every stage.
+# and retrained the far goal on it; nothing upstream trains while the far goal gathers its samples (the paper's
+# 327 M MDP steps are about 2500 iterations at 4096 worlds). Leave `focus` out for every stage.
 focus: [goal]
 stages:
   track:

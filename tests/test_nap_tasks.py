@@ -272,7 +272,9 @@ def test_two_iterations_of_nap_training_then_evaluation(prior_setup, tmp_path, t
     mine = next(line for line in lines if "| NaP |" in line and "not evaluated" not in line)
     fps1 = stats["speed"][0]["frames_per_s"]
     falls = f"| {stats['failed']} / {stats['fell_reference']} of 3 |"
-    assert f"| {stats['success_rate']:.3f} {falls}" in mine and f"| {fps1:.1f} | cpu | model_1.pt | 96 frames" in mine
+    assert f"| {stats['success_rate']:.3f} {falls}" in mine
+    # 2 iterations x 3 worlds x 4 decisions = 24 MDP steps (the paper's samples), of 4 frames each
+    assert f"| {fps1:.1f} | cpu | model_1.pt | 96 frames (24 MDP steps of 4)" in mine
 
 
 @pytest.mark.parametrize("method", ["raw", "latent"])

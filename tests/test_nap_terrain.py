@@ -152,7 +152,7 @@ def test_two_iterations_of_terrain_nap_then_evaluation(terrain_run):
     rate = stats["success_by_terrain"]["stairs_up"]["4"]["success_rate"]
     assert f"| far goal (terrain) | NaP | {stats['success_rate']:.3f} |" in text
     assert "| far goal (terrain) | raw PPO |" not in text  # no terrain baseline is listed before it exists
-    assert "| far goal (terrain) | 1788 | 0.86 | — | PULSE 0.966 at jerk 2830 |" in text  # Table 4 of the paper
+    assert "| far goal (terrain) | 1788 | 0.86 | — | 900M | PULSE 0.966 at jerk 2830 |" in text  # Table 4
     share = stats["success_by_terrain"]["stairs_up"]["4"]["on_start_tile"]
     assert 0.0 < share <= 1.0 and stats["metrics"]["on_start_tile"] == pytest.approx(share)  # all on one tile type
     assert f"| type | level 4 |\n|---|---|\n| stairs_up | {rate:.2f} (4, {share:.0%} on tile) |" in text

@@ -36,6 +36,9 @@ PAPER = {
     "terrain_reach": (1520, 0.909, None, "PULSE 0.980 at jerk 3976"),
     "terrain_velocity": (1358, 0.950, 0.165, "PULSE 0.995"),
 }
+# NaP's training samples where the paper gives them (Table 3: MDP steps, "each step corresponds to an action
+# segment spanning 4 frames for terrain, and 8 frames for flat ground")
+PAPER_SAMPLES = {"goal": "327M", "terrain_goal": "900M"}
 
 
 def _fmt(v, spec: str) -> str:
@@ -47,7 +50,7 @@ def row(method: str, task: str, r: dict | None) -> str:
         return f"| {TASKS[task]} | {METHODS[method]} | not evaluated yet | | | | | | | |"
     fps1 = next((s["frames_per_s"] for s in r.get("speed", []) if s["num_envs"] == 1), None)
     train = r.get("training") or {}
-    samples = train.get("env_frames")
+    frames = train.get("env_frames")
     wall = train.get("wall_s")
     ckpt = _checkpoint(r["checkpoint"]) if r.get("checkpoint") else "none (no training)"
     verr = (r.get("metrics") or {}).get("velocity_error")
@@ -60,8 +63,16 @@ def row(method: str, task: str, r: dict | None) -> str:
     return (
         f"| {TASKS[task]} | {label} | {_fmt(r['success_rate'], '.3f')} | {falls} | {_fmt(r['jerk'], '.0f')} | "
         f"{_fmt(verr, '.3f')} | {_fmt(fps1, '.1f')} | {r['device']} | {ckpt} | "
-        f"{_fmt(samples, ',')} frames, {_fmt(wall and wall / 3600, '.2f')} h{_ppo_sizes(train)} |"
+        f"{_samples(frames, (r.get('action_inputs') or {}).get('chunk'))}, {_fmt(wall and wall / 3600, '.2f')} h"
+        f"{_ppo_sizes(train)} |"
     )
+
+
+def _samples(frames: int | None, chunk: int | None) -> str:
+    """Simulated frames and, beside them, the paper's unit: MDP steps, one a decision of ``chunk`` frames
+    ("96 frames (24 MDP steps of 4)"); the frames alone when the JSON does not say the chunk."""
+    text = f"{_fmt(frames, ',')} frames"
+    return text if frames is None or not chunk else f"{text} ({frames // chunk:,} MDP steps of {chunk})"
 
 
 def by_tile(title: str, r: dict) -> list[str]:
@@ -156,11 +167,12 @@ def table(results: Path, checkpoints: Path | None = None, order: list[str] | Non
         "",
         "The paper (its hardware; NaP's numbers and the best other method's, as nap_method.md lists them):",
         "",
-        "| task | NaP jerk | NaP success | NaP velocity error | best other |",
-        "|---|---|---|---|---|",
+        "| task | NaP jerk | NaP success | NaP velocity error | NaP samples (MDP steps) | best other |",
+        "|---|---|---|---|---|---|",
     ]
     for task, (jerk, ok, err, other) in PAPER.items():
-        lines.append(f"| {TASKS[task]} | {jerk} | {ok} | {_fmt(err, '.3f')} | {other} |")
+        samples = PAPER_SAMPLES.get(task, "—")
+        lines.append(f"| {TASKS[task]} | {jerk} | {ok} | {_fmt(err, '.3f')} | {samples} | {other} |")
     for (method, task), r in found.items():
         lines += ["", *by_tile(f"{METHODS[method]}, {TASKS[task]}", r)]
     stages = stage_rows(checkpoints, order) if checkpoints is not None else []
