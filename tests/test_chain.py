@@ -152,7 +152,7 @@ def test_a_stage_keeps_where_its_time_went_and_shows_only_progress(tmp_path, cap
     ch = _chain(tmp_path)
     block = ["[train] iteration 10/20", "             Collection time: 12.500s", "               Learning time: 1.800s",
              "                 Mean reward: 0.93", "         Mean action std: 0.40", "   /track/mean_error_m: 0.1170",
-             "Traceback (most recent call last):"]  # fmt: skip
+             "   /episode_metric/goal_progress: 0.4200", "Traceback (most recent call last):"]  # fmt: skip
     log = tmp_path / "full.log"
     ch.call(["-c", f"print({chr(10).join(block)!r})"], log)
     shown = [ln.strip() for ln in capsys.readouterr().out.splitlines()[1:]]

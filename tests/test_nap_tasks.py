@@ -111,6 +111,28 @@ def test_goal_sampling_follows_the_config():
         assert bool(((task.goal[:, 2] >= 0.9) & (task.goal[:, 2] <= 0.92)).all())
 
 
+def test_goal_progress_is_how_much_nearer_on_the_ground_the_pelvis_ended():
+    """Goals 5 m ahead (the evaluation's distance): a pelvis moved 2 m toward its goal has progressed 2 m, one
+    moved 1 m away -1 m, one moved 3 m sideways sqrt(25 + 9) - 5 farther, one left in place 0, whatever the goal's
+    height. A waypoint set later (set_goals) counts from where the pelvis is then."""
+    fe = frame_env("goal", goal_distance=(5.0, 5.0), goal_angle_deg=0.0)
+    task = fe.task
+    fe.reset(torch.arange(N))
+    start, goal = fe.scene.root_pos.clone(), task.goal.clone()
+    ahead = (goal[:, :2] - start[:, :2]) / 5.0  # unit vectors toward the goals
+    side = torch.stack((-ahead[:, 1], ahead[:, 0]), dim=-1)
+    moved = start.clone()
+    moved[0, :2] += 2.0 * ahead[0]
+    moved[1, :2] -= 1.0 * ahead[1]
+    moved[2, :2] += 3.0 * side[2]
+    moved[:, 2] = 0.5  # crouched: the height does not count
+    fe.scene.reset(torch.arange(N), moved, fe.scene.root_rot.clone(), torch.zeros(N, spec.NUM_DOFS))
+    progress = task.metrics(torch.arange(N))["goal_progress"]
+    assert progress.tolist() == pytest.approx([2.0, -1.0, 5.0 - math.sqrt(34.0), 0.0], abs=1e-4)
+    task.set_goals(torch.tensor([0]), moved[:1, :2] + torch.tensor([[0.0, 4.0]]))
+    assert task.metrics(torch.tensor([0]))["goal_progress"].tolist() == pytest.approx([0.0], abs=1e-5)
+
+
 def test_reach_reward_and_hold():
     fe = frame_env("reach", one_target=True)
     task = fe.task

@@ -80,6 +80,7 @@ class GoalTask(ControlTask, SteerableByGoals):
         self.end_on_success = cfg.end_on_success  # a waypoint commander turns it off (keep_going_after_goals)
         self.reached = torch.zeros(n, dtype=torch.bool, device=dev)  # held long enough this frame
         self.done = torch.zeros(n, dtype=torch.bool, device=dev)  # succeeded this episode
+        self.start_distance = torch.zeros(n, device=dev)  # on the ground, when the goal was set (goal_progress)
 
     def reset(self, env_ids: torch.Tensor) -> None:
         standing_start(self, env_ids, self.cfg)
@@ -96,6 +97,7 @@ class GoalTask(ControlTask, SteerableByGoals):
         self.goal[env_ids, :2] = self.env.on_terrain(start[:, :2] + dist[:, None] * unit_xy(bearing))
         ground = self.env.ground_height(self.goal[env_ids, :2])
         self.goal[env_ids, 2] = ground + torch.empty(n, device=dev).uniform_(*c.goal_height)
+        self.start_distance[env_ids] = self._ground_distance(env_ids)
         self.hold.reset(env_ids)
         self.reached[env_ids] = False
         self.done[env_ids] = False
@@ -139,13 +141,23 @@ class GoalTask(ControlTask, SteerableByGoals):
         script's waypoint); the hold timer starts again."""
         self.goal[env_ids, :2] = xy
         self.goal[env_ids, 2] = self.env.ground_height(xy) + height
+        self.start_distance[env_ids] = self._ground_distance(env_ids)
         self.hold.reset(env_ids)
 
     def success(self, env_ids: torch.Tensor, failed: torch.Tensor) -> torch.Tensor:
         return self.done[env_ids]
 
     def metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
-        return {"goal_distance": (self.goal[env_ids] - self.scene.root_pos[env_ids]).norm(dim=-1)}
+        """The pelvis-goal distance at the end, and how much nearer on the ground than at the start the pelvis
+        ended (m; negative: farther): a policy that stands still scores 0 whatever the goals' distances, so the
+        training log shows walking toward the goals before any far goal is reached."""
+        return {
+            "goal_distance": (self.goal[env_ids] - self.scene.root_pos[env_ids]).norm(dim=-1),
+            "goal_progress": self.start_distance[env_ids] - self._ground_distance(env_ids),
+        }
+
+    def _ground_distance(self, env_ids: torch.Tensor) -> torch.Tensor:
+        return (self.goal[env_ids, :2] - self.scene.root_pos[env_ids, :2]).norm(dim=-1)
 
     def markers(self) -> dict[str, torch.Tensor]:
         return {"goal": self.goal}
