@@ -50,7 +50,7 @@ def row(method: str, task: str, r: dict | None) -> str:
         return f"| {TASKS[task]} | {METHODS[method]} | not evaluated yet | | | | | | | |"
     fps1 = next((s["frames_per_s"] for s in r.get("speed", []) if s["num_envs"] == 1), None)
     train = r.get("training") or {}
-    frames = train.get("env_frames")
+    frames, chunk = train.get("env_frames"), (r.get("action_inputs") or {}).get("chunk")
     wall = train.get("wall_s")
     ckpt = _checkpoint(r["checkpoint"]) if r.get("checkpoint") else "none (no training)"
     verr = (r.get("metrics") or {}).get("velocity_error")
@@ -63,8 +63,7 @@ def row(method: str, task: str, r: dict | None) -> str:
     return (
         f"| {TASKS[task]} | {label} | {_fmt(r['success_rate'], '.3f')} | {falls} | {_fmt(r['jerk'], '.0f')} | "
         f"{_fmt(verr, '.3f')} | {_fmt(fps1, '.1f')} | {r['device']} | {ckpt} | "
-        f"{_samples(frames, (r.get('action_inputs') or {}).get('chunk'))}, {_fmt(wall and wall / 3600, '.2f')} h"
-        f"{_ppo_sizes(train)} |"
+        f"{_samples(frames, chunk)}, {_fmt(wall and wall / 3600, '.2f')} h{_ppo_sizes(train)} |"
     )
 
 
