@@ -145,13 +145,15 @@ def test_the_stage_table_follows_the_chains_order(tmp_path):
 
 def test_a_stage_keeps_where_its_time_went_and_shows_only_progress(tmp_path, capsys):
     """The committed train.log keeps rsl-rl's collection and learning seconds of every iteration (how a window's
-    minutes split between the rollout and the update); a device command's output, of which only the tail comes
-    back, shows the progress and errors without the per-iteration lines."""
+    minutes split between the rollout and the update) and the update's losses (whether the critic keeps up); a
+    device command's output, of which only the tail comes back, shows the progress and errors without the
+    per-iteration lines."""
     from nap_newton.chain.stages import _keep_log
 
     ch = _chain(tmp_path)
     block = ["[train] iteration 10/20", "             Collection time: 12.500s", "               Learning time: 1.800s",
              "                 Mean reward: 0.93", "         Mean action std: 0.40", "   /track/mean_error_m: 0.1170",
+             "         Mean value loss: 41.2000", "     Mean surrogate loss: -0.0031", "   Mean bound loss: 0.0000",
              "   /episode_metric/goal_progress: 0.4200", "Traceback (most recent call last):"]  # fmt: skip
     log = tmp_path / "full.log"
     ch.call(["-c", f"print({chr(10).join(block)!r})"], log)

@@ -34,9 +34,10 @@ SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 # what the committed train.log keeps of a stage's output (rsl-rl prints ~40 lines per iteration): progress, errors,
 # the learning curve, each iteration's collection and learning seconds (where a window's time goes), and how its
 # episodes ended (success, falls, the divergence guard: a contact overflow shows there) with the task's episode
-# metrics (the far goal's progress toward its goals: a learning curve before any far goal is reached)
+# metrics (the far goal's progress toward its goals: a learning curve before any far goal is reached), and the
+# update's losses (value, surrogate, bound: whether the critic keeps up, when the return stays flat)
 _PER_ITERATION = r"/track/|(Collection|Learning) time|/episode/(success|fell|diverged):|/episode_metric/"
-_LOG_KEEP = re.compile(rf"^\[|rror|Mean reward|Mean episode length|{_PER_ITERATION}|Traceback|wrote ")
+_LOG_KEEP = re.compile(rf"^\[|rror|Mean reward|Mean episode length|Mean \w+ loss:|{_PER_ITERATION}|Traceback|wrote ")
 # of those, what a device command's output leaves out: the per-iteration lines, which would push the progress and
 # the errors out of the little of it that comes back
 _LOG_QUIET = re.compile(rf"Mean|{_PER_ITERATION}")
