@@ -34,6 +34,13 @@ def file_id(path: str | Path) -> str:
     return h.hexdigest()[:16]
 
 
+def content_id(data: bytes) -> str:
+    """``file_id`` of a file holding ``data`` (a version of it in git, say)."""
+    import hashlib
+
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
 def checkpoints(run: str | Path) -> list[Path]:
     """``run`` as a file, or the ``model_N.pt`` files of a run folder, newest (highest N) first."""
     p = Path(run)

@@ -642,3 +642,47 @@ def test_a_stage_file_missing_from_the_repository_is_named_before_any_work(tmp_p
     err = capsys.readouterr().err
     assert "stages.terrain_goal: no file rsl_configs/eval_terain.yaml" in err
     assert "stages.terrain_velocity: no file rsl_configs/eval_terain.yaml" in err
+
+
+def _git(root: Path, *args: str) -> None:
+    import subprocess
+
+    subprocess.run(["git", "-c", "user.email=t@t", "-c", "user.name=t", *args], cwd=root, check=True,
+                   capture_output=True)  # fmt: skip
+
+
+def test_a_stale_stage_is_played_with_the_inputs_it_was_made_from_out_of_git(tmp_path):
+    """The far goal trained on latent model v1; a later window committed v2 (the far goal is stale). `inputs`
+    gives v1's bytes from the commit before, the prior still committed as it was, and the overlay names both
+    under the action layer's keys; an identity found in no commit is named, not guessed."""
+    from nap_newton.chain.history import action_overlay, trained_inputs
+    from nap_newton.chain.stages import StageError
+
+    stages = {"distill": StageCfg(kind="distill", config="distill.yaml", eval_out="r/l.json"),
+              "prior": StageCfg(kind="prior", config="prior.yaml", needs=["distill"], eval_out="r/p.json"),
+              "goal": StageCfg(kind="policy", task="goal", config="nap_goal.yaml", needs=["prior", "distill"],
+                               eval_out="r/g.json")}  # fmt: skip
+    ch = Chain(ChainCfg(checkpoints="ck", work="work", stages=stages), tmp_path)
+    _git(tmp_path, "init", "-q")
+    _commit(ch, "distill", b"latent v1", {}, None)
+    _commit(ch, "prior", b"prior v1", {"distill": file_id(ch.model("distill"))}, None)
+    _commit(ch, "goal", b"goal v1", {"prior": file_id(ch.model("prior")), "distill": file_id(ch.model("distill"))},
+            None)  # fmt: skip
+    _git(tmp_path, "add", "-A")
+    _git(tmp_path, "commit", "-qm", "the first chain")
+    _commit(ch, "distill", b"latent v2", {}, None)
+    _git(tmp_path, "commit", "-qam", "the latent model retrained")
+    (tmp_path / "ck" / "distill" / "model.pt").write_bytes(b"latent v3, not committed")
+    assert ch.status("goal").state == "stale"
+
+    found = trained_inputs(ch, "goal", tmp_path / "inputs")
+    assert found["distill"][0] == tmp_path / "inputs" / "distill" / "model.pt"
+    assert found["distill"][0].read_bytes() == b"latent v1" and found["distill"][1] is not None
+    assert found["prior"] == (ch.model("prior"), None)
+    assert action_overlay(found) == {"action": {"prior": str(ch.model("prior")), "latent": str(found["distill"][0])}}
+
+    rec = json.loads((ch.ckpt_dir("goal") / "stage.json").read_text())
+    rec["inputs"]["distill"] = "0123456789abcdef"
+    (ch.ckpt_dir("goal") / "stage.json").write_text(json.dumps(rec))
+    with pytest.raises(StageError, match="distill it was trained with \\(0123456789abcdef\\)"):
+        trained_inputs(ch, "goal", tmp_path / "inputs")

@@ -42,6 +42,8 @@ _LOG_KEEP = re.compile(rf"^\[|rror|Mean reward|Mean episode length|Mean \w+ loss
 # the errors out of the little of it that comes back
 _LOG_QUIET = re.compile(rf"Mean|{_PER_ITERATION}")
 TRAIN_TASK = {"track": "track", "distill": "distill"}
+# a policy stage's action layer reads these stages' models: (its config key under `action`, the stage)
+ACTION_INPUTS = (("prior", "prior"), ("latent", "distill"))
 
 
 def git_commit(root: Path) -> str | None:
@@ -260,7 +262,7 @@ class Chain:
             if made.is_file() and "actor" in (teacher := load_yaml(made)):
                 fixed["actor"] = teacher["actor"]
         if st.kind == "policy":
-            act = {k: self.rel(self.model(n)) for k, n in (("prior", "prior"), ("latent", "distill")) if n in st.needs}
+            act = {k: self.rel(self.model(n)) for k, n in ACTION_INPUTS if n in st.needs}
             if act:
                 fixed["action"] = act
         if st.kind != "prior":

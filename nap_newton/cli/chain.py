@@ -8,6 +8,8 @@ NaP policies and baselines, each stage from the committed checkpoints of the sta
   eval STAGE                   evaluate a stage's committed checkpoint again (e.g. on the CPU) and record it
   eval                         evaluate every unevaluated stage in turn (after a window that trained with --no-eval)
   land FOLDER                  put the <stage>.tgz files a device command brought back into the repository
+  inputs STAGE [--out DIR]     the files STAGE was trained with (from git when a later window retrained them) and
+                               DIR/action.yaml, an overlay for play.py that plays it with them (a stale stage)
 
 On a device, --out names the folder that comes back: each stage leaves <stage>.tgz there (and refreshes it every
 export_every_s seconds while it trains, so a command stopped at its limit still returns its newest checkpoint)."""
@@ -24,8 +26,8 @@ from nap_newton.cli.errors import command, error_exit
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("command", choices=["status", "next", "run", "eval", "land"])
-    p.add_argument("stage", nargs="?", default=None, help="run/eval: the stage; land: the folder")
+    p.add_argument("command", choices=["status", "next", "run", "eval", "land", "inputs"])
+    p.add_argument("stage", nargs="?", default=None, help="run/eval/inputs: the stage; land: the folder")
     p.add_argument("--config", default=None, help="the chain YAML (default rsl_configs/chain.yaml)")
     p.add_argument("--minutes", type=positive_float, default=9.5, help="wall-clock this command may take")
     p.add_argument(
@@ -34,7 +36,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
              "building the motion library count against them); default: now",
     )  # fmt: skip
     p.add_argument("--device", type=device_arg, default="cpu", help="cpu, cuda or cuda:N")
-    p.add_argument("--out", default=None, help="folder for what a device command brings back")
+    p.add_argument(
+        "--out", default=None,
+        help="folder for what a device command brings back; inputs: where the files go (default "
+             "runs/chain/inputs/STAGE)",
+    )  # fmt: skip
     p.add_argument(
         "--only", nargs="+", default=None,
         help="next, status: consider only these stages (comma- or space-separated; instead of the chain YAML's "
@@ -81,10 +87,12 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(f"landed {w}" for w in written) or f"nothing to land in {args.stage}")
         return 0
     chain = Chain(cfg, REPO_ROOT, args.device, Path(args.out) if args.out else None, args.scale, not args.no_eval)
-    named = args.command == "run" or (args.command == "eval" and args.stage is not None)
+    named = args.command in ("run", "inputs") or (args.command == "eval" and args.stage is not None)
     if named and args.stage not in cfg.stages:  # eval without a stage: every unevaluated one
         what = f"unknown stage {args.stage!r}" if args.stage else f"{args.command} needs a stage"
         return error_exit(f"{what}: one of {', '.join(cfg.stages)}")
+    if args.command == "inputs":
+        return _inputs(chain, args.stage, Path(args.out) if args.out else None)
     missing = chain.missing_files()
     if missing:
         return error_exit("; ".join(missing))
@@ -114,6 +122,28 @@ def main(argv: list[str] | None = None) -> int:
     except StageError as e:  # a stage that ran and failed: exit 1, not a refused command
         error_exit(e)
         return 1
+    return 0
+
+
+def _inputs(chain, name: str, out: Path | None) -> int:
+    """Write the files ``name`` was trained with and the play.py overlay that uses them; print where each is from."""
+    import yaml
+
+    from nap_newton.chain.history import action_overlay, trained_inputs
+    from nap_newton.chain.stages import StageError
+
+    out = out or chain.root / chain.cfg.work / "inputs" / name
+    try:
+        found = trained_inputs(chain, name, out)
+    except StageError as e:
+        return error_exit(e)
+    for inp, (path, rev) in found.items():
+        print(f"[chain] {name}: {inp} {chain.rel(path)} " + (f"(from commit {rev})" if rev else "(the committed one)"))
+    overlay = out / "action.yaml"
+    overlay.parent.mkdir(parents=True, exist_ok=True)
+    overlay.write_text(f"# the inputs stage '{name}' was trained with (scripts/chain.py inputs)\n"
+                       + yaml.safe_dump(action_overlay(found), sort_keys=False))  # fmt: skip
+    print(overlay)
     return 0
 
 
