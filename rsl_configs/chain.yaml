@@ -19,9 +19,12 @@ subset: [walk, turn, run, start/stop, sit]
 # far goal now resumes window after window on the committed prior (docs/chain.md's table: --scale 1.6); widen the
 # focus again once its learning curve flattens. The tracker (0.82 on the subset) stays out: training it would
 # make every later stage stale. The fourth window (2026-12-22) fed the prior 20 times the data for 0.300 -> 0.324
-# and retrained the far goal on it; nothing upstream trains while the far goal gathers its samples (the paper's
-# 327 M MDP steps are about 2500 iterations at 4096 worlds). Leave `focus` out for every stage.
-focus: [goal]
+# and retrained the far goal on it; the fifth resumed the far goal to 137 iterations, which keeps the character up
+# (28 falls in 1000 episodes) but does not walk (goal_progress -0.06 m; random noise through the same prior carries
+# it +1.3 m forward before it falls). So the latent model under the prior trains longer now (its learned prior
+# stays up 0.30 of 10 s; PULSE holds its beta for 2500 iterations, this one has 320), window after window while
+# that rises, then `focus: [prior, goal]` remakes the two on it. Leave `focus` out for every stage.
+focus: [distill]
 stages:
   track:
     kind: track
