@@ -137,6 +137,24 @@ def test_save_load_resume_give_identical_outputs(latent_setup, tmp_path):
     assert dataclasses.is_dataclass(a.alg.student.cfg)
 
 
+def test_a_resumed_distillation_goes_on_with_betas_schedule(latent_setup, tmp_path, capsys):
+    """beta = 0.01 up to iteration 1, linearly to 0.001 at 3 (a schedule 1000 times shorter than PULSE's):
+    iterations 0 and 1 run with beta(1) = 0.01 and beta(2) = 0.0055; the run resumed after them runs iteration 2
+    with beta(3) = 0.001, not beta(1) again as a run that starts its schedule afresh would."""
+    from nap_newton.cli.train import main as train_main
+
+    cfg = tmp_path / "distill.yaml"
+    cfg.write_text(f"base: {latent_setup['distill']}\n"
+                   "algorithm:\n  loss:\n    beta: {start: 0.01, end: 0.001, hold: 1, until: 3}\n")  # fmt: skip
+    run = tmp_path / "run"
+    args = ["--task", "distill", "--config", str(cfg), "--num-envs", "4", "--run-dir", str(run)]
+    capsys.readouterr()
+    assert train_main([*args, "--max-iterations", "2", "--teacher", str(latent_setup["teacher"])]) == 0
+    assert train_main([*args, "--max-iterations", "1", "--resume", str(run)]) == 0
+    betas = [line.split(":")[-1].strip() for line in capsys.readouterr().out.splitlines() if "Mean beta loss" in line]
+    assert betas == ["0.0100", "0.0055", "0.0010"]
+
+
 def test_eval_latent_writes_all_three_parts(latent_setup, tmp_path):
     import json
 

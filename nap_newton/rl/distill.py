@@ -212,8 +212,13 @@ class LatentDistillation(Distillation):
         parts["kl_dim_min"] = kl_dims.detach().flatten(0, -2).mean(0).min().item()
         return total, parts
 
+    def resume_at(self, iteration: int) -> None:
+        """Go on with beta's schedule at ``iteration`` of the whole training (what a resumed run continues), not at
+        the first: PULSE's schedule holds beta for 2500 iterations, more than any one window trains."""
+        self.num_updates = iteration
+
     def update(self) -> dict[str, float]:
-        self.num_updates += 1
+        self.num_updates += 1  # iteration i (from 0) of the whole training runs with beta(i + 1)
         st = self.storage
         beta = self.loss_cfg.beta(self.num_updates)
         dones = st.dones.squeeze(-1).bool()

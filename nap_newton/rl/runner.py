@@ -209,6 +209,9 @@ def load_checkpoint(runner: Runner, path: str | Path) -> None:
         st = data["reward_normalizer"]
         norm.count, norm.mean, norm.m2 = int(st["count"]), float(st["mean"]), float(st["m2"])
     runner.current_learning_iteration = data["iter"] + 1
+    resume_at = getattr(runner.alg, "resume_at", None)  # an algorithm with schedules over iterations (distill)
+    if resume_at is not None:
+        resume_at(runner.current_learning_iteration)
 
 
 def resume(runner: Runner, run: str | Path) -> Path:
