@@ -58,8 +58,11 @@ def _git(root: Path, *args: str) -> bytes:
 
 
 def _from_history(root: Path, path: Path, want: str) -> tuple[str, bytes] | None:
-    """The newest commit whose version of ``path`` has identity ``want``, and that version's bytes."""
-    rel = path.relative_to(root).as_posix()
+    """The newest commit whose version of ``path`` has identity ``want``, and that version's bytes (None: none,
+    or ``path`` lies outside the repository, where git keeps no versions of it)."""
+    if not path.resolve().is_relative_to(root.resolve()):
+        return None
+    rel = path.resolve().relative_to(root.resolve()).as_posix()
     for rev in _git(root, "rev-list", "HEAD", "--", rel).decode().split():
         blob = _git(root, "show", f"{rev}:{rel}") if _exists(root, rev, rel) else b""
         if blob and content_id(blob) == want:
