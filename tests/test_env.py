@@ -196,9 +196,10 @@ def test_diverged_world_fails_is_reset_and_never_reaches_the_policy(vec, plant):
 
 
 def test_a_contact_overflow_ends_every_episode_and_the_training_log_says_so(vec, monkeypatch):
-    """A pooled contact buffer that overflows flags every world (test_sim): each episode ends that frame as
-    diverged, and train()'s progress line names the frames lost and the fix (on 12-21 the far goal trained for 70
-    iterations with most of its frames in overflow, the log silent). Here the overflow is planted for one step."""
+    """A pooled contact buffer that overflows flags every world (BROADPHASE, test_sim): each episode ends that frame
+    as diverged, and train()'s progress line names the frames lost, the kind and the fix (on 12-21 the far goal
+    trained for 70 iterations with most of its frames in overflow, the log silent). A world's own constraint buffer
+    (NEFC, bit 1) flags that world alone: only its episode ends, and the fix named is njmax. Planted for a step."""
     from types import SimpleNamespace
 
     from nap_newton.eval.episodes import run_episodes
@@ -211,17 +212,27 @@ def test_a_contact_overflow_ends_every_episode_and_the_training_log_says_so(vec,
     runner = SimpleNamespace(env=vec)
     assert _overflow_note(runner) == ""  # nothing overflowed: the progress line is as before
     vec.step(torch.zeros(4, 69))
-    monkeypatch.setattr(fe.scene, "overflowed", lambda: torch.ones(4, dtype=torch.bool))
+    monkeypatch.setattr(fe.scene, "overflow_bits", lambda: torch.full((4,), 4, dtype=torch.int32))
     _, rew, done, extras = vec.step(torch.zeros(4, 69))
     assert done.tolist() == [1, 1, 1, 1] and (rew == 0).all()
     assert float(extras["log"]["/episode/diverged"]) == 1.0
     assert _overflow_note(runner) == (
-        "; contacts overflowed in 1 of 2 frames (160 a world): every world's episode ended there as diverged, "
-        "raise env.scene.nconmax"
+        "; the solver overflowed (BROADPHASE) in 1 of 2 frames, 4 world-frames of 8 (160 contacts a world): those "
+        "worlds' episodes ended there as diverged; raise env.scene.nconmax"
     )
-    assert fe.take_overflow_count() == (0, 0)  # the note took the count
+    assert fe.take_overflow_count().frames == 0  # the note took the count
     stats = run_episodes(vec.unwrapped, lambda obs: torch.zeros(4, 69), 4, progress=False)  # an evaluation too
     assert (stats["diverged"], stats["contact_overflow_frames"]) == (4, 1)  # every episode ended on its 1st frame
+    assert (stats["overflow_world_frames"], stats["overflow_kinds"]) == (4, ["BROADPHASE"])
+
+    monkeypatch.setattr(fe.scene, "overflow_bits", lambda: torch.tensor([0, 1, 0, 0], dtype=torch.int32))
+    fe.reset(torch.arange(4))
+    _, _, done, _ = vec.step(torch.zeros(4, 69))
+    assert done.tolist() == [0, 1, 0, 0]
+    assert _overflow_note(runner) == (
+        "; the solver overflowed (NEFC) in 1 of 1 frames, 1 world-frames of 4 (160 contacts a world): those "
+        "worlds' episodes ended there as diverged; raise env.scene.njmax"
+    )
 
 
 def test_episode_length_buf_is_in_chunks_and_the_frame_counter_in_frames():

@@ -126,7 +126,7 @@ def test_an_overflowed_contact_pool_flags_every_world_on_the_cpu_too():
     ones lost contacts is not known). 65 humanoids lying in tangled poses (random hinges of up to 2 rad) make about
     90 broadphase pairs each: 75 a world (mujoco-warp's minimum for this model) overflows, 160 does not. The scene
     reports it on the Warp CPU device as on CUDA, so evaluations there count it as diverged."""
-    from nap_newton.sim.scene import FEW_WORLDS, Scene, SceneCfg
+    from nap_newton.sim.scene import FEW_WORLDS, Scene, SceneCfg, overflow_kinds
 
     n = FEW_WORLDS + 1  # above the few-worlds floor: the config's capacity applies
     gen = torch.Generator().manual_seed(0)
@@ -141,6 +141,7 @@ def test_an_overflowed_contact_pool_flags_every_world_on_the_cpu_too():
         scene.step()
         assert scene.overflow_worlds() == flagged
         assert scene.overflowed().tolist() == [flagged > 0] * n
+        assert overflow_kinds(int(scene.overflow_bits().max())) == (["BROADPHASE"] if flagged else [])
     # milder tangles (hinges up to 1.6 rad) thrown up at 10 m/s (75 a world): stepped one physics step at a time,
     # they overflow on the ground (about 59 contacts a world) and not once in the air (about 42); a control step of
     # those 4 physics steps must count as overflowed, though the observable keeps only its last one

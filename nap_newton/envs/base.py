@@ -19,7 +19,7 @@ from nap_newton.geometry.rotations import heading_angle
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import lowest_points, proprioception
 from nap_newton.paths import project_path
-from nap_newton.sim.scene import Scene, SceneCfg
+from nap_newton.sim.scene import OVERFLOW_FIELD, Scene, SceneCfg, or_over_worlds, overflow_kinds
 
 FOOT_IDS = tuple(spec.BODY_NAMES.index(n) for n in spec.FOOT_BODIES)
 NON_FOOT_IDS = tuple(i for i in range(spec.NUM_BODIES) if i not in FOOT_IDS)
@@ -64,6 +64,17 @@ class FrameOutput:
     reward_terms: dict[str, torch.Tensor]
     diverged: torch.Tensor  # the part of ``terminated`` that is the divergence guard's (rewards zeroed there)
     completed: torch.Tensor  # the task was accomplished: the episode ends in a terminal state that is no failure
+
+
+@dataclass
+class Overflows:
+    """The solver's overflows over some frames (``FrameEnv.take_overflow_count``): frames simulated, frames in
+    which some world overflowed, the flagged worlds summed over those frames, and the kinds (``overflow_kinds``)."""
+
+    frames: int
+    frames_over: int
+    world_frames: int
+    kinds: list[str]
 
 
 @dataclass
@@ -249,9 +260,11 @@ class FrameEnv:
         self.frame_count = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self._non_foot = torch.tensor(NON_FOOT_IDS, device=self.device)
         self.frame_hooks: list[Callable[[FrameEnv], None]] = []  # called after every frame (recording, ...)
-        # frames simulated and frames in which a contact buffer overflowed, counted on the device (no sync a frame)
-        # for the training log: an overflow of the pooled buffer ends every world's episode (``diverged``)
-        self._overflow_count = torch.zeros(2, dtype=torch.long, device=self.device)
+        # frames simulated, frames in which a world's solver overflowed, the worlds so flagged summed over the frames
+        # (an overflow of the pooled contact buffer flags every world) and the kinds of overflow (the bits ORed),
+        # counted on the device (no sync a frame) for the training log: a flagged world's episode ends (``diverged``)
+        self._overflow_count = torch.zeros(3, dtype=torch.long, device=self.device)
+        self._overflow_mask = torch.zeros((), dtype=torch.int32, device=self.device)
         self.task = task_cls(task_cfg, self)
         self.reset(torch.arange(self.num_envs, device=self.device))
 
@@ -341,16 +354,22 @@ class FrameEnv:
         far = s.root_pos.abs().amax(1) > t.max_extent
         return ~finite | fast | far | overflowed
 
-    def take_overflow_count(self) -> tuple[int, int]:
-        """(frames simulated, frames with a contact-buffer overflow) since the last call; one device sync."""
-        frames, over = self._overflow_count.tolist()
+    def take_overflow_count(self) -> Overflows:
+        """The frames simulated since the last call and the solver's overflows in them; one device sync."""
+        frames, over, worlds = self._overflow_count.tolist()
+        mask = int(self._overflow_mask)
         self._overflow_count.zero_()
-        return frames, over
+        self._overflow_mask.zero_()
+        return Overflows(frames, over, worlds, overflow_kinds(mask))
 
-    def overflow_message(self, frames: int, over: int) -> str:
-        """The log line's words for ``over`` of ``frames`` frames lost to contact-buffer overflows."""
-        return (f"contacts overflowed in {over} of {frames} frames ({self.scene.contact_capacity} a world): every "
-                "world's episode ended there as diverged, raise env.scene.nconmax")  # fmt: skip
+    def overflow_message(self, o: Overflows) -> str:
+        """The log line's words for the frames of ``o`` in which the solver overflowed: which kind, how many worlds,
+        and the config key that gives it room."""
+        keys = sorted({f"env.scene.{OVERFLOW_FIELD[k]}" for k in o.kinds if k in OVERFLOW_FIELD})
+        fix = f"raise {' or '.join(keys)}" if keys else "see mujoco_warp.OverflowType"
+        return (f"the solver overflowed ({', '.join(o.kinds)}) in {o.frames_over} of {o.frames} frames, "
+                f"{o.world_frames} world-frames of {o.frames * self.num_envs} ({self.scene.contact_capacity} contacts "
+                f"a world): those worlds' episodes ended there as diverged; {fix}")  # fmt: skip
 
     def step_frame(self, pd_targets: torch.Tensor) -> FrameOutput:
         """Apply one frame of PD targets (num_envs, 69) on top of the task's offset (``Task.pd_offset``, taken
@@ -360,9 +379,12 @@ class FrameEnv:
         self.task.pre_frame()
         self.scene.step()
         self.frame_count += 1
-        overflowed = self.scene.overflowed()
+        bits = self.scene.overflow_bits()
+        overflowed = bits != 0
         self._overflow_count[0] += 1
         self._overflow_count[1] += overflowed.any()
+        self._overflow_count[2] += overflowed.sum()
+        self._overflow_mask |= or_over_worlds(bits)
         diverged = self.diverged(overflowed)
         terms = {k: torch.where(diverged, 0.0, v) for k, v in self.task.reward().items()}
         reward = torch.stack(list(terms.values())).sum(0) if terms else torch.zeros(self.num_envs, device=self.device)

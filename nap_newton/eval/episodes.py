@@ -188,12 +188,13 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
 
 
 def _overflows(fe: FrameEnv, say: bool) -> dict:
-    """The evaluation's frames with a contact-buffer overflow (each ended every world's episode as diverged),
+    """The evaluation's frames in which the solver overflowed (the flagged worlds' episodes ended as diverged),
     said when there were any."""
-    frames, over = fe.take_overflow_count()
-    if over and say:
-        print(f"[eval] {fe.overflow_message(frames, over)}", flush=True)
-    return {"contact_overflow_frames": over}
+    o = fe.take_overflow_count()
+    if o.frames_over and say:
+        print(f"[eval] {fe.overflow_message(o)}", flush=True)
+    return {"contact_overflow_frames": o.frames_over, "overflow_world_frames": o.world_frames,
+            "overflow_kinds": o.kinds}  # fmt: skip
 
 
 def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dict:

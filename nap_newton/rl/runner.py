@@ -262,13 +262,14 @@ def _stopped(
 
 
 def _overflow_note(runner: Runner) -> str:
-    """What the chunk's frames lost to contact-buffer overflows, for the progress line ("" when none): a pooled
-    buffer that overflows ends every world's episode as diverged, which PPO would otherwise learn from silently."""
+    """What the chunk's frames lost to the solver's overflows, for the progress line ("" when none): a flagged
+    world's episode ends as diverged (every world's, when the pooled contact buffer overflows), which PPO would
+    otherwise learn from silently."""
     frame_env = getattr(getattr(runner.env, "unwrapped", None), "frame_env", None)
     if frame_env is None:
         return ""
-    frames, over = frame_env.take_overflow_count()
-    return f"; {frame_env.overflow_message(frames, over)}" if over else ""
+    o = frame_env.take_overflow_count()
+    return f"; {frame_env.overflow_message(o)}" if o.frames_over else ""
 
 
 def _progress(first: int, done: int, iterations: int, elapsed: float, per_it: float, cap: float | None) -> str:

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import mujoco_warp
 import newton
 import numpy as np
 import torch
@@ -31,6 +32,27 @@ ROOT_QD = 6  # free joint velocities: linear (COM, world) + angular (world)
 # FEW_WORLDS worlds (the standalone player, batch-1 benchmarks: nothing averages there) always get it.
 FEW_WORLDS = 64
 FALLEN_CONTACTS = 160
+# the bits of the solver's per-world overflow mask: mujoco-warp's (0-15; its iteration limits among them, which
+# lose no contacts but leave the step unconverged) and Newton's (16-17, its own contact pipeline), each with the
+# SceneCfg field that gives the buffer room ("" where none does)
+OVERFLOW_BITS = [(int(b.value), b.name) for b in (*mujoco_warp.OverflowType, *newton.solvers.SolverMuJoCo.OverflowBits)
+                 if b.value and b.name not in ("NONE", "ALL")]  # fmt: skip
+OVERFLOW_FIELD = {
+    "NEFC": "njmax", "NJMAX_NNZ": "njmax", "BROADPHASE": "nconmax", "NARROWPHASE": "nconmax",
+    "SOLVER_NCONMAX": "nconmax", "ITERATIONS": "iterations", "LS_ITERATIONS": "ls_iterations",
+}  # fmt: skip
+
+
+def overflow_kinds(mask: int) -> list[str]:
+    """The names of the bits set in an overflow ``mask`` (``Scene.overflow_bits`` of a world, or several ORed)."""
+    return [name for bit, name in OVERFLOW_BITS if mask & bit]
+
+
+def or_over_worlds(bits: torch.Tensor) -> torch.Tensor:
+    """The bitwise OR of the masks ``bits`` (int32, any shape) as a 0-d tensor on their device, without a sync."""
+    shifts = torch.arange(32, device=bits.device, dtype=torch.int32)
+    present = ((bits.reshape(-1, 1).to(torch.int32) >> shifts) & 1).amax(0)
+    return (present << shifts).sum().to(torch.int32)
 
 
 @wp.kernel
@@ -229,14 +251,20 @@ class Scene:
         """Writable (num_envs, 69) view of the PD position targets."""
         return self.joint_target[:, self._rq :]
 
+    def overflow_bits(self) -> torch.Tensor:
+        """(num_envs,) int32: each world's overflow mask over the substeps of the last control step (mujoco-warp's
+        observable, on either device; ``overflow_kinds`` names the bits). A pooled contact buffer that overflows
+        flags every world (which ones lost contacts is not known); a world's own buffers and iteration limits flag
+        that world."""
+        flags = wp.to_torch(self._overflow).reshape(-1)
+        if flags.numel() != self.num_envs:  # one mask for the whole batch: every world is suspect
+            return or_over_worlds(flags).expand(self.num_envs)
+        return flags
+
     def overflowed(self) -> torch.Tensor:
         """(num_envs,) bool: worlds where a substep of the last control step overflowed a contact or constraint
-        buffer, so that their dynamics dropped contacts (mujoco-warp's observable, on either device). A pooled
-        contact buffer that overflows flags every world: which worlds lost contacts is not known."""
-        flags = wp.to_torch(self._overflow).reshape(-1)
-        if flags.numel() != self.num_envs:  # one flag for the whole batch: every world is suspect
-            return (flags != 0).any().expand(self.num_envs)
-        return flags != 0
+        buffer, so that their dynamics dropped contacts, or stopped at an iteration limit."""
+        return self.overflow_bits() != 0
 
     def overflow_worlds(self) -> int:
         """Number of worlds where a substep of the last control step overflowed a contact/constraint buffer."""
