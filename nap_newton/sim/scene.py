@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import mujoco_warp
 import newton
 import numpy as np
 import torch
@@ -32,11 +31,9 @@ ROOT_QD = 6  # free joint velocities: linear (COM, world) + angular (world)
 # FEW_WORLDS worlds (the standalone player, batch-1 benchmarks: nothing averages there) always get it.
 FEW_WORLDS = 64
 FALLEN_CONTACTS = 160
-# the bits of the solver's per-world overflow mask: mujoco-warp's (0-15; its iteration limits among them, which
-# lose no contacts but leave the step unconverged) and Newton's (16-17, its own contact pipeline), each with the
-# SceneCfg field that gives the buffer room ("" where none does)
-OVERFLOW_BITS = [(int(b.value), b.name) for b in (*mujoco_warp.OverflowType, *newton.solvers.SolverMuJoCo.OverflowBits)
-                 if b.value and b.name not in ("NONE", "ALL")]  # fmt: skip
+# the SceneCfg field that gives room to each kind in the solver's per-world overflow mask (overflow_kinds):
+# mujoco-warp's bits 0-15 (its iteration limits among them, which lose no contacts but leave the step unconverged)
+# and Newton's 16-17 (its own contact pipeline)
 OVERFLOW_FIELD = {
     "NEFC": "njmax", "NJMAX_NNZ": "njmax", "BROADPHASE": "nconmax", "NARROWPHASE": "nconmax",
     "SOLVER_NCONMAX": "nconmax", "ITERATIONS": "iterations", "LS_ITERATIONS": "ls_iterations",
@@ -45,7 +42,10 @@ OVERFLOW_FIELD = {
 
 def overflow_kinds(mask: int) -> list[str]:
     """The names of the bits set in an overflow ``mask`` (``Scene.overflow_bits`` of a world, or several ORed)."""
-    return [name for bit, name in OVERFLOW_BITS if mask & bit]
+    import mujoco_warp  # here, not at import: mujoco must not load before the renderer picks its GL backend
+
+    kinds = (*mujoco_warp.OverflowType, *newton.solvers.SolverMuJoCo.OverflowBits)
+    return [k.name for k in kinds if k.value and k.name not in ("NONE", "ALL") and mask & int(k.value)]
 
 
 def or_over_worlds(bits: torch.Tensor) -> torch.Tensor:
