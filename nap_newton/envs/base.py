@@ -366,7 +366,7 @@ class FrameEnv:
         """The log line's words for the frames of ``o`` in which the solver overflowed: which kind, how many worlds,
         and the config key that gives it room."""
         keys = sorted({f"env.scene.{OVERFLOW_FIELD[k]}" for k in o.kinds if k in OVERFLOW_FIELD})
-        fix = f"raise {' or '.join(keys)}" if keys else "see mujoco_warp.OverflowType"
+        fix = f"raise {' or '.join(keys)}" if keys else "see mujoco_warp.OverflowType, SolverMuJoCo.OverflowBits"
         return (f"the solver overflowed ({', '.join(o.kinds)}) in {o.frames_over} of {o.frames} frames, "
                 f"{o.world_frames} world-frames of {o.frames * self.num_envs} ({self.scene.contact_capacity} contacts "
                 f"a world): those worlds' episodes ended there as diverged; {fix}")  # fmt: skip
