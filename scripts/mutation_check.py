@@ -100,7 +100,7 @@ MUTATIONS: tuple[Mutation, ...] = (
       'return {"contact_overflow_frames": o.frames_over,', 'return {"contact_overflow_frames": 0,',
       ("tests/test_env.py", "-k", "contact_overflow")),
     M("the overflow's kinds taken from the first world alone", "sim", "nap_newton/envs/base.py",
-      "self._overflow_mask |= or_over_worlds(bits)", "self._overflow_mask |= bits[0]",
+      "mask = int(or_over_worlds(self._overflow_seen))", "mask = int(self._overflow_seen[0])",
       ("tests/test_env.py", "-k", "contact_overflow")),
     M("overflowed worlds counted as one a frame", "sim", "nap_newton/envs/base.py",
       "self._overflow_count[2] += overflowed.sum()", "self._overflow_count[2] += overflowed.any()",

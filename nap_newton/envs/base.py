@@ -261,10 +261,11 @@ class FrameEnv:
         self._non_foot = torch.tensor(NON_FOOT_IDS, device=self.device)
         self.frame_hooks: list[Callable[[FrameEnv], None]] = []  # called after every frame (recording, ...)
         # frames simulated, frames in which a world's solver overflowed, the worlds so flagged summed over the frames
-        # (an overflow of the pooled contact buffer flags every world) and the kinds of overflow (the bits ORed),
-        # counted on the device (no sync a frame) for the training log: a flagged world's episode ends (``diverged``)
+        # (an overflow of the pooled contact buffer flags every world) and each world's bits ORed over the frames
+        # (the kinds), kept on the device (no sync a frame) for the training log: a flagged world's episode ends
+        # (``diverged``)
         self._overflow_count = torch.zeros(3, dtype=torch.long, device=self.device)
-        self._overflow_mask = torch.zeros((), dtype=torch.int32, device=self.device)
+        self._overflow_seen = torch.zeros(self.num_envs, dtype=torch.int32, device=self.device)  # each world's bits
         self.task = task_cls(task_cfg, self)
         self.reset(torch.arange(self.num_envs, device=self.device))
 
@@ -357,9 +358,9 @@ class FrameEnv:
     def take_overflow_count(self) -> Overflows:
         """The frames simulated since the last call and the solver's overflows in them; one device sync."""
         frames, over, worlds = self._overflow_count.tolist()
-        mask = int(self._overflow_mask)
+        mask = int(or_over_worlds(self._overflow_seen))  # the OR across worlds here, once, not every frame
         self._overflow_count.zero_()
-        self._overflow_mask.zero_()
+        self._overflow_seen.zero_()
         return Overflows(frames, over, worlds, overflow_kinds(mask))
 
     def overflow_message(self, o: Overflows) -> str:
@@ -384,7 +385,7 @@ class FrameEnv:
         self._overflow_count[0] += 1
         self._overflow_count[1] += overflowed.any()
         self._overflow_count[2] += overflowed.sum()
-        self._overflow_mask |= or_over_worlds(bits)
+        self._overflow_seen |= bits
         diverged = self.diverged(overflowed)
         terms = {k: torch.where(diverged, 0.0, v) for k, v in self.task.reward().items()}
         reward = torch.stack(list(terms.values())).sum(0) if terms else torch.zeros(self.num_envs, device=self.device)

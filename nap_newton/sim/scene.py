@@ -12,7 +12,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import newton
-import numpy as np
 import torch
 import warp as wp
 
@@ -268,7 +267,7 @@ class Scene:
 
     def overflow_worlds(self) -> int:
         """Number of worlds where a substep of the last control step overflowed a contact/constraint buffer."""
-        return int(np.count_nonzero(self._overflow.numpy()))
+        return int(self.overflowed().sum())
 
     # ----- resets -----
     def set_default_pose(self) -> None:
