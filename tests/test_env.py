@@ -199,7 +199,9 @@ def test_a_contact_overflow_ends_every_episode_and_the_training_log_says_so(vec,
     """A pooled contact buffer that overflows flags every world (BROADPHASE, test_sim): each episode ends that frame
     as diverged, and train()'s progress line names the frames lost, the kind and the fix (on 12-21 the far goal
     trained for 70 iterations with most of its frames in overflow, the log silent). A world's own constraint buffer
-    (NEFC, bit 1) flags that world alone: only its episode ends, and the fix named is njmax. Planted for a step."""
+    (NEFC, bit 1) flags that world alone: only its episode ends, and the fix named is njmax. A solver stopped at its
+    iteration limit (ITERATIONS, LS_ITERATIONS: the only kinds the 2026-12-22 distillation logged) loses nothing: the
+    episode goes on and the log says so apart. Planted for a step."""
     from types import SimpleNamespace
 
     from nap_newton.eval.episodes import run_episodes
@@ -233,6 +235,24 @@ def test_a_contact_overflow_ends_every_episode_and_the_training_log_says_so(vec,
         "; the solver overflowed (NEFC) in 1 of 1 frames, 1 world-frames of 4 (160 contacts a world): those "
         "worlds' episodes ended there as diverged; raise env.scene.njmax"
     )
+
+    # a line search at its limit (mujoco-warp's LS_ITERATIONS, 1 << 10) in world 2 and a solver at its limit
+    # (ITERATIONS, 1 << 9) in world 3 lose no contacts: the episodes go on, the log says so apart
+    monkeypatch.setattr(fe.scene, "overflow_bits", lambda: torch.tensor([0, 0, 1024, 512], dtype=torch.int32))
+    _, rew, done, _ = vec.step(torch.zeros(4, 69))
+    assert done.tolist() == [0, 0, 0, 0] and (rew[2:] != 0).all()
+    assert _overflow_note(runner) == (
+        "; the solver stopped at its iteration limit (ITERATIONS, LS_ITERATIONS) in 1 of 1 frames, 2 world-frames of "
+        "4: those steps stand, less converged (no contacts lost, no episode ended); raise env.scene.iterations or "
+        "env.scene.ls_iterations to converge them"
+    )
+    # both at once in two worlds: the evaluation counts them apart (every episode ends on its first frame again)
+    monkeypatch.setattr(fe.scene, "overflow_bits", lambda: torch.tensor([4 | 1024, 4, 4 | 512, 4], dtype=torch.int32))
+    fe.reset(torch.arange(4))
+    stats = run_episodes(vec.unwrapped, lambda obs: torch.zeros(4, 69), 4, progress=False)
+    assert (stats["diverged"], stats["contact_overflow_frames"], stats["overflow_world_frames"]) == (4, 1, 4)
+    assert (stats["unconverged_frames"], stats["unconverged_world_frames"]) == (1, 2)
+    assert stats["overflow_kinds"] == ["BROADPHASE", "ITERATIONS", "LS_ITERATIONS"]
 
 
 def test_episode_length_buf_is_in_chunks_and_the_frame_counter_in_frames():

@@ -19,7 +19,15 @@ from nap_newton.geometry.rotations import heading_angle
 from nap_newton.humanoid import spec
 from nap_newton.humanoid.features import lowest_points, proprioception
 from nap_newton.paths import project_path
-from nap_newton.sim.scene import OVERFLOW_FIELD, Scene, SceneCfg, or_over_worlds, overflow_kinds
+from nap_newton.sim.scene import (
+    OVERFLOW_FIELD,
+    UNCONVERGED,
+    Scene,
+    SceneCfg,
+    or_over_worlds,
+    overflow_kinds,
+    unconverged_bits,
+)
 
 FOOT_IDS = tuple(spec.BODY_NAMES.index(n) for n in spec.FOOT_BODIES)
 NON_FOOT_IDS = tuple(i for i in range(spec.NUM_BODIES) if i not in FOOT_IDS)
@@ -69,12 +77,20 @@ class FrameOutput:
 @dataclass
 class Overflows:
     """The solver's overflows over some frames (``FrameEnv.take_overflow_count``): frames simulated, frames in
-    which some world overflowed, the flagged worlds summed over those frames, and the kinds (``overflow_kinds``)."""
+    which some world lost contacts or constraints to a full buffer, those worlds summed over the frames, the kinds
+    seen (``overflow_kinds``), and the same two counts for worlds whose solver only stopped at an iteration limit
+    (``UNCONVERGED``: the step stands, the episode goes on)."""
 
     frames: int
     frames_over: int
     world_frames: int
     kinds: list[str]
+    unconverged_frames: int = 0
+    unconverged_world_frames: int = 0
+
+    @property
+    def any(self) -> bool:
+        return bool(self.frames_over or self.unconverged_frames)
 
 
 @dataclass
@@ -260,11 +276,12 @@ class FrameEnv:
         self.frame_count = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self._non_foot = torch.tensor(NON_FOOT_IDS, device=self.device)
         self.frame_hooks: list[Callable[[FrameEnv], None]] = []  # called after every frame (recording, ...)
-        # frames simulated, frames in which a world's solver overflowed, the worlds so flagged summed over the frames
-        # (an overflow of the pooled contact buffer flags every world) and each world's bits ORed over the frames
-        # (the kinds), kept on the device (no sync a frame) for the training log: a flagged world's episode ends
-        # (``diverged``)
-        self._overflow_count = torch.zeros(3, dtype=torch.long, device=self.device)
+        # frames simulated; frames in which a world lost contacts to an overflow, and in which one only stopped at an
+        # iteration limit; the worlds of each summed over the frames (an overflow of the pooled contact buffer flags
+        # every world); and each world's bits ORed over the frames (the kinds). Kept on the device (no sync a frame)
+        # for the training log: a world that lost contacts ends its episode (``diverged``), an unconverged one not
+        self._overflow_count = torch.zeros(5, dtype=torch.long, device=self.device)
+        self._unconverged = unconverged_bits()
         self._overflow_seen = torch.zeros(self.num_envs, dtype=torch.int32, device=self.device)  # each world's bits
         self.task = task_cls(task_cfg, self)
         self.reset(torch.arange(self.num_envs, device=self.device))
@@ -357,20 +374,34 @@ class FrameEnv:
 
     def take_overflow_count(self) -> Overflows:
         """The frames simulated since the last call and the solver's overflows in them; one device sync."""
-        frames, over, worlds = self._overflow_count.tolist()
+        frames, over, slow, worlds, slow_worlds = self._overflow_count.tolist()
         mask = int(or_over_worlds(self._overflow_seen))  # the OR across worlds here, once, not every frame
         self._overflow_count.zero_()
         self._overflow_seen.zero_()
-        return Overflows(frames, over, worlds, overflow_kinds(mask))
+        return Overflows(frames, over, worlds, overflow_kinds(mask), slow, slow_worlds)
 
     def overflow_message(self, o: Overflows) -> str:
         """The log line's words for the frames of ``o`` in which the solver overflowed: which kind, how many worlds,
         and the config key that gives it room."""
-        keys = sorted({f"env.scene.{OVERFLOW_FIELD[k]}" for k in o.kinds if k in OVERFLOW_FIELD})
-        fix = f"raise {' or '.join(keys)}" if keys else "see mujoco_warp.OverflowType, SolverMuJoCo.OverflowBits"
-        return (f"the solver overflowed ({', '.join(o.kinds)}) in {o.frames_over} of {o.frames} frames, "
-                f"{o.world_frames} world-frames of {o.frames * self.num_envs} ({self.scene.contact_capacity} contacts "
-                f"a world): those worlds' episodes ended there as diverged; {fix}")  # fmt: skip
+
+        def fix(kinds: list[str]) -> str:
+            keys = sorted({f"env.scene.{OVERFLOW_FIELD[k]}" for k in kinds if k in OVERFLOW_FIELD})
+            return f"raise {' or '.join(keys)}" if keys else "see mujoco_warp.OverflowType, SolverMuJoCo.OverflowBits"
+
+        of, total = f"of {o.frames} frames", o.frames * self.num_envs
+        lost = [k for k in o.kinds if k not in UNCONVERGED]
+        slow = [k for k in o.kinds if k in UNCONVERGED]
+        parts = []
+        if o.frames_over:
+            parts.append(f"the solver overflowed ({', '.join(lost)}) in {o.frames_over} {of}, {o.world_frames} "
+                         f"world-frames of {total} ({self.scene.contact_capacity} contacts a world): "
+                         f"those worlds' episodes ended there as diverged; {fix(lost)}")  # fmt: skip
+        if o.unconverged_frames:
+            parts.append(f"the solver stopped at its iteration limit ({', '.join(slow)}) in {o.unconverged_frames} "
+                         f"{of}, {o.unconverged_world_frames} world-frames of {total}: those steps "
+                         f"stand, less converged (no contacts lost, no episode ended); {fix(slow)} to converge "
+                         "them")  # fmt: skip
+        return "; ".join(parts)
 
     def step_frame(self, pd_targets: torch.Tensor) -> FrameOutput:
         """Apply one frame of PD targets (num_envs, 69) on top of the task's offset (``Task.pd_offset``, taken
@@ -381,12 +412,12 @@ class FrameEnv:
         self.scene.step()
         self.frame_count += 1
         bits = self.scene.overflow_bits()
-        overflowed = bits != 0
+        flagged = torch.stack(((bits & ~self._unconverged) != 0, (bits & self._unconverged) != 0))  # lost, slow
         self._overflow_count[0] += 1
-        self._overflow_count[1] += overflowed.any()
-        self._overflow_count[2] += overflowed.sum()
+        self._overflow_count[1:3] += flagged.any(1)
+        self._overflow_count[3:5] += flagged.sum(1)
         self._overflow_seen |= bits
-        diverged = self.diverged(overflowed)
+        diverged = self.diverged(flagged[0])
         terms = {k: torch.where(diverged, 0.0, v) for k, v in self.task.reward().items()}
         reward = torch.stack(list(terms.values())).sum(0) if terms else torch.zeros(self.num_envs, device=self.device)
         terminated = self.fallen() | self.task.terminated() | diverged

@@ -188,13 +188,14 @@ def run_episodes(env: ChunkedEnv, policy: Policy, episodes: int, progress: bool 
 
 
 def _overflows(fe: FrameEnv, say: bool) -> dict:
-    """The evaluation's frames in which the solver overflowed (the flagged worlds' episodes ended as diverged),
-    said when there were any."""
+    """The evaluation's frames in which the solver overflowed (the worlds that lost contacts ended their episodes as
+    diverged) or stopped at an iteration limit (those went on), said when there were any."""
     o = fe.take_overflow_count()
-    if o.frames_over and say:
+    if o.any and say:
         print(f"[eval] {fe.overflow_message(o)}", flush=True)
     return {"contact_overflow_frames": o.frames_over, "overflow_world_frames": o.world_frames,
-            "overflow_kinds": o.kinds}  # fmt: skip
+            "overflow_kinds": o.kinds, "unconverged_frames": o.unconverged_frames,
+            "unconverged_world_frames": o.unconverged_world_frames}  # fmt: skip
 
 
 def summarise_episodes(records: list[dict], episodes: int, wall_s: float) -> dict:

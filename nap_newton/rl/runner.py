@@ -269,7 +269,7 @@ def _overflow_note(runner: Runner) -> str:
     if frame_env is None:
         return ""
     o = frame_env.take_overflow_count()
-    return f"; {frame_env.overflow_message(o)}" if o.frames_over else ""
+    return f"; {frame_env.overflow_message(o)}" if o.any else ""
 
 
 def _progress(first: int, done: int, iterations: int, elapsed: float, per_it: float, cap: float | None) -> str:

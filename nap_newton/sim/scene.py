@@ -39,6 +39,19 @@ OVERFLOW_FIELD = {
 }  # fmt: skip
 
 
+# the kinds that lose nothing: a solver or line search that stopped at its iteration limit still applies its best
+# iterate (mujoco_warp/_src/solver.py), the step is only less converged; the divergence guard's own tests (non-finite,
+# absurd speed) still catch a step that went wrong
+UNCONVERGED = ("ITERATIONS", "LS_ITERATIONS")
+
+
+def unconverged_bits() -> int:
+    """The mask of the ``UNCONVERGED`` kinds' bits (mujoco-warp's, so imported late like ``overflow_kinds``)."""
+    import mujoco_warp
+
+    return sum(int(mujoco_warp.OverflowType[k].value) for k in UNCONVERGED)
+
+
 def overflow_kinds(mask: int) -> list[str]:
     """The names of the bits set in an overflow ``mask`` (``Scene.overflow_bits`` of a world, or several ORed)."""
     import mujoco_warp  # here, not at import: mujoco must not load before the renderer picks its GL backend
@@ -262,8 +275,8 @@ class Scene:
 
     def overflowed(self) -> torch.Tensor:
         """(num_envs,) bool: worlds where a substep of the last control step overflowed a contact or constraint
-        buffer, so that their dynamics dropped contacts, or stopped at an iteration limit."""
-        return self.overflow_bits() != 0
+        buffer, so that their dynamics dropped contacts (an iteration limit alone, ``UNCONVERGED``, is no overflow)."""
+        return (self.overflow_bits() & ~unconverged_bits()) != 0
 
     def overflow_worlds(self) -> int:
         """Number of worlds where a substep of the last control step overflowed a contact/constraint buffer."""
