@@ -181,6 +181,7 @@ def test_train_script_rejects_unknown_task_and_resume():
         ("actor:\n  hidden_dims: [256, 0]\n", "actor.hidden_dims[1]: 0 is out of range (must be >= 1)"),
         ("task:\n  push_velocity: -0.5\n", "task.push_velocity: -0.5 is out of range (must be >= 0)"),
         ("env:\n  scene:\n    cone: round\n", "env.scene.cone: 'round' is not one of: pyramidal, elliptic"),
+        ("task:\n  pose: sitting\n", "task.pose: 'sitting' is not one of: rest, zero"),
         ("env:\n  scene:\n    humanoid:\n      friction: -1\n", "env.scene.humanoid.friction: -1.0 is out of range"),
     ],
 )

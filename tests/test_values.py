@@ -12,7 +12,7 @@ import torch
 
 from nap_newton.eval.episodes import jerk
 from nap_newton.humanoid import spec
-from nap_newton.humanoid.features import compact_state, proprioception
+from nap_newton.humanoid.features import compact_state, lowest_points, proprioception
 from nap_newton.humanoid.pd import scale_actions
 
 C3, S3 = math.cos(0.3), math.sin(0.3)
@@ -278,6 +278,27 @@ def test_stand_reward_terms_computed_by_hand():
     assert set(terms) == set(expected)
     for key, value in expected.items():
         torch.testing.assert_close(terms[key], torch.full((2,), value), atol=2e-6, rtol=0, msg=key)
+
+
+@pytest.mark.parametrize("pose", ["rest", "zero"])
+def test_the_standing_start_hangs_the_arms_at_the_sides_in_the_rest_pose(pose):
+    """The left elbow sits (-0.0275, 0.2596, -0.0128) m from the shoulder in the zero pose (the spec's table: arm
+    out along +y). The rest pose rolls the shoulder -1.35 rad about x: y' = 0.2596 cos 1.35 - 0.0128 sin 1.35 =
+    0.0444, z' = -0.2596 sin 1.35 - 0.0128 cos 1.35 = -0.2561, so 0.0522 m across and 0.2561 m down; the zero
+    pose leaves it 0.2610 m across and 0.0128 m down. The start is noise-free and upright, its heading random
+    (hence across, not along y); the lowest point is 5 mm above the ground either way."""
+    from conftest import stand_cfg
+    from nap_newton.compose import build_env
+
+    cfg, tcfg = stand_cfg(num_envs=2, pose=pose, pose_noise=0.0, tilt_noise=0.0, push_velocity=0.0)
+    s = build_env("stand", cfg, tcfg, "cpu").unwrapped.frame_env.scene
+    names = spec.BODY_NAMES
+    arm = s.body_pos[:, names.index("L_Elbow")] - s.body_pos[:, names.index("L_Shoulder")]
+    across, down = {"rest": (0.0522, -0.2561), "zero": (0.2610, -0.0128)}[pose]
+    torch.testing.assert_close(arm[:, :2].norm(dim=-1), torch.full((2,), across), atol=2e-4, rtol=0)
+    torch.testing.assert_close(arm[:, 2], torch.full((2,), down), atol=2e-4, rtol=0)
+    low = lowest_points(s.body_pos, s.body_rot).min(dim=1).values
+    torch.testing.assert_close(low, torch.full((2,), 0.005), atol=1e-4, rtol=0)
 
 
 def test_push_changes_the_root_velocity_at_the_scheduled_frame():

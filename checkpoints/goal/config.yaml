@@ -69,6 +69,7 @@ critic:
   activation: swish
   obs_normalization: true
 task:
+  pose: zero  # trained from the zero pose (the default before the rest pose, 2026-12-22 evening)
   goal_distance:
   - 0.0
   - 6.0

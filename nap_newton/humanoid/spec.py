@@ -174,6 +174,27 @@ _ANATOMICAL["R_Elbow"] = (_sym(5.6), _sym(5.6), (0.0, math.pi))
 _ANATOMICAL["L_Elbow"] = (_FULL, _FULL, (-math.pi, 0.0))
 
 
+# A standing pose with the arms down, the standing start's ``pose: rest``. The zero pose holds the arms out
+# level (SMPL's T-pose), a pose no motion clip holds, so a latent model and a prior trained on clips start every
+# episode out of their data from it (docs/chain.md, "The sixth window"). Set by geometry, not from any data: the
+# shoulders rolled 1.35 rad about the forward (x) axis and the elbows bent 0.2 rad put the hands beside the hips,
+# 0.13 m below the pelvis and 0.29 m to its side.
+REST_POSE: dict[tuple[str, int], float] = {
+    ("L_Shoulder", 0): -1.35,
+    ("R_Shoulder", 0): 1.35,
+    ("L_Elbow", 2): -0.2,
+    ("R_Elbow", 2): 0.2,
+}
+
+
+def rest_pose() -> np.ndarray:
+    """(69,) hinge angles of ``REST_POSE`` (depth-first joint order, X/Y/Z per joint), zero elsewhere."""
+    dof = np.zeros(NUM_DOFS)
+    for (name, axis), angle in REST_POSE.items():
+        dof[3 * (BODY_NAMES.index(name) - 1) + axis] = angle
+    return dof
+
+
 def joint_limits(anatomical: bool = False) -> np.ndarray:
     """Per-DoF (lower, upper) limits in radians, shape (69, 2), depth-first joint order, X/Y/Z per joint."""
     lim = np.tile(np.array(_FULL), (NUM_DOFS, 1))

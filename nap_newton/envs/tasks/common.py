@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import torch
 
-from nap_newton.config import ranged
+from nap_newton.config import one_of, ranged
 from nap_newton.envs.base import Task
 from nap_newton.geometry.rotations import euler_xyz_to_quat, heading_angle, quat_mul, yaw_quat
 from nap_newton.humanoid import spec
@@ -22,9 +22,12 @@ from nap_newton.humanoid.features import humanoid_fk, lowest_points
 
 @dataclass
 class StartCfg:
-    """What the control tasks' configs share: a standing start (the zero pose with small hinge and tilt noise,
-    dropped 5 mm above the ground) and the opt-in terrain height map."""
+    """What the control tasks' configs share: a standing start (a pose with small hinge and tilt noise, dropped
+    5 mm above the ground) and the opt-in terrain height map."""
 
+    # rest: arms down (``spec.REST_POSE``); zero: every hinge at 0, arms out (what policies trained before
+    # 2026-12-22 evening started from; their committed configs say so)
+    pose: str = one_of("rest", ("rest", "zero"))
     pose_noise: float = ranged(0.05, ge=0.0)  # std of the initial hinge angles (rad), clipped at 2 std
     tilt_noise: float = ranged(0.02, ge=0.0)  # std of the initial root roll/pitch (rad)
     height_map: bool = False  # add the terrain height map (1024) as observation group "height_map"
@@ -38,6 +41,8 @@ def standing_start(
     env = task.env
     n, dev = len(env_ids), env.device
     dof = (torch.randn(n, spec.NUM_DOFS, device=dev) * cfg.pose_noise).clamp(-2 * cfg.pose_noise, 2 * cfg.pose_noise)
+    if cfg.pose == "rest":
+        dof = dof + torch.as_tensor(spec.rest_pose(), dtype=dof.dtype, device=dev)
     tilt = torch.randn(n, 2, device=dev) * cfg.tilt_noise
     if yaw is None:
         yaw = torch.empty(n, device=dev).uniform_(-math.pi, math.pi)
