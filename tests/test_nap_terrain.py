@@ -267,7 +267,9 @@ def test_the_curriculum_moves_worlds_by_the_tasks_verdict_on_real_episodes(task)
     from nap_newton.sim.scene import SceneCfg
 
     torch.manual_seed(0)  # standing starts are drawn at random (some lurch 0.8 m in 20 frames): fix the draw
-    cls, tcfg = (GoalTask, GoalCfg(height_map=True)) if task == "goal" else (ReachTask, ReachCfg(height_map=True))
+    # the zero pose, which zero PD targets hold (from the rest pose the arms would swing up and carry the hand away)
+    cfg_cls = GoalCfg if task == "goal" else ReachCfg
+    cls, tcfg = (GoalTask if task == "goal" else ReachTask), cfg_cls(height_map=True, pose="zero")
     fe = FrameEnv(EnvCfg(scene=SceneCfg(num_envs=2, device="cpu", use_graph=False), terrain="terrains/nap_uneven.yaml"),
                   cls, tcfg)  # fmt: skip
     cur, ids = fe.curriculum, torch.arange(2)
