@@ -21,10 +21,12 @@ subset: [walk, turn, run, start/stop, sit]
 # make every later stage stale. The fourth window (2026-12-22) fed the prior 20 times the data for 0.300 -> 0.324
 # and retrained the far goal on it; the fifth resumed the far goal to 137 iterations, which keeps the character up
 # (28 falls in 1000 episodes) but does not walk (goal_progress -0.06 m; random noise through the same prior carries
-# it +1.3 m forward before it falls). So the latent model under the prior trains longer now (its learned prior
-# stays up 0.30 of 10 s; PULSE holds its beta for 2500 iterations, this one has 320), window after window while
-# that rises, then `focus: [prior, goal]` remakes the two on it. Leave `focus` out for every stage.
-focus: [distill]
+# it +1.3 m forward before it falls). The sixth trained the latent model on to 1314 iterations, which evaluated
+# worse on everything (learned-prior rollouts 0.30 -> 0.16), so the 320-iteration one stays; and it found the
+# start to blame for much of it: from arms down (`pose: rest`, now every task's start) that model's learned prior
+# keeps 74 of 100 up, not 45, while the diffusion prior keeps 36 from either start. So the far goal resumes now,
+# from the rest pose (docs/chain.md, "The next window"). Leave `focus` out for every stage.
+focus: [goal]
 stages:
   track:
     kind: track
