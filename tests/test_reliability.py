@@ -183,8 +183,9 @@ def test_random_actions_soak_keeps_every_observation_finite():
 def test_a_world_reset_after_diverging_steps_cleanly_again():
     """MuJoCo warm-starts each step from the last one's accelerations: a world reset after its hinges spun at
     1000 rad/s must also lose that solver state, or it diverges again from its fresh pose (measured before the
-    fix: 2 of 40 seeded starting poses). Every one of 40 must step cleanly after its reset."""
-    cfg, tcfg = stand_cfg(num_envs=4)
+    fix: 2 of 40 seeded starting poses, from the zero pose; from the rest pose none of these 40 shows it). Every
+    one of 40 must step cleanly after its reset."""
+    cfg, tcfg = stand_cfg(num_envs=4, pose="zero")
     vec = build_env("stand", cfg, tcfg, "cpu")
     fe = vec.unwrapped.frame_env
     failed = []
