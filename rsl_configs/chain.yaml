@@ -23,9 +23,9 @@ subset: [walk, turn, run, start/stop, sit]
 # (28 falls in 1000 episodes) but does not walk (goal_progress -0.06 m; random noise through the same prior carries
 # it +1.3 m forward before it falls). The sixth trained the latent model on to 1314 iterations, which evaluated
 # worse on everything (learned-prior rollouts 0.30 -> 0.16), so the 320-iteration one stays; and it found the
-# start to blame for much of it: from arms down (`pose: rest`, now every task's start) that model's learned prior
-# keeps 74 of 100 up, not 45, while the diffusion prior keeps 36 from either start. So the far goal resumes now,
-# from the rest pose (docs/chain.md, "The next window"). Leave `focus` out for every stage.
+# start to blame for much of it: from arms down (`pose: rest`, now every task's start) that model's learned
+# prior, at its mean, keeps 74 of 100 up, not 45, while the diffusion prior keeps 36 from either start. So the far
+# goal resumes now, from the rest pose (docs/chain.md, "The next window"). Leave `focus` out for every stage.
 focus: [goal]
 stages:
   track:
