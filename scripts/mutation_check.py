@@ -109,7 +109,7 @@ MUTATIONS: tuple[Mutation, ...] = (
       '("L_Shoulder", 0): -1.35,', '("L_Shoulder", 0): 1.35,',
       ("tests/test_values.py", "-k", "standing_start")),
     M("a solver at its iteration limit ends the episode as diverged", "sim", "nap_newton/envs/base.py",
-      "flagged = torch.stack(((bits & ~self._unconverged) != 0,", "flagged = torch.stack(((bits) != 0,",
+      "flagged = torch.stack(((bits & ~slow) != 0,", "flagged = torch.stack(((bits) != 0,",
       ("tests/test_env.py", "-k", "contact_overflow")),
     M("overflowed worlds counted as one a frame", "sim", "nap_newton/envs/base.py",
       "self._overflow_count[3:5] += flagged.sum(1)", "self._overflow_count[3:5] += flagged.any(1)",

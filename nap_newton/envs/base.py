@@ -26,7 +26,6 @@ from nap_newton.sim.scene import (
     SceneCfg,
     or_over_worlds,
     overflow_kinds,
-    unconverged_bits,
 )
 
 FOOT_IDS = tuple(spec.BODY_NAMES.index(n) for n in spec.FOOT_BODIES)
@@ -281,7 +280,6 @@ class FrameEnv:
         # every world); and each world's bits ORed over the frames (the kinds). Kept on the device (no sync a frame)
         # for the training log: a world that lost contacts ends its episode (``diverged``), an unconverged one not
         self._overflow_count = torch.zeros(5, dtype=torch.long, device=self.device)
-        self._unconverged = unconverged_bits()
         self._overflow_seen = torch.zeros(self.num_envs, dtype=torch.int32, device=self.device)  # each world's bits
         self.task = task_cls(task_cfg, self)
         self.reset(torch.arange(self.num_envs, device=self.device))
@@ -412,7 +410,8 @@ class FrameEnv:
         self.scene.step()
         self.frame_count += 1
         bits = self.scene.overflow_bits()
-        flagged = torch.stack(((bits & ~self._unconverged) != 0, (bits & self._unconverged) != 0))  # lost, slow
+        slow = self.scene.unconverged_mask
+        flagged = torch.stack(((bits & ~slow) != 0, (bits & slow) != 0))  # lost contacts, only unconverged
         self._overflow_count[0] += 1
         self._overflow_count[1:3] += flagged.any(1)
         self._overflow_count[3:5] += flagged.sum(1)

@@ -150,6 +150,7 @@ class Scene:
         # the observable holds the latest physics step only: every substep ORs it in here, so an overflow on an
         # early substep of a control step (a fall's impact) is not lost behind a clean last one
         self._overflow = wp.zeros_like(self._observables.overflow)
+        self.unconverged_mask = unconverged_bits()  # the bits of ``overflow_bits`` that lose nothing (UNCONVERGED)
 
         n = cfg.num_envs
         # Zero-copy torch views (world-major).
@@ -276,7 +277,7 @@ class Scene:
     def overflowed(self) -> torch.Tensor:
         """(num_envs,) bool: worlds where a substep of the last control step overflowed a contact or constraint
         buffer, so that their dynamics dropped contacts (an iteration limit alone, ``UNCONVERGED``, is no overflow)."""
-        return (self.overflow_bits() & ~unconverged_bits()) != 0
+        return (self.overflow_bits() & ~self.unconverged_mask) != 0
 
     def overflow_worlds(self) -> int:
         """Number of worlds where a substep of the last control step overflowed a contact/constraint buffer."""
